@@ -1,0 +1,5 @@
+import sys
+
+from dream2real.cli import main
+
+sys.exit(main())

@@ -1,0 +1,1 @@
+"""Small helpers shared by several stages (I/O, progress, geometry)."""
