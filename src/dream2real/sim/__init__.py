@@ -1,0 +1,1 @@
+"""Simulated world (PyBullet): procedural assets, scenes as data, the Panda, scanning, shuffling."""

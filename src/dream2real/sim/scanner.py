@@ -1,0 +1,148 @@
+"""Scanning a simulated scene: the arm moves its wrist camera over a hemisphere."""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from dream2real.errors import UserError
+from dream2real.scan.camera import Intrinsics, look_at
+from dream2real.scan.format import Frame, write_scan
+from dream2real.sim.robot import CAMERA_IN_TOOL
+from dream2real.sim.scene import ScanSpec, SceneSpec
+from dream2real.sim.world import RenderConfig, SimWorld
+from dream2real.utils.progress import progress
+
+
+@dataclass
+class ScanConfig:
+    views: int = 32
+    width: int = 640
+    height: int = 480
+    vfov_deg: float = 45.0  # about a RealSense D435's colour camera
+    camera: str = "arm"  # "arm": wrist camera moved by IK; "free": camera placed directly, no robot
+    seed: int = 0
+    jitter_deg: float = 3.0  # seeded perturbation of the trajectory's angles
+    ik_tol_m: float = 0.01
+    ik_tol_deg: float = 5.0
+    render: RenderConfig = field(default_factory=RenderConfig)
+
+    @property
+    def intrinsics(self) -> Intrinsics:
+        return Intrinsics.from_fov(self.width, self.height, self.vfov_deg)
+
+
+@dataclass
+class ScanReport:
+    requested: int
+    written: int
+    skipped: list[str]
+
+
+def hemisphere_trajectory(spec: ScanSpec, n_views: int, rng: np.random.Generator, jitter_deg: float) -> list[np.ndarray]:
+    """Camera-to-world poses facing ``spec.center``: the first view, then rings of elevations."""
+    c = np.asarray(spec.center, float)
+
+    def pose(elev: float, azim: float) -> np.ndarray:
+        e, a = np.deg2rad(elev), np.deg2rad(azim)
+        eye = c + spec.radius * np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+        return look_at(eye, c)
+
+    first = 90.0 if spec.first_view == "top" else spec.first_elevation_deg
+    poses = [pose(first, spec.azimuth_center_deg)]
+    rest = n_views - 1
+    if rest <= 0:
+        return poses
+    elevs = np.asarray(spec.elevations_deg, float)
+    weights = np.cos(np.deg2rad(elevs))
+    counts = np.floor(weights / weights.sum() * rest).astype(int)
+    for k in np.argsort(-weights)[: rest - counts.sum()]:
+        counts[k] += 1
+    for elev, cnt in zip(elevs, counts, strict=True):
+        if cnt == 0:
+            continue
+        half = spec.azimuth_span_deg / 2
+        azims = np.linspace(spec.azimuth_center_deg - half, spec.azimuth_center_deg + half, cnt) if cnt > 1 \
+            else np.array([spec.azimuth_center_deg])
+        for az in azims:
+            j = rng.uniform(-jitter_deg, jitter_deg, 2)
+            poses.append(pose(float(np.clip(elev + j[0], 5, 89)), float(az + j[1])))
+    return poses
+
+
+ROLLS_DEG = (0.0, 90.0, -90.0, 180.0)
+
+
+def _roll(deg: float) -> np.ndarray:
+    """Rotation about the camera's optical (z) axis."""
+    c, s = np.cos(np.deg2rad(deg)), np.sin(np.deg2rad(deg))
+    T = np.eye(4)
+    T[:2, :2] = [[c, -s], [s, c]]
+    return T
+
+
+def capture(world: SimWorld, cfg: ScanConfig) -> tuple[list[Frame], ScanReport]:
+    """Record RGB-D frames along the trajectory; views the arm cannot reach are skipped."""
+    if cfg.views < 1:
+        raise UserError("--views must be at least 1")
+    if cfg.camera not in ("arm", "free"):
+        raise UserError(f"--camera must be 'arm' or 'free', got {cfg.camera!r}")
+    if cfg.camera == "arm" and world.robot is None:
+        raise UserError("camera 'arm' needs a world with the robot loaded")
+    rng = np.random.default_rng(cfg.seed)
+    intr = cfg.intrinsics
+    targets = hemisphere_trajectory(world.scene.scan, cfg.views, rng, cfg.jitter_deg)
+    frames: list[Frame] = []
+    skipped: list[str] = []
+    robot = world.robot
+    tool_from_cam = np.linalg.inv(CAMERA_IN_TOOL)
+    for i, target in enumerate(progress(targets, desc=f"scanning {world.scene.name}", total=len(targets))):
+        if cfg.camera == "arm":
+            assert robot is not None
+            # The roll about the optical axis is free for scanning: try the canonical one
+            # first (always for view 0, the scoring view), then quarter turns.
+            best = None
+            for roll in (0.0,) if i == 0 else ROLLS_DEG:
+                _, pos_err, rot_err = robot.solve_ik(target @ _roll(roll) @ tool_from_cam)
+                if best is None or pos_err / cfg.ik_tol_m + rot_err / cfg.ik_tol_deg < best[0]:
+                    best = (pos_err / cfg.ik_tol_m + rot_err / cfg.ik_tol_deg, roll, pos_err, rot_err)
+                if pos_err <= cfg.ik_tol_m and rot_err <= cfg.ik_tol_deg:
+                    break
+            _, roll, pos_err, rot_err = best
+            if pos_err > cfg.ik_tol_m or rot_err > cfg.ik_tol_deg:
+                skipped.append(f"view {i}: unreachable (IK error {pos_err * 100:.1f} cm, {rot_err:.1f} deg)")
+                continue
+            if robot.in_collision(margin=0.002):
+                skipped.append(f"view {i}: the arm would collide with the scene")
+                continue
+            cam = robot.camera_pose()  # record the pose the arm actually reached
+        else:
+            cam = target
+        rgb, depth, mask = world.render(intr, cam)
+        frames.append(Frame(rgb, depth, cam, mask))
+    if robot is not None:
+        from dream2real.sim.world import PANDA_HOME
+
+        robot.set_joints(PANDA_HOME)
+    if not frames or (cfg.camera == "arm" and 0 < len(frames) < max(1, cfg.views // 2)):
+        raise UserError(f"only {len(frames)} of {cfg.views} views were reachable by the arm; "
+                        "reduce the scene's scan radius or use --camera free")
+    return frames, ScanReport(cfg.views, len(frames), skipped)
+
+
+def scan_scene(scene: SceneSpec, out: Path, cfg: ScanConfig, overwrite: bool = False) -> ScanReport:
+    """Build the world, scan it and write the scan folder (atomically)."""
+    from dream2real.utils.io import check_output_dir
+
+    check_output_dir(out, overwrite)  # fail before the (slow) capture
+    with SimWorld(scene, with_robot=cfg.camera == "arm", render=cfg.render) as world:
+        frames, report = capture(world, cfg)
+        gt = world.ground_truth()
+    write_scan(out, frames, cfg.intrinsics, overwrite=overwrite, scene=gt,
+               extra_meta={"source": f"dream2real simulator, scene {scene.name}", "camera_mode": cfg.camera})
+    for line in report.skipped:
+        print(f"note: {line}", file=sys.stderr)
+    return report
