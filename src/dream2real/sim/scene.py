@@ -175,3 +175,27 @@ def load_scene(name_or_path: str | Path) -> SceneSpec:
         loc = f" at line {mark.line + 1}" if mark is not None else ""
         raise SceneError(f"scene file {source} is not valid YAML/JSON{loc}: {msg}") from None
     return parse_scene(data, source)
+
+
+def scene_from_ground_truth(gt: dict[str, Any]) -> SceneSpec:
+    """Rebuild the simulated world of a scan from its ``scene.json`` (the simulator's own record).
+
+    Used to re-create the world that a simulated scan was taken of, e.g. to execute
+    a plan in it; not a perception shortcut.
+    """
+    from scipy.spatial.transform import Rotation
+
+    objs = []
+    for o in gt["objects"]:
+        euler = Rotation.from_quat(o["quaternion"]).as_euler("xyz", degrees=True)
+        objs.append(ObjectSpec(name=o["name"], description=o["description"], shape=dict(o["shape"]),
+                               position=tuple(float(x) for x in o["position"]),
+                               orientation_deg=tuple(float(a) for a in euler), fixed=bool(o.get("fixed", False)),
+                               group=o.get("group"), tags=tuple(o.get("tags", ()))))
+    try:
+        base = load_scene(gt["scene"]) if gt.get("scene") in builtin_scenes() else None
+    except SceneError:
+        base = None
+    return SceneSpec(gt.get("scene", "scan"), base.description if base else "", objs,
+                     base.scan if base else ScanSpec(), tuple(gt.get("workspace", (-0.25, -0.3, 0.25, 0.3))),
+                     source="scene.json")

@@ -1,0 +1,1 @@
+"""Scene understanding: scan -> SceneModel (segmentation, association, labels, geometry, visual models)."""

@@ -1,0 +1,279 @@
+"""The SceneModel: what perception builds from a scan before any instruction arrives.
+
+It holds, per object: identity, per-view masks (as one label image per view),
+fused geometry (mesh, coloured surface points with normals) and a signed
+distance field; plus the support surfaces (table, shelf, ...: everything in the
+scan that is not a segmented object). Later stages read only this interface:
+imagination composes "background = support + every object except the movable"
+with :meth:`SceneModel.background_field`, and renders coloured points.
+
+On disk (``SCAN/scene_model/``): ``objects.json`` (human-readable summary, also
+read by the instruction parser), ``model.json`` (metadata), ``labels.npz``
+(per-view label images), and one ``.npz`` + ``.ply`` per object and for the support.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dream2real.errors import ScanError
+from dream2real.scan.camera import Intrinsics
+
+SUPPORT_ID = 0  # id used for the support surfaces in label images and fields
+FAR = 1.0  # signed distance reported outside a field's grid (metres): "free space"
+MODEL_VERSION = 1
+
+
+@dataclass
+class VoxelField:
+    """A dense signed-distance grid (metres, negative inside) on an axis-aligned box.
+
+    ``values[i, j, k]`` is the distance at ``origin + voxel_size * (i, j, k)``.
+    Queries are vectorised trilinear interpolation; points outside the grid get
+    ``FAR`` (free space), so a field only needs to cover its object plus a margin.
+    """
+
+    origin: np.ndarray  # (3,)
+    voxel_size: float
+    values: np.ndarray  # (X, Y, Z) float32
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return tuple(self.values.shape)  # type: ignore[return-value]
+
+    @property
+    def upper(self) -> np.ndarray:
+        return self.origin + self.voxel_size * (np.array(self.values.shape) - 1)
+
+    def query(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance at (N, 3) world points, (N,) float32."""
+        pts = np.asarray(points, np.float32)
+        g = (pts - self.origin.astype(np.float32)) / np.float32(self.voxel_size)
+        shape = np.array(self.values.shape)
+        inside = np.all((g >= 0) & (g <= shape - 1), axis=-1)
+        out = np.full(pts.shape[:-1], FAR, np.float32)
+        if not inside.any():
+            return out
+        gi = g[inside]
+        i0 = np.minimum(np.floor(gi).astype(np.int64), shape - 2)
+        i0 = np.maximum(i0, 0)
+        f = gi - i0
+        v = self.values
+        x0, y0, z0 = i0[:, 0], i0[:, 1], i0[:, 2]
+        fx, fy, fz = f[:, 0], f[:, 1], f[:, 2]
+        c00 = v[x0, y0, z0] * (1 - fx) + v[x0 + 1, y0, z0] * fx
+        c10 = v[x0, y0 + 1, z0] * (1 - fx) + v[x0 + 1, y0 + 1, z0] * fx
+        c01 = v[x0, y0, z0 + 1] * (1 - fx) + v[x0 + 1, y0, z0 + 1] * fx
+        c11 = v[x0, y0 + 1, z0 + 1] * (1 - fx) + v[x0 + 1, y0 + 1, z0 + 1] * fx
+        out[inside] = (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz
+        return out
+
+    @classmethod
+    def from_mesh(cls, vertices: np.ndarray, triangles: np.ndarray, voxel_size: float = 0.004,
+                  margin: float = 0.03) -> VoxelField:
+        """Sample a mesh's signed distance on a grid around it (Open3D ray casting, vectorised).
+
+        The sign comes from ray-parity inside tests, so the mesh should be closed;
+        TSDF meshes of tabletop objects are closed except where the object touches
+        its support, which only affects voxels below the support.
+        """
+        import open3d as o3d
+
+        lo = vertices.min(0) - margin
+        hi = vertices.max(0) + margin
+        dims = np.ceil((hi - lo) / voxel_size).astype(int) + 1
+        scene = o3d.t.geometry.RaycastingScene()
+        mesh = o3d.t.geometry.TriangleMesh()
+        mesh.vertex.positions = o3d.core.Tensor(np.asarray(vertices, np.float32))
+        mesh.triangle.indices = o3d.core.Tensor(np.asarray(triangles, np.int32))
+        scene.add_triangles(mesh)
+        axes = [lo[d] + voxel_size * np.arange(dims[d]) for d in range(3)]
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3).astype(np.float32)
+        sd = scene.compute_signed_distance(o3d.core.Tensor(grid)).numpy()
+        return cls(lo.astype(np.float64), float(voxel_size), sd.reshape(tuple(dims)).astype(np.float32))
+
+
+def union_fields(fields: list[VoxelField], voxel_size: float | None = None) -> VoxelField:
+    """Signed distance of the union of several shapes: the min of their fields on a common grid."""
+    if not fields:
+        raise ValueError("no fields to combine")
+    vs = voxel_size or min(f.voxel_size for f in fields)
+    lo = np.min([f.origin for f in fields], axis=0)
+    hi = np.max([f.upper for f in fields], axis=0)
+    dims = np.ceil((hi - lo) / vs).astype(int) + 1
+    values = np.full(tuple(dims), FAR, np.float32)
+    axes = [lo[d] + vs * np.arange(dims[d]) for d in range(3)]
+    for f in fields:
+        # only resample the sub-box each field covers
+        sl = []
+        for d in range(3):
+            a = max(int(np.floor((f.origin[d] - lo[d]) / vs)), 0)
+            b = min(int(np.ceil((f.upper[d] - lo[d]) / vs)) + 1, dims[d])
+            sl.append(slice(a, b))
+        sub = np.stack(np.meshgrid(axes[0][sl[0]], axes[1][sl[1]], axes[2][sl[2]], indexing="ij"), -1)
+        vals = f.query(sub.reshape(-1, 3)).reshape(sub.shape[:3])
+        values[sl[0], sl[1], sl[2]] = np.minimum(values[sl[0], sl[1], sl[2]], vals)
+    return VoxelField(lo, float(vs), values)
+
+
+@dataclass
+class ObjectModel:
+    """One object (or the support surfaces, id 0) as perception sees it."""
+
+    id: int
+    name: str
+    description: str
+    points: np.ndarray  # (N, 3) float32 world-frame surface points (fused over all views)
+    colors: np.ndarray  # (N, 3) float32 in [0, 1]
+    normals: np.ndarray  # (N, 3) float32 unit outward normals
+    mesh_vertices: np.ndarray  # (V, 3) float32 TSDF mesh
+    mesh_triangles: np.ndarray  # (T, 3) int32
+    mesh_colors: np.ndarray  # (V, 3) float32 in [0, 1]
+    sdf: VoxelField | None = None
+    # points seen in the first view only (the D2R-One-View ablation's visual model)
+    first_view_points: np.ndarray | None = None
+    first_view_colors: np.ndarray | None = None
+    label_confidence: float = 1.0
+    label_source: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def centroid(self) -> np.ndarray:
+        return self.points.mean(0) if len(self.points) else np.zeros(3)
+
+    @property
+    def bbox(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.points.min(0), self.points.max(0)
+
+    @property
+    def size(self) -> np.ndarray:
+        lo, hi = self.bbox
+        return hi - lo
+
+    def summary(self) -> dict[str, Any]:
+        return {"id": self.id, "name": self.name, "description": self.description,
+                "size": np.round(self.size, 4).tolist(), "centroid": np.round(self.centroid, 4).tolist(),
+                "num_points": int(len(self.points)), "label_confidence": round(float(self.label_confidence), 3),
+                "label_source": self.label_source}
+
+    # ------------------------------------------------------------- persistence
+    def _arrays(self) -> dict[str, np.ndarray]:
+        arrs = {k: getattr(self, k) for k in ("points", "colors", "normals", "mesh_vertices", "mesh_triangles",
+                                              "mesh_colors")}
+        if self.first_view_points is not None:
+            arrs["first_view_points"] = self.first_view_points
+            arrs["first_view_colors"] = self.first_view_colors
+        if self.sdf is not None:
+            arrs["field_values"] = self.sdf.values
+            arrs["field_origin"] = self.sdf.origin
+            arrs["field_voxel"] = np.array([self.sdf.voxel_size])
+        return arrs
+
+    def save(self, folder: Path, stem: str) -> None:
+        np.savez_compressed(folder / f"{stem}.npz", **self._arrays())
+        _write_ply(folder / f"{stem}.ply", self.mesh_vertices, self.mesh_triangles, self.mesh_colors)
+
+    @classmethod
+    def load(cls, folder: Path, stem: str, meta: dict[str, Any]) -> ObjectModel:
+        with np.load(folder / f"{stem}.npz") as z:
+            a = {k: z[k] for k in z.files}
+        fld = None
+        if "field_values" in a:
+            fld = VoxelField(a["field_origin"], float(a["field_voxel"][0]), a["field_values"])
+        return cls(int(meta["id"]), meta["name"], meta["description"], a["points"], a["colors"], a["normals"],
+                   a["mesh_vertices"], a["mesh_triangles"], a["mesh_colors"], fld, a.get("first_view_points"),
+                   a.get("first_view_colors"), float(meta.get("label_confidence", 1.0)),
+                   meta.get("label_source", ""), meta.get("extra", {}))
+
+
+def _write_ply(path: Path, v: np.ndarray, t: np.ndarray, c: np.ndarray) -> None:
+    """A coloured mesh viewers can open (MeshLab, Open3D, Blender)."""
+    import open3d as o3d
+
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v.astype(np.float64)),
+                                  o3d.utility.Vector3iVector(t.astype(np.int32)))
+    if len(c):
+        m.vertex_colors = o3d.utility.Vector3dVector(np.clip(c, 0, 1).astype(np.float64))
+    o3d.io.write_triangle_mesh(str(path), m, write_ascii=False)
+
+
+@dataclass
+class SceneModel:
+    """Everything later stages need about a scanned scene, independent of any instruction."""
+
+    scan_root: Path
+    intrinsics: Intrinsics
+    poses: np.ndarray  # (V, 4, 4) camera-to-world
+    objects: list[ObjectModel]
+    support: ObjectModel  # id SUPPORT_ID: table / shelf / floor surfaces
+    labels: np.ndarray  # (V, H, W) uint8 per-view labels: object id, 0 = support/none
+    support_plane: np.ndarray  # (4,) a, b, c, d with unit normal pointing up: a x + b y + c z + d = 0
+    config: dict[str, Any] = field(default_factory=dict)  # how it was built (back-ends, voxel size, ...)
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def object(self, obj_id: int) -> ObjectModel:
+        for o in self.objects:
+            if o.id == obj_id:
+                return o
+        raise KeyError(obj_id)
+
+    def find(self, name: str) -> ObjectModel:
+        for o in self.objects:
+            if o.name == name:
+                return o
+        raise KeyError(name)
+
+    def background_field(self, exclude: Iterable[int] = ()) -> VoxelField:
+        """Signed distance of the support plus every object not in ``exclude``."""
+        ex = set(exclude)
+        fields = [o.sdf for o in [self.support, *self.objects] if o.id not in ex and o.sdf is not None]
+        return union_fields(fields)
+
+    def summaries(self) -> list[dict[str, Any]]:
+        return [o.summary() for o in self.objects]
+
+    # ------------------------------------------------------------- persistence
+    def save(self, folder: Path) -> None:
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        for o in self.objects:
+            o.save(folder, f"object_{o.id:03d}")
+        self.support.save(folder, "support")
+        np.savez_compressed(folder / "labels.npz", labels=self.labels)
+        meta = {
+            "version": MODEL_VERSION, "intrinsics": self.intrinsics.to_dict(), "poses": self.poses.tolist(),
+            "support_plane": self.support_plane.tolist(), "config": self.config, "timings": self.timings,
+            "objects": [{**o.summary(), "extra": o.extra} for o in self.objects],
+            "support": {**self.support.summary(), "extra": self.support.extra},
+        }
+        (folder / "model.json").write_text(json.dumps(meta, indent=2) + "\n")
+        (folder / "objects.json").write_text(json.dumps(self.summaries(), indent=2) + "\n")
+
+    @classmethod
+    def load(cls, folder: Path, scan_root: Path | None = None) -> SceneModel:
+        folder = Path(folder)
+        try:
+            meta = json.loads((folder / "model.json").read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ScanError(f"scene model in {folder} is missing or corrupt ({exc}); rebuild it with "
+                            "`dream2real perceive SCAN --rebuild`") from None
+        if meta.get("version") != MODEL_VERSION:
+            raise ScanError(f"scene model in {folder} has version {meta.get('version')}, expected {MODEL_VERSION}; "
+                            "rebuild it with `dream2real perceive SCAN --rebuild`")
+        try:
+            objects = [ObjectModel.load(folder, f"object_{m['id']:03d}", m) for m in meta["objects"]]
+            support = ObjectModel.load(folder, "support", meta["support"])
+            with np.load(folder / "labels.npz") as z:
+                labels = z["labels"]
+        except (OSError, KeyError, ValueError) as exc:
+            raise ScanError(f"scene model in {folder} is incomplete ({exc}); rebuild it with "
+                            "`dream2real perceive SCAN --rebuild`") from None
+        return cls(Path(scan_root) if scan_root else folder.parent, Intrinsics(**meta["intrinsics"]),
+                   np.asarray(meta["poses"], float), objects, support, labels, np.asarray(meta["support_plane"]),
+                   meta.get("config", {}), meta.get("timings", {}))
