@@ -104,7 +104,7 @@ class Scan:
 
     def ground_truth(self) -> dict[str, Any]:
         """The simulator's scene.json (privileged: evaluation and oracle back-ends only)."""
-        return read_json(self.root / "scene.json", "ground-truth scene file")
+        return read_json(self.root / "scene.json", "ground-truth scene file", ScanError)
 
 
 def _read_image(path: Path, mode: str) -> np.ndarray:
@@ -138,7 +138,7 @@ def load_scan(root: str | Path, check_images: bool = True) -> Scan:
     root = Path(root)
     if not root.is_dir():
         raise ScanError(f"scan folder {root} does not exist; create one with `dream2real scan` or `dream2real import`")
-    cam = read_json(root / "camera.json", "camera file")
+    cam = read_json(root / "camera.json", "camera file", ScanError)
     try:
         intr = Intrinsics(int(cam["width"]), int(cam["height"]), float(cam["fx"]), float(cam["fy"]),
                           float(cam["cx"]), float(cam["cy"]))

@@ -58,12 +58,14 @@ def write_json(path: Path, data: Any) -> None:
     Path(path).write_text(json.dumps(data, indent=2) + "\n")
 
 
-def read_json(path: Path, what: str) -> Any:
-    """Read JSON, turning a missing or corrupt file into a one-line UserError."""
+def read_json(path: Path, what: str, error: type[UserError] = UserError) -> Any:
+    """Read JSON, turning a missing or corrupt file into a one-line ``error``."""
     path = Path(path)
     if not path.is_file():
-        raise UserError(f"{what} not found: {path}")
+        raise error(f"{what} not found: {path}")
     try:
         return json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise UserError(f"{what} {path} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    except UnicodeDecodeError:
+        raise error(f"{what} {path} is not valid JSON (not UTF-8 text)") from None
+    except json.JSONDecodeError as exc:
+        raise error(f"{what} {path} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
