@@ -113,3 +113,11 @@ def test_cli_reports_output_dir_problems(tmp_path, capsys):
     assert_one_line_error(code, err, "is a file")
     code, _, err = run_cli(capsys, "scan", "--scene", "pool", "--out", tmp_path / "a" / "b", "--camera", "free")
     assert_one_line_error(code, err, "does not exist")
+
+
+def test_info_command(scan_dir, capsys):
+    code, out, _ = run_cli(capsys, "info", scan_dir)
+    assert code == 0 and "2 views" in out and "32x24" in out
+    _corrupt(scan_dir, "missing depth")
+    code, _, err = run_cli(capsys, "info", scan_dir)
+    assert_one_line_error(code, err, "depth images")
