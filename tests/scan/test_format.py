@@ -121,3 +121,16 @@ def test_info_command(scan_dir, capsys):
     _corrupt(scan_dir, "missing depth")
     code, _, err = run_cli(capsys, "info", scan_dir)
     assert_one_line_error(code, err, "depth images")
+
+
+@pytest.mark.filterwarnings("ignore:frames depth")  # the synthetic frames are flat planes, not one surface
+def test_transforms_json_round_trips_through_the_nerfstudio_importer(tmp_path):
+    """Our transforms.json must read back as the same cameras in nerfstudio's conventions."""
+    from dream2real.scan.importers import ImportConfig, import_scan
+
+    src = write_scan(tmp_path / "scan", _frames(3), INTR)
+    out = import_scan("nerfstudio", src, tmp_path / "again", ImportConfig())
+    a, b = load_scan(src), load_scan(out)
+    assert b.intrinsics == a.intrinsics
+    np.testing.assert_allclose(b.poses, a.poses, atol=1e-6)
+    np.testing.assert_allclose(b.depth(2), a.depth(2), atol=1e-3)

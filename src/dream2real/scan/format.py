@@ -198,7 +198,8 @@ def transforms_json(intr: Intrinsics, poses: np.ndarray, depth_scale: float) -> 
     return {
         "camera_model": "OPENCV",
         "w": intr.width, "h": intr.height,
-        "fl_x": intr.fx, "fl_y": intr.fy, "cx": intr.cx, "cy": intr.cy,
+        # nerfstudio and Instant-NGP put pixel centres at +0.5, OpenCV at integers
+        "fl_x": intr.fx, "fl_y": intr.fy, "cx": intr.cx + 0.5, "cy": intr.cy + 0.5,
         "k1": 0.0, "k2": 0.0, "p1": 0.0, "p2": 0.0,
         # nerfstudio multiplies depth PNG values by this to get metres
         "depth_unit_scale_factor": 1.0 / depth_scale,
