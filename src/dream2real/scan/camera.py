@@ -85,9 +85,10 @@ def project(points: np.ndarray, intr: Intrinsics, cam_to_world: np.ndarray) -> t
     return uv, z
 
 
-def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> np.ndarray:
-    """Camera-to-world pose (OpenCV axes) of a camera at ``eye`` looking at ``target``."""
+def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray | None = None) -> np.ndarray:
+    """Camera-to-world pose (OpenCV axes) of a camera at ``eye`` looking at ``target`` (world up: +z)."""
     eye, target = np.asarray(eye, float), np.asarray(target, float)
+    up = np.array([0.0, 0.0, 1.0]) if up is None else np.asarray(up, float)
     z = target - eye
     z /= np.linalg.norm(z)
     if abs(np.dot(z, up)) > 0.999:  # looking straight down/up: pick a stable 'up'

@@ -326,7 +326,8 @@ def _book(p: dict[str, Any]) -> Asset:
         spine = n[:, 1] < -0.9
         out[spine] = cover * 0.7
         out[spine & (np.abs(c[:, 2] - ext[2] * 0.25) < ext[2] * 0.05)] = (0.9, 0.8, 0.3)
-        title = (np.abs(n[:, 0]) > 0.9) & (np.abs(c[:, 2] - ext[2] * 0.2) < ext[2] * 0.08) & (np.abs(c[:, 1]) < ext[1] * 0.35)
+        title = ((np.abs(n[:, 0]) > 0.9) & (np.abs(c[:, 2] - ext[2] * 0.2) < ext[2] * 0.08)
+                 & (np.abs(c[:, 1]) < ext[1] * 0.35))
         out[title] = (0.9, 0.8, 0.3)
         return out
 
@@ -336,7 +337,8 @@ def _book(p: dict[str, Any]) -> Asset:
 def _plant(p: dict[str, Any]) -> Asset:
     """A terracotta pot with soil and a fan of green leaves."""
     pr, ph = p.get("pot_radius", 0.045), p.get("pot_height", 0.07)
-    pot = _revolved([(0.0, 0.0), (pr * 0.75, 0.0), (pr, ph), (pr * 1.1, ph), (pr * 1.1, ph * 1.12), (0.0, ph * 1.12)], 32)
+    rim = ph * 1.12
+    pot = _revolved([(0.0, 0.0), (pr * 0.75, 0.0), (pr, ph), (pr * 1.1, ph), (pr * 1.1, rim), (0.0, rim)], 32)
     soil = trimesh.creation.cylinder(radius=pr * 0.95, height=0.004, sections=32)
     soil.apply_translation([0, 0, ph * 1.12 + 0.002])
     parts = [_part(pot, (0.72, 0.35, 0.2)), _part(soil, (0.25, 0.15, 0.08))]
@@ -480,7 +482,8 @@ def _table(p: dict[str, Any]) -> Asset:
     wood = np.array([0.78, 0.64, 0.46])
 
     def grain(c, n):
-        return wood * (0.9 + 0.06 * np.sin(c[:, 0] * 40 + 3 * _noise(c, 12, 8.0)) + 0.03 * _noise(c, 13, 300.0))[:, None]
+        g = 0.9 + 0.06 * np.sin(c[:, 0] * 40 + 3 * _noise(c, 12, 8.0)) + 0.03 * _noise(c, 13, 300.0)
+        return wood * g[:, None]
 
     parts = [_part(top, grain)]
     for sx in (-1, 1):

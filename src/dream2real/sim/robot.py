@@ -41,7 +41,7 @@ class Panda:
         self.tool_link = -1
         for j in range(p.getNumJoints(self.body, physicsClientId=cid)):
             info = p.getJointInfo(self.body, j, physicsClientId=cid)
-            name, jtype, link = info[1].decode(), info[2], info[12].decode()
+            jtype, link = info[2], info[12].decode()
             if link == TOOL_LINK_NAME:
                 self.tool_link = j
             if jtype == p.JOINT_REVOLUTE:
@@ -72,7 +72,8 @@ class Panda:
         """Camera-to-world (OpenCV axes) of the wrist camera at the current joints."""
         return self.tool_pose() @ CAMERA_IN_TOOL
 
-    def solve_ik(self, tool_target: np.ndarray, iterations: int = 8, rest=PANDA_HOME) -> tuple[np.ndarray, float, float]:
+    def solve_ik(self, tool_target: np.ndarray, iterations: int = 8,
+                 rest=PANDA_HOME) -> tuple[np.ndarray, float, float]:
         """Iterated damped IK for a tool pose; returns (q, position error m, angle error deg).
 
         PyBullet's single IK call is approximate for 7-DoF arms; re-solving from the

@@ -42,7 +42,8 @@ class ScanReport:
     skipped: list[str]
 
 
-def hemisphere_trajectory(spec: ScanSpec, n_views: int, rng: np.random.Generator, jitter_deg: float) -> list[np.ndarray]:
+def hemisphere_trajectory(spec: ScanSpec, n_views: int, rng: np.random.Generator,
+                          jitter_deg: float) -> list[np.ndarray]:
     """Camera-to-world poses facing ``spec.center``: the first view, then rings of elevations."""
     c = np.asarray(spec.center, float)
 
