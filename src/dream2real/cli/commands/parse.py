@@ -1,0 +1,76 @@
+"""``dream2real parse SCAN "instruction"``: print the TaskSpec the instruction means for this scene."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+NAME = "parse"
+HELP = "interpret an instruction against a scan's objects and print the TaskSpec as JSON"
+DESCRIPTION = (
+    "Turn an instruction (\"put the apple inside the blue and white bowl\") into a TaskSpec: the object to "
+    "move, the relevant objects, the goal and normalising captions and the spatial relation. Objects come "
+    "from SCAN/scene_model/objects.json (written by `dream2real perceive`) or from --objects."
+)
+ORDER = 40
+OBJECTS_FILE = Path("scene_model") / "objects.json"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scan", metavar="SCAN", help="scan folder (its scene_model/objects.json lists the objects)")
+    parser.add_argument("instruction", help='what to do, e.g. "put the apple inside the bowl"')
+    parser.add_argument("--parser", default="rules", choices=["rules", "llm"],
+                        help="rules: offline, no weights (default); llm: an OpenAI-compatible endpoint")
+    parser.add_argument("--objects", metavar="PATH", type=Path,
+                        help="objects.json to use instead of SCAN/scene_model/objects.json")
+    parser.add_argument("--embedder", metavar="DIR",
+                        help="rules: local sentence-embedding model folder (else $DREAM2REAL_TEXT_EMBEDDER)")
+    parser.add_argument("--llm-base-url", metavar="URL", help="llm: endpoint base URL (else $DREAM2REAL_LLM_BASE_URL)")
+    parser.add_argument("--llm-model", metavar="NAME", help="llm: model name (else $DREAM2REAL_LLM_MODEL)")
+    parser.add_argument("--llm-timeout", metavar="S", type=float, help="llm: seconds per request (default 60)")
+    parser.add_argument("--no-cache", action="store_true", help="llm: neither read nor write the answer cache")
+    parser.add_argument("--out", metavar="FILE", type=Path, help="also write the TaskSpec JSON to FILE")
+
+
+def objects_path(scan: Path, override: Path | None) -> Path:
+    from dream2real.errors import UserError
+
+    if override is not None:
+        if not override.is_file():
+            raise UserError(f"object list {override} not found (given with --objects)")
+        return override
+    if not scan.is_dir():
+        raise UserError(f"scan folder {scan} does not exist; create one with `dream2real scan` or `dream2real import`")
+    path = scan / OBJECTS_FILE
+    if not path.is_file():
+        raise UserError(f"{path} not found: build the scene model first with `dream2real perceive {scan}`, "
+                        "or pass --objects PATH")
+    return path
+
+
+def run(args: argparse.Namespace) -> int:
+    from dream2real.language import load_objects, parse_instruction
+    from dream2real.utils.io import write_json
+
+    objects = load_objects(objects_path(Path(args.scan), args.objects))
+    cfg: dict = {}
+    if args.parser == "rules":
+        if args.embedder:
+            cfg["embedder"] = args.embedder
+    else:
+        for key, value in (("base_url", args.llm_base_url), ("model", args.llm_model),
+                           ("timeout_s", args.llm_timeout)):
+            if value is not None:
+                cfg[key] = value
+        if args.no_cache:
+            cfg["use_cache"] = False
+    spec = parse_instruction(args.instruction, objects, parser=args.parser, **cfg)
+    data = spec.to_dict()
+    for w in spec.warnings:
+        print(f"dream2real parse: warning: {w}", file=sys.stderr)
+    if args.out is not None:
+        write_json(args.out, data)
+    print(json.dumps(data, indent=2))
+    return 0

@@ -1,0 +1,336 @@
+"""Grounding noun phrases ("the blue and white bowl") to scene objects.
+
+Each object is reduced to the content words of its name and description. A
+phrase's score for an object combines
+
+- *head*: does some phrase word name what the object is (its name's last noun,
+  or its description's head noun, slightly less)?
+- *coverage*: how many phrase words the object explains (exact, synonym,
+  small spelling slip, or, with a sentence-embedding model, close in meaning);
+- penalties for contradictions: a different colour, a different number
+  ("bottle 2" vs "bottle 3"), "standing" for a knocked-over object.
+
+Scores are in [0, 1]. The parser treats two objects within
+``ambiguity_margin`` of each other as a tie and never picks one silently.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+from dream2real.language.errors import AmbiguityError, GroundingError, scene_list
+from dream2real.language.objects import ObjectInfo
+from dream2real.language.text import (
+    COLOURS,
+    DISPLACED_WORDS,
+    GROUP_MARKERS,
+    NUMBER_WORDS,
+    RELATION_WORDS,
+    STOPWORDS,
+    SYNONYMS,
+    UPRIGHT_WORDS,
+    canon_colour,
+    content_words,
+    edit_distance,
+    is_stop,
+    singular,
+    tokenize,
+    typo_budget,
+)
+
+# Words never used to tell objects apart. Relation words go too ("the bowl on the
+# left"), except those that also describe objects ("lying on its side").
+GROUND_STOP = frozenset(
+    STOPWORDS | (RELATION_WORDS - {"side", "top", "front", "back", "rear", "middle", "gap", "space"})
+    | GROUP_MARKERS | set(NUMBER_WORDS)
+)
+# Words after which a description stops naming the object ("a box OF cookies",
+# "a bottle LYING on its side"), used to find a description's head noun.
+_POST_MODIFIERS = {"of", "with", "that", "which", "on", "in", "inside", "from", "containing", "full",
+                   "filled", "holding", "made", "near", "next", "beside", "by", "for", "under", ","}
+_POST_MODIFIERS |= DISPLACED_WORDS | UPRIGHT_WORDS | {"sitting", "resting", "leaning", "placed", "shown"}
+
+
+def _clip(text: str, n: int = 60) -> str:
+    return text if len(text) <= n else text[: n - 3].rstrip() + "..."
+
+
+@dataclass(frozen=True)
+class ObjectWords:
+    """An object's words in canonical (singular, lower-case) form."""
+
+    info: ObjectInfo
+    name_words: tuple[str, ...]
+    desc_words: tuple[str, ...]
+    name_head: str | None
+    desc_head: str | None
+    colours: frozenset[str]
+    digits: frozenset[str]
+    displaced: bool  # the description says it is knocked over / out of place
+
+    @property
+    def head(self) -> str | None:
+        return self.name_head or self.desc_head
+
+    @property
+    def words(self) -> tuple[str, ...]:
+        return self.name_words + self.desc_words
+
+
+def description_head(tokens: list[str]) -> str | None:
+    """The head noun of a description: the last content word before a post-modifier."""
+    head = None
+    for i, t in enumerate(tokens):
+        if t in _POST_MODIFIERS and head is not None and i > 0:
+            break
+        if is_stop(tokens, i, GROUND_STOP) or t.isdigit() or t in COLOURS:
+            continue
+        head = singular(t)
+    return head
+
+
+def object_words(obj: ObjectInfo) -> ObjectWords:
+    name_tokens = tokenize(obj.name)
+    desc_tokens = tokenize(obj.description)
+    name_words = tuple(content_words(name_tokens, GROUND_STOP))
+    desc_words = tuple(content_words(desc_tokens, GROUND_STOP))
+    alpha_name = [w for w in name_words if not w.isdigit()]
+    name_head = alpha_name[-1] if alpha_name else None
+    all_words = set(name_words) | set(desc_words)
+    return ObjectWords(
+        info=obj, name_words=name_words, desc_words=desc_words, name_head=name_head,
+        desc_head=description_head(desc_tokens),
+        colours=frozenset(canon_colour(w) for w in all_words if w in COLOURS),
+        digits=frozenset(w for w in name_words if w.isdigit()),
+        displaced=bool((all_words | set(desc_tokens)) & DISPLACED_WORDS),
+    )
+
+
+@lru_cache(maxsize=65536)
+def word_similarity(p: str, t: str) -> tuple[float, str]:
+    """(score, how) for one phrase word against one object word."""
+    if p == t:
+        return 1.0, "exact"
+    if p in COLOURS and t in COLOURS:
+        return (1.0, "exact") if canon_colour(p) == canon_colour(t) else (0.0, "")
+    syn = SYNONYMS.get(p, {}).get(t)
+    if syn:
+        return syn, "synonym"
+    if p.isdigit() or t.isdigit():
+        return 0.0, ""
+    if len(p) == 3 and len(t) == 4 and p.isalpha() and edit_distance(p, t) == 1 and p[0] == t[0]:
+        return 0.8, "spelling"  # "bwl" for "bowl": a dropped letter in a short word
+    # "cokies" singularises to "coky", not "cokie": try the -ie reading too
+    for q in (p, p[:-1] + "ie") if p.endswith("y") and t.endswith("ie") else (p,):
+        budget = min(typo_budget(q), typo_budget(t))
+        if budget and abs(len(q) - len(t)) <= budget:
+            d = edit_distance(q, t)
+            if d <= budget:
+                return 0.95 - 0.1 * d, "spelling"
+    short, long_ = sorted((p, t), key=len)
+    if len(short) >= 4 and short in long_:  # "bookshelf" / "shelf"
+        return 0.75, "compound"
+    return 0.0, ""
+
+
+@dataclass
+class Match:
+    obj: ObjectWords
+    score: float
+    head: float
+    coverage: float
+    notes: list[str] = field(default_factory=list)  # how words matched, for warnings
+
+    @property
+    def id(self) -> int:
+        return self.obj.info.id
+
+    @property
+    def name(self) -> str:
+        return self.obj.info.name
+
+
+@dataclass
+class Grounded:
+    """The outcome of grounding one phrase to one object (or a set, for plurals)."""
+
+    ids: list[int]
+    score: float  # 0..1
+    phrase: str
+    warnings: list[str] = field(default_factory=list)
+
+
+class Grounder:
+    """Scores phrases against one scene's objects."""
+
+    def __init__(self, objects: list[ObjectInfo], *, embedder=None, min_score: float = 0.5,
+                 weak_score: float = 0.8, ambiguity_margin: float = 0.04, close_margin: float = 0.12) -> None:
+        self.objects = [object_words(o) for o in objects]
+        self.by_id = {o.info.id: o for o in self.objects}
+        self.embedder = embedder
+        self.min_score = min_score
+        self.weak_score = weak_score
+        self.ambiguity_margin = ambiguity_margin
+        self.close_margin = close_margin
+        self.vocabulary = {w for o in self.objects for w in o.words}
+        self.vocabulary |= {t for o in self.objects for t in tokenize(o.info.name + " " + o.info.description)}
+        self.heads = {h for o in self.objects for h in (o.name_head, o.desc_head) if h}
+        self.embed_floor = self.embedder.baseline([w for o in self.objects for w in o.words if not w.isdigit()]) \
+            if self.embedder is not None else None
+
+    # --- scoring -------------------------------------------------------------
+
+    def names(self) -> list[str]:
+        return [o.info.name for o in self.objects]
+
+    def scene(self) -> str:
+        return scene_list(self.names())
+
+    def _sim(self, p: str, t: str) -> tuple[float, str]:
+        s, how = word_similarity(p, t)
+        if s < 0.8 and self.embedder is not None and not p.isdigit() and not t.isdigit():
+            e = self.embedder.word_similarity(p, t, self.embed_floor)
+            if e > s:
+                return e, "meaning"
+        return s, how
+
+    def _word_match(self, p: str, obj: ObjectWords) -> tuple[float, str, str]:
+        best, how, via = 0.0, "", ""
+        if p.isdigit():
+            return (1.0, "exact", p) if p in obj.digits else (0.0, "", "")
+        for t in obj.words:
+            s, h = self._sim(p, t)
+            if s > best:
+                best, how, via = s, h, t
+        if p in DISPLACED_WORDS and obj.displaced and best < 0.9:
+            best, how, via = 0.9, "state", "out of place"
+        if p in UPRIGHT_WORDS and not obj.displaced and best < 0.8:
+            best, how, via = 0.8, "state", "upright"
+        return best, how, via
+
+    def _head_match(self, words: list[str], obj: ObjectWords) -> float:
+        best = 0.0
+        for p in words:
+            if obj.name_head:
+                best = max(best, self._sim(p, obj.name_head)[0])
+            if obj.desc_head:
+                best = max(best, 0.9 * self._sim(p, obj.desc_head)[0])
+        return best
+
+    def rank(self, words: list[str]) -> list[Match]:
+        """Every object's match to ``words`` (content words), best first."""
+        if not words:
+            return []
+        heads = [self._head_match(words, o) for o in self.objects]
+        # A phrase naming no kind of object ("the red one") is judged on its modifiers alone.
+        headless = max(heads, default=0.0) < 0.5
+        out = []
+        for obj, head in zip(self.objects, heads, strict=True):
+            notes, total, penalty = [], 0.0, 0.0
+            for p in words:
+                s, how, via = self._word_match(p, obj)
+                total += s
+                if how in ("spelling", "meaning", "compound", "synonym") and s > 0:
+                    notes.append(f'read "{p}" as "{via}"' if how == "spelling"
+                                 else f'matched "{p}" to "{via}" ({how})')
+                if p in COLOURS and obj.colours and canon_colour(p) not in obj.colours and s < 0.8:
+                    penalty += 0.15  # "the red ball" is not the black ball
+                if p.isdigit() and obj.digits and p not in obj.digits:
+                    penalty += 0.3
+                if p in UPRIGHT_WORDS and obj.displaced:
+                    penalty += 0.2
+            coverage = total / len(words)
+            score = coverage if headless else 0.5 * head + 0.5 * coverage
+            out.append(Match(obj, max(0.0, min(1.0, score - penalty)), head, coverage, notes))
+        out.sort(key=lambda m: -m.score)
+        return out
+
+    # --- decisions -----------------------------------------------------------
+
+    def ties(self, matches: list[Match]) -> list[Match]:
+        if not matches:
+            return []
+        best = matches[0].score
+        return [m for m in matches if best - m.score < self.ambiguity_margin]
+
+    def not_found(self, phrase: str, matches: list[Match]) -> GroundingError:
+        hint = ""
+        if matches and matches[0].score >= 0.3:
+            hint = f" (closest: {matches[0].name})"
+        return GroundingError(f'no object in the scene matches "{_clip(phrase)}"{hint}; {self.scene()}')
+
+    def ambiguous(self, phrase: str, ties: list[Match]) -> AmbiguityError:
+        names = ", ".join(m.name for m in ties)
+        return AmbiguityError(f'"{_clip(phrase)}" is ambiguous: it fits {names} equally well; '
+                              f"say which one; {self.scene()}")
+
+    def describe(self, phrase: str, match: Match, matches: list[Match]) -> list[str]:
+        """Warnings for a chosen match: weak, spelling/meaning readings, close alternatives."""
+        warnings = list(dict.fromkeys(match.notes))
+        if match.score < self.weak_score:
+            warnings.append(f'weak match: "{phrase}" -> {match.name} (score {match.score:.2f})')
+        rivals = [m for m in matches if m is not match and match.score - m.score < self.close_margin
+                  and m.score >= self.min_score]
+        if rivals:
+            warnings.append(f'"{phrase}" -> {match.name}, but {rivals[0].name} also fits '
+                            f"({rivals[0].score:.2f} vs {match.score:.2f})")
+        return warnings
+
+    def one(self, phrase: str, words: list[str], prefer_displaced: bool = False,
+            exclude: set[int] | frozenset[int] = frozenset()) -> Grounded:
+        """Ground a singular phrase to exactly one object (never one in ``exclude``), or raise."""
+        matches = [m for m in self.rank(words) if m.id not in exclude]
+        if not matches or matches[0].score < self.min_score:
+            raise self.not_found(phrase, matches)
+        ties = self.ties(matches)
+        warnings: list[str] = []
+        score = matches[0].score
+        if len(ties) > 1:
+            # "the red ball" names the red ball, not the red striped ball: when exactly one tied
+            # object has every word of its name said, it is the one meant (the rival is reported)
+            named = [m for m in ties if self._name_said(words, m.obj)]
+            if len(named) == 1:
+                ties = named
+        if len(ties) > 1:
+            displaced = [m for m in ties if m.obj.displaced]
+            if not (prefer_displaced and len(displaced) == 1):
+                raise self.ambiguous(phrase, ties)
+            choice = displaced[0]
+            warnings.append(f'"{phrase}" fits {", ".join(m.name for m in ties)}; chose {choice.name} '
+                            "because its description says it is out of place")
+            score *= 0.9
+            rest = [m for m in matches if m not in ties]
+            warnings += self.describe(phrase, choice, rest)
+            return Grounded([choice.id], score, phrase, warnings)
+        warnings += self.describe(phrase, ties[0], matches)
+        if any(w.startswith(f'"{phrase}" ->') for w in warnings):
+            score *= 0.95
+        return Grounded([ties[0].id], score, phrase, warnings)
+
+    def _name_said(self, words: list[str], obj: ObjectWords) -> bool:
+        name = [w for w in obj.name_words if not w.isdigit()]
+        return bool(name) and all(any(self._sim(p, w)[0] >= 0.8 for p in words) for w in name)
+
+    def group(self, phrase: str, words: list[str], exclude: set[int] = frozenset()) -> Grounded:
+        """Ground a plural phrase ("the bottles", "the red balls") to every object that fits it."""
+        words = [w for w in words if not w.isdigit()]  # "the 11 balls": a count, not an id
+        matches = [m for m in self.rank(words) if m.id not in exclude]
+        if not matches or matches[0].score < self.min_score:
+            raise self.not_found(phrase, matches)
+        members = [m for m in self.ties(matches) if m.score >= self.min_score]
+        warnings = []
+        if members[0].score < self.weak_score:
+            warnings.append(f'weak match: "{phrase}" -> {", ".join(m.name for m in members)} '
+                            f"(score {members[0].score:.2f})")
+        for m in members:
+            warnings += [n for n in m.notes if n not in warnings]
+        return Grounded(sorted(m.id for m in members), members[0].score, phrase, warnings)
+
+    def like(self, obj_id: int) -> list[int]:
+        """Objects of the same kind as ``obj_id`` (same head noun), for patterns."""
+        head = self.by_id[obj_id].head
+        if head is None:
+            return []
+        return sorted(o.info.id for o in self.objects
+                      if o.info.id != obj_id and head in (o.name_head, o.desc_head))

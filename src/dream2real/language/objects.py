@@ -1,0 +1,84 @@
+"""The scene's objects as the language stage sees them: id, name, description, rough geometry.
+
+The perception stage writes ``SCAN/scene_model/objects.json``; this module only
+reads it, so the language stage never depends on perception's internals.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from dream2real.errors import UserError
+from dream2real.utils.io import read_json
+
+
+@dataclass(frozen=True)
+class ObjectInfo:
+    id: int
+    name: str
+    description: str
+    centroid: tuple[float, float, float] | None = None  # world frame, metres
+    size: tuple[float, float, float] | None = None  # axis-aligned extent, metres
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"id": self.id, "name": self.name, "description": self.description,
+                "centroid": list(self.centroid) if self.centroid is not None else None,
+                "size": list(self.size) if self.size is not None else None}
+
+
+def _vec3(value: Any, what: str) -> tuple[float, float, float] | None:
+    if value is None:
+        return None
+    try:
+        vec = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        raise UserError(f"{what} must be a list of 3 numbers, got {value!r}") from None
+    if len(vec) != 3 or not all(math.isfinite(v) for v in vec):
+        raise UserError(f"{what} must be a list of 3 finite numbers, got {value!r}")
+    return vec  # type: ignore[return-value]
+
+
+def objects_from_data(data: Any, where: str = "objects") -> list[ObjectInfo]:
+    """Validate a decoded ``objects.json`` (a list, or ``{"objects": [...]}``)."""
+    if isinstance(data, dict) and "objects" in data:
+        data = data["objects"]
+    if not isinstance(data, list):
+        raise UserError(f"{where} must be a JSON list of objects (or {{\"objects\": [...]}})")
+    if not data:
+        raise UserError(f"{where} lists no objects; the scene model found nothing to rearrange")
+    out: list[ObjectInfo] = []
+    seen: set[int] = set()
+    for i, entry in enumerate(data):
+        at = f"{where}: object {i + 1}"
+        if not isinstance(entry, dict):
+            raise UserError(f"{at} is not a JSON object")
+        raw_id, name = entry.get("id"), entry.get("name")
+        if isinstance(raw_id, bool) or not isinstance(raw_id, (int, str)) or not str(raw_id).lstrip("-").isdigit():
+            raise UserError(f"{at} needs an integer \"id\" (got {raw_id!r})")
+        obj_id = int(raw_id)
+        if obj_id in seen:
+            raise UserError(f"{at}: id {obj_id} is used twice; ids must be unique")
+        seen.add(obj_id)
+        if not isinstance(name, str) or not name.strip():
+            raise UserError(f"{at} needs a non-empty \"name\"")
+        desc = entry.get("description") or ""
+        if not isinstance(desc, str):
+            raise UserError(f"{at}: \"description\" must be a string")
+        out.append(ObjectInfo(obj_id, name.strip(), desc.strip() or name.strip(),
+                              _vec3(entry.get("centroid"), f"{at} centroid"),
+                              _vec3(entry.get("size"), f"{at} size")))
+    names = [o.name.lower() for o in out]
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise UserError(f"{where}: object names must be unique (repeated: {', '.join(dupes)}); "
+                        "number repeats, e.g. \"red ball 2\"")
+    return out
+
+
+def load_objects(path: str | Path) -> list[ObjectInfo]:
+    """Read an ``objects.json``; a missing or corrupt file raises a one-line UserError."""
+    path = Path(path)
+    return objects_from_data(read_json(path, "object list"), str(path))

@@ -1,0 +1,580 @@
+"""The rule-based instruction parser: no weights, no network.
+
+Two sentence shapes cover what rearrangement users type:
+
+- *relation*: "put X inside Y", "X between Y and Z", in any order of clauses
+  ("into the bowl, put the apple"), with politeness, fillers and small typos.
+  Every spatial phrase in the sentence is tried as the split point and the
+  split whose two sides ground best wins, so "the bottle lying on its side
+  next to the plant" splits at "next to", not at "on".
+- *pattern*: "make the bottles into a row", "complete the triangle with the
+  black ball", "put the black ball so the balls form an X". The movable is the
+  singular object named; the pattern's other members are the plural phrase's
+  objects, or the movable's like objects. When only a plural is named, the
+  member whose description says it is out of place ("lying on its side")
+  moves; without such a cue the parser refuses to guess.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from dream2real.errors import UserError
+from dream2real.language.captions import relation_captions
+from dream2real.language.embed import get_embedder
+from dream2real.language.errors import AmbiguityError, GroundingError, InstructionError
+from dream2real.language.grounding import GROUND_STOP, Grounded, Grounder
+from dream2real.language.objects import ObjectInfo
+from dream2real.language.taskspec import PATTERN_TYPES, Relation, TaskSpec
+from dream2real.language.text import (
+    CONTAINERS,
+    GROUP_MARKERS,
+    PATTERN_GENERIC,
+    PATTERN_WORDS,
+    RELATION_PHRASES,
+    SHAPE_WORDS,
+    SURFACES,
+    UPRIGHT_WORDS,
+    VERBS,
+    content_words,
+    fix_typos,
+    is_plural,
+    is_stop,
+    tokenize,
+)
+
+# Words that say how the moved object should end up, not which object it is:
+# "stand the bottle UPRIGHT in front of the book" still means the fallen bottle.
+RESULTATIVE = frozenset({"upright", "vertically", "vertical", "straight", "erect", "up", "upwards", "flat",
+                         "upside", "down", "sideways"})
+# Clause boundaries for the pattern form and for reordered relation sentences.
+_VERBISH = VERBS | {"completes", "completed", "finishes", "finished", "forms", "formed", "makes", "made",
+                    "lines", "lined", "arranged", "arranges", "placed", "stands", "sets", "fill", "fits"}
+_PATTERN_BOUNDS = _VERBISH | {"with", "using", "by", "so", "that", "to", "into", "as", "of", ",", "and",
+                              "for", "then", "until", "such", "which", "they", "them", "it", "will"}
+_MOVABLE_LEADS = {"with", "using", "use", "add", "adding", "by", "put", "place", "move", "placing",
+                  "putting", "moving", "set", "get", "bring", "take", "stand", "pop"}
+_CONJ = {"and", ",", "plus"}
+_KIND_TEXT = {"row": "row", "triangle": "triangle", "x_shape": "X"}
+_NEGATIONS = (("instead", "of"), ("rather", "than"), ("but", "not"), ("and", "not"), ("not",))
+
+
+@dataclass
+class RulesConfig:
+    embedder: str | None = None  # local sentence-embedding model folder (else $DREAM2REAL_TEXT_EMBEDDER)
+    min_score: float = 0.55  # below this a phrase matches nothing
+    weak_score: float = 0.8  # below this a match is reported as weak
+    ambiguity_margin: float = 0.04  # two objects this close are a tie: refuse to choose
+    close_margin: float = 0.12  # a runner-up this close is mentioned in the warnings
+    fix_typos: bool = True
+
+    @classmethod
+    def make(cls, **cfg) -> RulesConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(cfg) - known)
+        if unknown:
+            raise UserError(f"unknown rules-parser option(s) {', '.join(unknown)}; "
+                            f"known: {', '.join(sorted(known))}")
+        return cls(**cfg)
+
+
+@dataclass
+class _Parsed:
+    movable: int
+    references: list[int]
+    relation: str
+    score: float
+    warnings: list[str] = field(default_factory=list)
+    fit: float = 1.0  # how well this reading of the sentence fits, to choose between readings
+    pattern_refs: list[int] | None = None  # for patterns: the members that form it (subset of references)
+
+
+@dataclass
+class _Failure(Exception):
+    progress: int  # how many of the sentence's phrases grounded before this failed
+    prior: float
+    error: InstructionError
+
+
+def _clip(text: str, n: int = 60) -> str:
+    text = " ".join(text.split())
+    return text if len(text) <= n else text[: n - 3].rstrip() + "..."
+
+
+def _phrase(tokens: list[str], stop: frozenset[str] = GROUND_STOP) -> str:
+    """The phrase as the user wrote it, trimmed of leading/trailing function words."""
+    keep = [i for i in range(len(tokens)) if not is_stop(tokens, i, stop)]
+    if not keep:
+        return " ".join(t for t in tokens if t != ",")
+    return " ".join(t for t in tokens[keep[0]:keep[-1] + 1] if t != ",")
+
+
+def _is_group(tokens: list[str], stop: frozenset[str] = GROUND_STOP) -> bool:
+    """A plural or set phrase: "the bottles", "the other balls", "the rest", "both bowls"."""
+    for i, t in enumerate(tokens):
+        if t in GROUP_MARKERS and (t != "rest" or (i > 0 and tokens[i - 1] == "the")):
+            return True
+    content = [t for i, t in enumerate(tokens) if not is_stop(tokens, i, stop) and not t.isdigit()]
+    return bool(content) and is_plural(content[-1])
+
+
+def _split(tokens: list[str], seps: set[str]) -> list[list[str]]:
+    parts, cur = [], []
+    for t in tokens:
+        if t in seps:
+            parts.append(cur)
+            cur = []
+        else:
+            cur.append(t)
+    parts.append(cur)
+    return [p for p in parts if p]
+
+
+def _drop_negated(tokens: list[str]) -> list[str]:
+    """Remove "..., not the basket" / "instead of the basket" clauses: they name no target."""
+    out: list[str] = []
+    i = 0
+    while i < len(tokens):
+        for neg in _NEGATIONS:
+            n = len(neg)
+            # a leading "not" ("do not ...") negates the whole command: leave it to fail plainly
+            if tuple(tokens[i:i + n]) == neg and (i >= 2 or neg != ("not",)):
+                j = i + n
+                while j < len(tokens) and tokens[j] != ",":
+                    j += 1
+                i = j
+                break
+        else:
+            out.append(tokens[i])
+            i += 1
+    return out
+
+
+@dataclass
+class _Span:
+    start: int
+    end: int
+    type: str
+    prior: float
+
+
+def relation_spans(tokens: list[str]) -> list[_Span]:
+    """Every spatial phrase in the sentence, longest match first at each position."""
+    spans = []
+    i = 0
+    while i < len(tokens):
+        for phrase, rel, prior in RELATION_PHRASES:
+            n = len(phrase)
+            if tuple(tokens[i:i + n]) == phrase:
+                spans.append(_Span(i, i + n, rel, prior))
+                i += n
+                break
+        else:
+            i += 1
+    return spans
+
+
+class RulesParser:
+    name = "rules"
+
+    def __init__(self, config: RulesConfig | None = None) -> None:
+        self.config = config or RulesConfig()
+
+    def _grounder(self, objects: list[ObjectInfo]) -> Grounder:
+        c = self.config
+        return Grounder(objects, embedder=get_embedder(c.embedder), min_score=c.min_score,
+                        weak_score=c.weak_score, ambiguity_margin=c.ambiguity_margin,
+                        close_margin=c.close_margin)
+
+    def parse(self, instruction: str, objects: list[ObjectInfo]) -> TaskSpec:
+        if not objects:
+            raise UserError("the scene has no objects to rearrange")
+        g = self._grounder(objects)
+        tokens = tokenize(instruction)
+        if not any(not is_stop(tokens, i, GROUND_STOP) for i in range(len(tokens))):
+            raise InstructionError(f'the instruction "{instruction.strip()}" names nothing to move; '
+                                   f"{g.scene()}")
+        fixed, fixes = fix_typos(tokens, g.vocabulary) if self.config.fix_typos else (tokens, [])
+        try:
+            parsed = self._parse_tokens(fixed, g, instruction)
+        except InstructionError as first:
+            if not fixes:
+                raise
+            # a "correction" may have turned an unknown object word into a function word
+            # ("pear" -> "near"): try the words as typed before giving up
+            try:
+                parsed = self._parse_tokens(tokens, g, instruction)
+                fixes = []
+            except InstructionError as second:
+                if any(f'"{new}' in str(first) or f'{new}"' in str(first) for _, new in fixes):
+                    raise second from None
+                raise first from None
+        parsed.warnings = [f'read "{a}" as "{b}"' for a, b in fixes] + parsed.warnings
+        return build_taskspec(instruction, objects, parsed.movable, parsed.references, parsed.relation,
+                              parser=self.name, confidence=parsed.score,
+                              warnings=list(dict.fromkeys(parsed.warnings)),
+                              relation_references=parsed.pattern_refs)
+
+    # --- sentence forms --------------------------------------------------------
+
+    def _parse_tokens(self, tokens: list[str], g: Grounder, instruction: str) -> _Parsed:
+        if tokens[:1] in (["dont"], ["never"]) or tokens[:2] == ["do", "not"] or tokens[:1] == ["not"]:
+            raise InstructionError(f'"{_clip(instruction)}" says what not to do; say where the object should '
+                                   f"go instead; {g.scene()}")
+        tokens = _drop_negated(tokens)
+        pattern = self._pattern_type(tokens, g)
+        if pattern:
+            return self._pattern(tokens, pattern, g, instruction)
+        self._check_one_task(tokens, g)
+        return self._relation(tokens, g, instruction)
+
+    def _check_one_task(self, tokens: list[str], g: Grounder) -> None:
+        """Refuse "put the apple in the bowl and the orange in the basket": two tasks, not one."""
+        clauses = _split(tokens, {"and", "then", ",", "also"})
+        clauses = [c for c in clauses if relation_spans(c) and content_words(c, GROUND_STOP)]
+        if len(clauses) < 2:
+            return
+        movables = []
+        for c in clauses:
+            try:
+                parsed = self._relation(c, g, " ".join(c))
+            except InstructionError:
+                return  # not two complete tasks: let the whole sentence be parsed as one
+            movables.append(parsed.movable)
+        if len(set(movables)) > 1:
+            names = " and ".join(dict.fromkeys(g.by_id[i].info.name for i in movables))
+            raise InstructionError(f"one object can be moved at a time, but the instruction moves {names}; "
+                                   f"give one instruction per object; {g.scene()}")
+
+    @staticmethod
+    def _pattern_type(tokens: list[str], g: Grounder) -> str | None:
+        for i, t in enumerate(tokens):
+            kind = PATTERN_WORDS.get(t)
+            if kind is None or t in g.vocabulary:  # an object called "rack" is not a pattern
+                continue
+            if t == "rack" and content_words(tokens[:i], GROUND_STOP):
+                continue  # only the verb "rack the balls", not "the dish rack"
+            if t == "cross":
+                before = tokens[i - 1] if i else ""
+                after = tokens[i + 1] if i + 1 < len(tokens) else ""
+                if before not in {"a", "an", "the"} and after not in SHAPE_WORDS:
+                    continue
+            return kind
+        return None
+
+    def _relation(self, tokens: list[str], g: Grounder, instruction: str) -> _Parsed:
+        spans = relation_spans(tokens)
+        if not spans:
+            raise InstructionError(
+                f'no goal in "{instruction.strip()}": say where the object should go, e.g. '
+                f'"put the {g.names()[0]} next to the {g.names()[-1]}"; {g.scene()}')
+        results: list[_Parsed] = []
+        failures: list[_Failure] = []
+        for sp in spans:
+            x, y = tokens[:sp.start], tokens[sp.end:]
+            if not content_words(x, GROUND_STOP | RESULTATIVE):
+                # "into the bowl, put the apple": the reference comes first
+                k = next((j for j, t in enumerate(y) if t == "," or t in _VERBISH or t == "with"), None)
+                if k is not None:
+                    x, y = y[k + 1:], y[:k]
+            try:
+                results.append(self._evaluate(sp, x, y, g))
+            except _Failure as f:
+                failures.append(f)
+        if results:
+            # the spatial phrase's prior breaks near-ties between splits; it is not a confidence
+            return max(results, key=lambda r: r.fit)
+        best = max(failures, key=lambda f: (f.progress, f.prior))
+        raise best.error
+
+    def _evaluate(self, sp: _Span, x: list[str], y: list[str], g: Grounder) -> _Parsed:
+        movable = self._ground_movable(x, g, sp.prior)
+        refs = self._ground_refs(y, sp, movable.ids[0], g)
+        ref_ids: list[int] = []
+        for r in refs:
+            ref_ids += [i for i in r.ids if i not in ref_ids]
+        if movable.ids[0] in ref_ids:
+            name = g.by_id[movable.ids[0]].info.name
+            raise _Failure(1, sp.prior, InstructionError(
+                f"{name} is both the object to move and where it should go; {g.scene()}"))
+        warnings = movable.warnings + [w for r in refs for w in r.warnings]
+        score = min([movable.score] + [r.score for r in refs])
+        rel = sp.type
+        if rel == "between" and len(ref_ids) != 2:
+            raise _Failure(1, sp.prior, InstructionError(
+                f'"between" needs two objects, but "{_phrase(y)}" names {len(ref_ids)}; {g.scene()}'))
+        if rel == "to":
+            ref = g.by_id[ref_ids[0]]
+            kinds = {ref.name_head, ref.desc_head}
+            rel = "inside" if kinds & CONTAINERS else "on" if kinds & SURFACES else "near"
+            warnings.append(f'read "to the {ref.info.name}" as "{rel}"')
+            score *= 0.9
+        fit = sp.prior * movable.score * min(r.score for r in refs)
+        return _Parsed(movable.ids[0], ref_ids, rel, score, warnings, fit)
+
+    def _ground_movable(self, x: list[str], g: Grounder, prior: float) -> Grounded:
+        stop = GROUND_STOP | RESULTATIVE
+        for src in ("from", "out"):  # "move the apple from the basket to the bowl": the source is not needed
+            if src in x and content_words(x[:x.index(src)], stop):
+                x = x[:x.index(src)]
+        words = content_words(x, stop)
+        if not words:
+            raise _Failure(0, prior, GroundingError(f"no object to move is named; {g.scene()}"))
+        phrase = _phrase(x, stop)
+        parts = [p for p in _split(x, _CONJ) if content_words(p, stop)]
+        if len(parts) >= 2:
+            # "the apple and the orange": one object per instruction (but "the blue and white bowl" is one)
+            singles = []
+            for p in parts:
+                try:
+                    singles.append(g.one(_phrase(p, stop), content_words(p, stop)))
+                except GroundingError:
+                    break
+            ids = {s.ids[0] for s in singles}
+            if len(singles) == len(parts) and len(ids) == len(parts):
+                whole = g.rank(words)[0].score
+                if whole < min(s.score for s in singles) - 0.05:
+                    names = " and ".join(g.by_id[i].info.name for i in ids)
+                    raise _Failure(1, prior, InstructionError(
+                        f"one object can be moved at a time, but the instruction moves {names}; "
+                        f"{g.scene()}"))
+        if _is_group(x, stop):
+            try:
+                grp = g.group(phrase, words)
+            except GroundingError as e:
+                raise _Failure(0, prior, e) from None
+            if len(grp.ids) > 1:
+                names = ", ".join(g.by_id[i].info.name for i in grp.ids)
+                raise _Failure(1, prior, InstructionError(
+                    f'one object can be moved at a time, but "{_clip(phrase)}" names {names}; {g.scene()}'))
+        try:
+            return g.one(phrase, words, prefer_displaced=True)
+        except GroundingError as e:
+            raise _Failure(0, prior, e) from None
+
+    def _ground_refs(self, y: list[str], sp: _Span, movable: int, g: Grounder) -> list[Grounded]:
+        words = content_words(y, GROUND_STOP)
+        rel_text = sp.type.replace("_", " ")
+        if not words:
+            raise _Failure(1, sp.prior, GroundingError(
+                f'"{rel_text}" what? no reference object is named; {g.scene()}'))
+        phrase = _phrase(y)
+        parts = [p for p in _split(y, _CONJ) if content_words(p, GROUND_STOP)]
+        if len(parts) >= 2:
+            grounded: list[Grounded] = []
+            for p in parts:
+                try:
+                    if _is_group(p):
+                        grounded.append(g.group(_phrase(p), content_words(p, GROUND_STOP), {movable}))
+                    else:
+                        grounded.append(g.one(_phrase(p), content_words(p, GROUND_STOP), exclude={movable}))
+                except GroundingError:
+                    break
+            ids = [i for gr in grounded for i in gr.ids]
+            if len(grounded) == len(parts) and len(set(ids)) == len(ids):
+                whole = g.rank(words)[0].score
+                if sp.type == "between" or whole < min(gr.score for gr in grounded) - 0.05:
+                    return grounded
+        ranked = g.rank(words)
+        if ranked and ranked[0].id == movable and ranked[0].score >= g.weak_score:
+            raise _Failure(1, sp.prior, InstructionError(
+                f"{ranked[0].name} is both the object to move and where it should go; {g.scene()}"))
+        inner = relation_spans(y)
+        if inner and inner[0].start > 0 and not content_words(y[inner[0].start:], GROUND_STOP):
+            # "the bowl on the left": no spatial disambiguation here, and say so
+            note = f'ignored "{_clip(_phrase(y[inner[0].start:], frozenset()))}" after "{_phrase(y[:inner[0].start])}"'
+        else:
+            note = ""
+        try:
+            if _is_group(y):
+                got = [g.group(phrase, words, {movable})]
+            else:
+                got = [g.one(phrase, words, exclude={movable})]
+            if note:
+                got[0].warnings.append(note)
+            return got
+        except AmbiguityError as e:
+            if sp.type == "between":  # "between the bowls": both of them
+                grp = g.group(phrase, words, {movable})
+                if len(grp.ids) == 2:
+                    return [grp]
+            inner = self._trim_locative(y, sp, movable, g)
+            if inner is None:
+                raise _Failure(1, sp.prior, e) from None
+            return inner
+        except GroundingError as e:
+            raise _Failure(1, sp.prior, e) from None
+
+    def _trim_locative(self, y: list[str], sp: _Span, movable: int, g: Grounder) -> list[Grounded] | None:
+        """"the cup near the kettle": ground "the cup" alone, and say the rest was not used."""
+        inner = relation_spans(y)
+        if not inner or inner[0].start == 0:
+            return None
+        head, rest = y[:inner[0].start], y[inner[0].start:]
+        if not content_words(head, GROUND_STOP):
+            return None
+        try:
+            got = self._ground_refs(head, sp, movable, g)
+        except _Failure:
+            return None
+        got[0].warnings.append(f'ignored "{_clip(_phrase(rest, frozenset()))}" after "{_phrase(head)}"')
+        got[0].score *= 0.9
+        return got
+
+    def _pattern(self, tokens: list[str], kind: str, g: Grounder, instruction: str) -> _Parsed:
+        stop = GROUND_STOP | PATTERN_GENERIC | (SHAPE_WORDS - UPRIGHT_WORDS) | RESULTATIVE
+        chunks: list[tuple[str, list[str]]] = []  # (word before the chunk, chunk)
+        lead, cur = "", []
+        for t in tokens:
+            if t in _PATTERN_BOUNDS or (t in PATTERN_WORDS and t not in g.vocabulary):
+                if cur:
+                    chunks.append((lead, cur))
+                lead, cur = t, []
+            else:
+                cur.append(t)
+        if cur:
+            chunks.append((lead, cur))
+        singles: list[tuple[str, list[str]]] = []
+        groups: list[tuple[str, list[str]]] = []
+        for lead, chunk in chunks:
+            has_marker = any(t in GROUP_MARKERS for t in chunk)
+            if not content_words(chunk, stop) and not has_marker:
+                continue
+            (groups if _is_group(chunk, stop) else singles).append((lead, chunk))
+        warnings: list[str] = []
+        score = 1.0
+        group_ids: list[int] = []
+        group_named = False
+        for _, chunk in groups:
+            words = content_words(chunk, stop)
+            if not words:
+                continue  # "the others": the movable's like objects, below
+            grp = g.group(_phrase(chunk, stop), words)
+            group_ids += [i for i in grp.ids if i not in group_ids]
+            warnings += grp.warnings
+            score = min(score, grp.score)
+            group_named = True
+        movable: int | None = None
+        extra: list[int] = []
+        if singles:
+            ordered = sorted(singles, key=lambda c: c[0] not in _MOVABLE_LEADS)
+            for n, (_, chunk) in enumerate(ordered):
+                got = g.one(_phrase(chunk, stop), content_words(chunk, stop), prefer_displaced=True)
+                warnings += got.warnings
+                score = min(score, got.score)
+                if n == 0:
+                    movable = got.ids[0]
+                elif got.ids[0] not in extra:
+                    extra.append(got.ids[0])
+        else:
+            if not group_ids:
+                raise InstructionError(f'no objects named to form the {_KIND_TEXT[kind]} in '
+                                       f'"{instruction.strip()}"; {g.scene()}')
+            displaced = [i for i in group_ids if g.by_id[i].displaced]
+            names = ", ".join(g.by_id[i].info.name for i in group_ids)
+            if len(group_ids) == 1:
+                displaced = group_ids  # a single candidate: the check below reports it has no partners
+            if len(displaced) != 1:
+                why = "none is" if not displaced else "several are"
+                raise AmbiguityError(
+                    f"which object should move? of {names}, {why} described as out of place; "
+                    f'name it, e.g. "complete the {_KIND_TEXT[kind]} with the '
+                    f'{g.by_id[group_ids[0]].info.name}"; {g.scene()}')
+            movable = displaced[0]
+            warnings.append(f"moving {g.by_id[movable].info.name}: its description says it is out of place")
+        assert movable is not None
+        refs = [i for i in group_ids if i != movable] if group_named else g.like(movable)
+        refs += [i for i in extra if i not in refs and i != movable]
+        if not refs:
+            name = g.by_id[movable].info.name
+            raise InstructionError(f"nothing to form a {_KIND_TEXT[kind]} with: no other objects "
+                                   f"like {name} are named or in the scene; {g.scene()}")
+        members = pattern_members([g.by_id[i].info for i in refs])
+        if len(members) < len(refs):
+            apart = ", ".join(g.by_id[i].info.name for i in refs if i not in members)
+            warnings.append(f"{apart} lie apart from the {_KIND_TEXT[kind]}: shown to the VLM but "
+                            "not used as its references")
+        return _Parsed(movable, refs, kind, score, warnings, pattern_refs=members)
+
+
+def pattern_members(objs: list[ObjectInfo], link: float = 1.6, bridge: float = 2.2) -> list[int]:
+    """The objects that form the pattern, by where they are: loose look-alikes lying apart are left out.
+
+    Single-linkage clusters of centroids at ``link`` x the median nearest-neighbour
+    spacing give the tightly packed pattern (the largest cluster). A cluster at
+    least half its size within ``bridge`` x the spacing is the other piece of a
+    pattern split by its gap and joins it; smaller groups lying apart (loose
+    look-alikes, distractor pairs) do not. Without centroids for all of them,
+    every object is a member.
+    """
+    ids = [o.id for o in objs]
+    if len(objs) < 4 or any(o.centroid is None for o in objs):
+        return ids
+    pts = np.array([o.centroid for o in objs], dtype=float)
+    d = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+    np.fill_diagonal(d, np.inf)
+    spacing = float(np.median(d.min(axis=1)))
+    if not np.isfinite(spacing) or spacing <= 1e-6:
+        return ids
+    labels = _clusters(d, link * spacing)
+    sizes = np.bincount(labels)
+    main = int(np.argmax(sizes))
+    keep = labels == main
+    for c in range(len(sizes)):
+        if c != main and sizes[c] >= max(2, sizes[main] / 2) and \
+                d[np.ix_(labels == c, keep)].min() <= bridge * spacing:
+            keep |= labels == c
+    if keep.sum() < 2:
+        return ids
+    return [i for i, k in zip(ids, keep, strict=True) if k]
+
+
+def _clusters(d: np.ndarray, threshold: float) -> np.ndarray:
+    """Connected components of the graph "closer than threshold"."""
+    n = len(d)
+    labels = -np.ones(n, dtype=int)
+    current = 0
+    for start in range(n):
+        if labels[start] >= 0:
+            continue
+        stack = [start]
+        labels[start] = current
+        while stack:
+            i = stack.pop()
+            for j in np.nonzero((d[i] <= threshold) & (labels < 0))[0]:
+                labels[j] = current
+                stack.append(int(j))
+        current += 1
+    return labels
+
+
+def build_taskspec(instruction: str, objects: list[ObjectInfo], movable: int, references: list[int],
+                   relation: str | None, *, parser: str, confidence: float = 1.0,
+                   warnings: list[str] | None = None, goal_caption: str | None = None,
+                   normalising_caption: str | None = None,
+                   relation_references: list[int] | None = None) -> TaskSpec:
+    """Assemble a TaskSpec; captions are generated from the relation unless given.
+
+    ``references`` become the relevant objects (shown to the VLM); the relation's
+    own references default to the same list, but a pattern's may be the subset
+    that actually forms it (see :func:`pattern_members`).
+    """
+    by_id = {o.id: o for o in objects}
+    relevant = [i for i in dict.fromkeys(references) if i != movable]
+    rel_refs = [i for i in (relation_references or relevant) if i in relevant] or relevant
+    if relation is not None and (goal_caption is None or normalising_caption is None):
+        goal, norm = relation_captions(by_id[movable], relation, [by_id[i] for i in rel_refs])
+        goal_caption = goal_caption or goal
+        normalising_caption = normalising_caption or norm
+    if relation in PATTERN_TYPES:
+        relevant, rel_refs = sorted(relevant), sorted(rel_refs)
+    return TaskSpec(
+        instruction=instruction, movable=movable, relevant=relevant,
+        distractors=[o.id for o in objects if o.id != movable and o.id not in relevant],
+        goal_caption=goal_caption or "", normalising_caption=normalising_caption or "",
+        relation=Relation(relation, list(rel_refs)) if relation else None,
+        names={o.id: o.name for o in objects}, parser=parser,
+        confidence=max(0.0, min(1.0, confidence)), warnings=list(warnings or []),
+    )

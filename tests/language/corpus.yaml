@@ -1,0 +1,524 @@
+# Instruction corpus for the rules parser: benchmark scenes and other object sets.
+# Each case: scene, text, and either the expected movable / relevant (names;
+# order-free) / relation, or `error`: not_found | ambiguous | instruction.
+# Object names and descriptions mimic what the perception stage writes.
+
+scenes:
+  bench_shopping:  # src/dream2real/sim/scenes/shopping.yaml (positions as centroids)
+    - {id: 1, name: apple, description: a red apple, centroid: [-0.05, -0.02, 0.035]}
+    - {id: 2, name: orange, description: an orange, centroid: [0.035, 0.0, 0.034]}
+    - {id: 3, name: banana, description: a yellow banana, centroid: [-0.14, -0.15, 0.017]}
+    - {id: 4, name: cookies, description: a box of cookies, centroid: [0.0, -0.17, 0.03]}
+    - {id: 5, name: bowl, description: a blue and white bowl, centroid: [0.12, 0.12, 0.08]}
+    - {id: 6, name: metal box, description: a square metal box, centroid: [0.145, -0.14, 0.03]}
+    - {id: 7, name: basket, description: a wicker basket, centroid: [-0.12, 0.2, 0.03]}
+    - {id: 8, name: mug, description: a teal mug, centroid: [0.2, 0.0, 0.035]}
+    - {id: 9, name: duck, description: a yellow rubber duck, centroid: [-0.18, 0.03, 0.03]}
+    - {id: 10, name: can, description: a red soda can, centroid: [0.02, 0.22, 0.03]}
+    - {id: 11, name: block, description: a blue toy brick, centroid: [-0.08, 0.075, 0.03]}
+  bench_pool:  # src/dream2real/sim/scenes/pool.yaml (positions as centroids)
+    - {id: 1, name: pool table, description: a green pool table, centroid: [0.03, 0.0, 0.011]}
+    - {id: 2, name: yellow ball, description: a yellow ball, centroid: [-0.02, -0.072, 0.03]}
+    - {id: 3, name: blue ball, description: a blue ball, centroid: [0.025, -0.072, 0.03]}
+    - {id: 4, name: red ball, description: a red ball, centroid: [0.07, -0.072, 0.03]}
+    - {id: 5, name: purple ball, description: a purple ball, centroid: [0.115, -0.072, 0.03]}
+    - {id: 6, name: orange ball, description: a orange ball, centroid: [0.16, -0.072, 0.03]}
+    - {id: 7, name: maroon ball, description: a maroon ball, centroid: [0.1375, -0.033, 0.03]}
+    - {id: 8, name: white ball, description: a white ball, centroid: [0.115, 0.006, 0.03]}
+    - {id: 9, name: pink ball, description: a pink ball, centroid: [0.0925, 0.045, 0.03]}
+    - {id: 10, name: yellow striped ball, description: a yellow and white striped ball, centroid: [0.07, 0.0839, 0.03]}
+    - {id: 11, name: blue striped ball, description: a blue and white striped ball, centroid: [0.0475, 0.045, 0.03]}
+    - {id: 12, name: red striped ball, description: a red and white striped ball, centroid: [0.0025, -0.033, 0.03]}
+    - {id: 13, name: purple striped ball, description: a purple and white striped ball, centroid: [-0.12, 0.17, 0.03]}
+    - {id: 14, name: orange striped ball, description: a orange and white striped ball, centroid: [-0.1, -0.18, 0.03]}
+    - {id: 15, name: maroon striped ball, description: a maroon and white striped ball, centroid: [0.2, 0.19, 0.03]}
+    - {id: 16, name: white striped ball, description: a white and white striped ball, centroid: [0.21, -0.19, 0.03]}
+    - {id: 17, name: black ball, description: a black ball, centroid: [-0.13, 0.0, 0.03]}
+  bench_pool_x:  # src/dream2real/sim/scenes/pool-x.yaml (positions as centroids)
+    - {id: 1, name: pool table, description: a green pool table, centroid: [0.03, 0.0, 0.011]}
+    - {id: 2, name: yellow ball, description: a yellow ball, centroid: [-0.014, -0.084, 0.03]}
+    - {id: 3, name: blue ball, description: a blue ball, centroid: [0.028, -0.042, 0.03]}
+    - {id: 4, name: red ball, description: a red ball, centroid: [0.07, 0.0, 0.03]}
+    - {id: 5, name: purple ball, description: a purple ball, centroid: [0.112, 0.042, 0.03]}
+    - {id: 6, name: orange ball, description: a orange ball, centroid: [-0.014, 0.084, 0.03]}
+    - {id: 7, name: maroon ball, description: a maroon ball, centroid: [0.028, 0.042, 0.03]}
+    - {id: 8, name: white ball, description: a white ball, centroid: [0.112, -0.042, 0.03]}
+    - {id: 9, name: pink ball, description: a pink ball, centroid: [0.154, -0.084, 0.03]}
+    - {id: 10, name: yellow striped ball, description: a yellow and white striped ball, centroid: [-0.12, 0.17, 0.03]}
+    - {id: 11, name: blue striped ball, description: a blue and white striped ball, centroid: [-0.1, -0.18, 0.03]}
+    - {id: 12, name: red striped ball, description: a red and white striped ball, centroid: [0.2, 0.19, 0.03]}
+    - {id: 13, name: purple striped ball, description: a purple and white striped ball, centroid: [0.21, -0.19, 0.03]}
+    - {id: 14, name: orange striped ball, description: a orange and white striped ball, centroid: [-0.05, 0.2, 0.03]}
+    - {id: 15, name: maroon striped ball, description: a maroon and white striped ball, centroid: [-0.06, -0.2, 0.03]}
+    - {id: 16, name: white striped ball, description: a white and white striped ball, centroid: [-0.15, -0.08, 0.03]}
+    - {id: 17, name: black ball, description: a black ball, centroid: [-0.13, 0.05, 0.03]}
+  bench_shelf:  # src/dream2real/sim/scenes/shelf.yaml (positions as centroids)
+    - {id: 1, name: shelf, description: a wooden shelf, centroid: [0.2, 0.0, 0.03]}
+    - {id: 2, name: bottle 1, description: a green bottle, centroid: [0.19, -0.22, 0.048]}
+    - {id: 3, name: bottle 2, description: a green bottle, centroid: [0.19, -0.15, 0.048]}
+    - {id: 4, name: bottle 3, description: a green bottle, centroid: [0.19, -0.08, 0.048]}
+    - {id: 5, name: book, description: a red book, centroid: [0.23, 0.12, 0.05]}
+    - {id: 6, name: plant, description: a potted plant, centroid: [0.2, 0.14, 0.25]}
+    - {id: 7, name: lying bottle, description: a green bottle lying on its side, centroid: [-0.1, 0.08, 0.028]}
+  shopping:
+    - {id: 1, name: apple, description: an apple}
+    - {id: 2, name: orange, description: an orange}
+    - {id: 3, name: banana, description: a banana}
+    - {id: 4, name: cookies, description: a box of cookies}
+    - {id: 5, name: bowl, description: a blue and white bowl}
+    - {id: 6, name: metal box, description: a square metal box}
+    - {id: 7, name: basket, description: a wicker basket}
+    - {id: 8, name: mug, description: a white mug}
+    - {id: 9, name: duck, description: a yellow rubber duck}
+    - {id: 10, name: lego brick, description: a red lego brick}
+  pool_triangle:
+    - {id: 1, name: black ball, description: a black ball}
+    - {id: 2, name: red ball, description: a red ball}
+    - {id: 3, name: yellow ball, description: a yellow ball}
+    - {id: 4, name: blue ball, description: a blue ball}
+    - {id: 5, name: green ball, description: a green ball}
+    - {id: 6, name: orange ball, description: an orange ball}
+    - {id: 7, name: purple ball, description: a purple ball}
+    - {id: 8, name: maroon ball, description: a maroon ball}
+    - {id: 9, name: red ball 2, description: a red ball}
+    - {id: 10, name: yellow ball 2, description: a yellow ball}
+    - {id: 11, name: blue ball 2, description: a blue ball}
+    - {id: 12, name: white ball, description: a white ball}
+  pool_x:
+    - {id: 1, name: black ball, description: a black ball}
+    - {id: 2, name: red ball, description: a red ball}
+    - {id: 3, name: yellow ball, description: a yellow ball}
+    - {id: 4, name: blue ball, description: a blue ball}
+    - {id: 5, name: green ball, description: a green ball}
+    - {id: 6, name: orange ball, description: an orange ball}
+    - {id: 7, name: purple ball, description: a purple ball}
+    - {id: 8, name: red ball 2, description: a red ball}
+    - {id: 9, name: yellow ball 2, description: a yellow ball}
+  shelf:
+    - {id: 1, name: bottle 1, description: a green bottle}
+    - {id: 2, name: bottle 2, description: a green bottle}
+    - {id: 3, name: bottle 3, description: a green bottle}
+    - {id: 4, name: lying bottle, description: a green bottle lying on its side}
+    - {id: 5, name: book, description: a red book}
+    - {id: 6, name: plant, description: a potted plant}
+    - {id: 7, name: shelf, description: a wooden shelf}
+  kitchen:
+    - {id: 1, name: cup, description: a white cup}
+    - {id: 2, name: plate, description: a round white plate}
+    - {id: 3, name: fork, description: a silver fork}
+    - {id: 4, name: spoon, description: a metal spoon}
+    - {id: 5, name: pan, description: a black frying pan}
+    - {id: 6, name: kettle, description: a steel kettle}
+    - {id: 7, name: sponge, description: a yellow sponge}
+    - {id: 8, name: jar, description: a glass jar of honey}
+    - {id: 9, name: tray, description: a wooden tray}
+  office:
+    - {id: 1, name: stapler, description: a black stapler}
+    - {id: 2, name: pen, description: a blue pen}
+    - {id: 3, name: pencil, description: a yellow pencil}
+    - {id: 4, name: notebook, description: a spiral notebook}
+    - {id: 5, name: laptop, description: a grey laptop}
+    - {id: 6, name: coffee mug, description: a green coffee mug}
+    - {id: 7, name: phone, description: a smartphone}
+    - {id: 8, name: desk tray, description: a plastic desk tray}
+    - {id: 9, name: eraser, description: a pink eraser}
+  toys:
+    - {id: 1, name: red block, description: a red wooden block}
+    - {id: 2, name: blue block, description: a blue wooden block}
+    - {id: 3, name: green block, description: a green wooden block}
+    - {id: 4, name: yellow block, description: a yellow wooden block}
+    - {id: 5, name: teddy bear, description: a brown teddy bear}
+    - {id: 6, name: toy car, description: a small red toy car}
+    - {id: 7, name: toy box, description: a cardboard toy box}
+    - {id: 8, name: ball, description: a bouncy ball}
+  cans:
+    - {id: 1, name: can 1, description: a soda can}
+    - {id: 2, name: can 2, description: a soda can}
+    - {id: 3, name: tipped can, description: a soda can tipped over}
+    - {id: 4, name: cereal, description: a box of cereal}
+    - {id: 5, name: milk, description: a carton of milk}
+  fruit:
+    - {id: 1, name: green apple, description: a green apple}
+    - {id: 2, name: red apple, description: a red apple}
+    - {id: 3, name: pear, description: a yellow pear}
+    - {id: 4, name: lemon, description: a lemon}
+    - {id: 5, name: plate, description: a white plate}
+    - {id: 6, name: bowl, description: a wooden bowl}
+    - {id: 7, name: glass bowl, description: a large glass bowl}
+
+  bathroom:
+    - {id: 1, name: toothbrush, description: a blue toothbrush}
+    - {id: 2, name: toothpaste, description: a tube of toothpaste}
+    - {id: 3, name: soap, description: a bar of soap}
+    - {id: 4, name: cup, description: a plastic cup}
+    - {id: 5, name: towel, description: a folded white towel}
+    - {id: 6, name: shampoo, description: a bottle of shampoo}
+    - {id: 7, name: sponge, description: a pink sponge}
+
+cases:
+
+  # --- the benchmark scenes exactly as the simulator builds them (loose balls included) ---
+  - {scene: bench_shopping, text: "put the apple inside the blue and white bowl", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: bench_shopping, text: "place the red apple in the bowl", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: bench_shopping, text: "could you put the apple into the bowl please", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: bench_shopping, text: "the apple goes in the blue bowl", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: bench_shopping, text: "put the apple beside the blue and white bowl", movable: apple, relevant: [bowl], relation: beside}
+  - {scene: bench_shopping, text: "place the apple next to the bowl", movable: apple, relevant: [bowl], relation: beside}
+  - {scene: bench_shopping, text: "set the aple down by the bowl", movable: apple, relevant: [bowl], relation: beside}
+  - {scene: bench_shopping, text: "put the orange inside the blue and white bowl", movable: orange, relevant: [bowl], relation: inside}
+  - {scene: bench_shopping, text: "orange into the bowl please", movable: orange, relevant: [bowl], relation: inside}
+  - {scene: bench_shopping, text: "put the cookies inside the square metal box", movable: cookies, relevant: [metal box], relation: inside}
+  - {scene: bench_shopping, text: "pack the box of cookies into the tin", error: ambiguous}  # the metal box or the soda can
+  - {scene: bench_shopping, text: "put the biscuits in the metal box", movable: cookies, relevant: [metal box], relation: inside}
+  - {scene: bench_shopping, text: "put the banana inside the wicker basket", movable: banana, relevant: [basket], relation: inside}
+  - {scene: bench_shopping, text: "put the yellow banana in the basket", movable: banana, relevant: [basket], relation: inside}
+  - {scene: bench_shopping, text: "into the basket, put the banana", movable: banana, relevant: [basket], relation: inside}
+  - {scene: bench_shopping, text: "put the duck in the teal mug", movable: duck, relevant: [mug], relation: inside}
+  - {scene: bench_shopping, text: "put the soda can next to the toy brick", movable: can, relevant: [block], relation: beside}
+  - {scene: bench_shopping, text: "put the lego block on the metal box", movable: block, relevant: [metal box], relation: "on"}
+  - {scene: bench_shopping, text: "put the red can behind the basket", movable: can, relevant: [basket], relation: behind}
+  - {scene: bench_shopping, text: "put the fruit in the bowl", error: ambiguous}
+  - {scene: bench_shopping, text: "put the pear in the bowl", error: not_found}
+  - {scene: bench_pool, text: "complete the triangle with the black ball", movable: black ball, relevant: "*like", references: [yellow ball, blue ball, red ball, purple ball, orange ball, maroon ball, white ball, pink ball, yellow striped ball, blue striped ball, red striped ball], relation: triangle}
+  - {scene: bench_pool, text: "complete the triangle of 12 balls with the black ball", movable: black ball, relevant: "*like", references: [yellow ball, blue ball, red ball, purple ball, orange ball, maroon ball, white ball, pink ball, yellow striped ball, blue striped ball, red striped ball], relation: triangle}
+  - {scene: bench_pool, text: "use the black ball to fill the gap in the triangle", movable: black ball, relevant: "*like", references: [yellow ball, blue ball, red ball, purple ball, orange ball, maroon ball, white ball, pink ball, yellow striped ball, blue striped ball, red striped ball], relation: triangle}
+  - {scene: bench_pool, text: "put the black ball so that the balls form a triangle", movable: black ball, relevant: "*like", references: [yellow ball, blue ball, red ball, purple ball, orange ball, maroon ball, white ball, pink ball, yellow striped ball, blue striped ball, red striped ball], relation: triangle}
+  - {scene: bench_pool, text: "add the black ball to the triangle", movable: black ball, relevant: "*like", references: [yellow ball, blue ball, red ball, purple ball, orange ball, maroon ball, white ball, pink ball, yellow striped ball, blue striped ball, red striped ball], relation: triangle}
+  - {scene: bench_pool, text: "finish the triangle using the blak ball", movable: black ball, relevant: "*like", references: [yellow ball, blue ball, red ball, purple ball, orange ball, maroon ball, white ball, pink ball, yellow striped ball, blue striped ball, red striped ball], relation: triangle}
+  - {scene: bench_pool, text: "place the black ball on the pool table to complete the triangle", movable: black ball, relevant: "*like", references: [yellow ball, blue ball, red ball, purple ball, orange ball, maroon ball, white ball, pink ball, yellow striped ball, blue striped ball, red striped ball], relation: triangle}
+  - {scene: bench_pool, text: "put the red ball next to the black ball", movable: red ball, relevant: [black ball], relation: beside}
+  - {scene: bench_pool, text: "put the purple striped ball next to the pink ball", movable: purple striped ball, relevant: [pink ball], relation: beside}
+  - {scene: bench_pool, text: "put the striped ball in the triangle", error: ambiguous}
+  - {scene: bench_pool_x, text: "complete the X with the black ball", movable: black ball, relevant: "*like", references: [yellow ball, blue ball, red ball, purple ball, orange ball, maroon ball, white ball, pink ball], relation: x_shape}
+  - {scene: bench_pool_x, text: "complete the X of 9 balls with the black ball", movable: black ball, relevant: "*like", references: [yellow ball, blue ball, red ball, purple ball, orange ball, maroon ball, white ball, pink ball], relation: x_shape}
+  - {scene: bench_pool_x, text: "put the black ball so the balls form an X", movable: black ball, relevant: "*like", references: [yellow ball, blue ball, red ball, purple ball, orange ball, maroon ball, white ball, pink ball], relation: x_shape}
+  - {scene: bench_pool_x, text: "use the black ball to finish the x shape", movable: black ball, relevant: "*like", references: [yellow ball, blue ball, red ball, purple ball, orange ball, maroon ball, white ball, pink ball], relation: x_shape}
+  - {scene: bench_pool_x, text: "the black ball should complete the cross", movable: black ball, relevant: "*like", references: [yellow ball, blue ball, red ball, purple ball, orange ball, maroon ball, white ball, pink ball], relation: x_shape}
+  - {scene: bench_pool_x, text: "Please complete the x-shape with the black ball!", movable: black ball, relevant: "*like", references: [yellow ball, blue ball, red ball, purple ball, orange ball, maroon ball, white ball, pink ball], relation: x_shape}
+  - {scene: bench_shelf, text: "put the bottle lying on the table upright in a row with the other bottles", movable: lying bottle, relevant: [bottle 1, bottle 2, bottle 3], relation: row}
+  - {scene: bench_shelf, text: "make the bottles into a row", movable: lying bottle, relevant: [bottle 1, bottle 2, bottle 3], relation: row}
+  - {scene: bench_shelf, text: "stand the fallen bottle up in line with the others", movable: lying bottle, relevant: [bottle 1, bottle 2, bottle 3], relation: row}
+  - {scene: bench_shelf, text: "line up the green bottles", movable: lying bottle, relevant: [bottle 1, bottle 2, bottle 3], relation: row}
+  - {scene: bench_shelf, text: "put the lying bottle upright in front of the book", movable: lying bottle, relevant: [book], relation: in_front_of}
+  - {scene: bench_shelf, text: "place the bottle that is lying down in front of the red book", movable: lying bottle, relevant: [book], relation: in_front_of}
+  - {scene: bench_shelf, text: "put the bottle in front of the book", movable: lying bottle, relevant: [book], relation: in_front_of}
+  - {scene: bench_shelf, text: "put the lying bottle near the plant", movable: lying bottle, relevant: [plant], relation: near}
+  - {scene: bench_shelf, text: "stand the fallen bottle close to the potted plant", movable: lying bottle, relevant: [plant], relation: near}
+  - {scene: bench_shelf, text: "put the bottle on its side near the plant please", movable: lying bottle, relevant: [plant], relation: near}
+  # --- shopping: the paper's five tasks, paraphrased -------------------------
+  - {scene: shopping, text: "put the apple inside the blue and white bowl", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "Put the apple in the bowl.", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "place the apple into the bowl please", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "could you put the apple in the blue bowl?", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "Please move the apple inside the blue-and-white bowl!", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "apple in the bowl", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "the apple goes in the bowl", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "I want the apple inside the bowl", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "into the bowl, put the apple", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "inside the blue and white bowl please put the apple", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "pls put teh aple in the bowl", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "put the appel insdie the bwol", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "drop the apple in the bowl", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "can you place the apple within the bowl", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "set the apple in the ceramic bowl", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "PUT THE APPLE IN THE BOWL!!!", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "put the apple inside of the bowl", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "take the apple and put it in the bowl", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "the apple, put it in the bowl", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "in the bowl, the apple please", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "put the apple in the bowl, not the basket", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "move the apple over to the bowl", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "put the apple beside the blue and white bowl", movable: apple, relevant: [bowl], relation: beside}
+  - {scene: shopping, text: "put the apple next to the bowl", movable: apple, relevant: [bowl], relation: beside}
+  - {scene: shopping, text: "place the apple by the bowl", movable: apple, relevant: [bowl], relation: beside}
+  - {scene: shopping, text: "move the apple alongside the bowl", movable: apple, relevant: [bowl], relation: beside}
+  - {scene: shopping, text: "set the apple down next to the blue and white bowl", movable: apple, relevant: [bowl], relation: beside}
+  - {scene: shopping, text: "could you maybe set the apple nxt to the bowl", movable: apple, relevant: [bowl], relation: beside}
+  - {scene: shopping, text: "the apple should be right next to the bowl", movable: apple, relevant: [bowl], relation: beside}
+  - {scene: shopping, text: "put the apple near the bowl", movable: apple, relevant: [bowl], relation: near}
+  - {scene: shopping, text: "put the orange in the bowl", movable: orange, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "place the orange inside the blue and white bowl", movable: orange, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "the orange should go into the bowl", movable: orange, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "orange into bowl", movable: orange, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "put the oragne in the bowl", movable: orange, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "could you please put the orange in the blue and white bowl, thanks", movable: orange, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "put the cookies inside the square metal box", movable: cookies, relevant: [metal box], relation: inside}
+  - {scene: shopping, text: "put the box of cookies in the metal box", movable: cookies, relevant: [metal box], relation: inside}
+  - {scene: shopping, text: "place the cookies into the tin", movable: cookies, relevant: [metal box], relation: inside}
+  - {scene: shopping, text: "put the biscuits in the metal box", movable: cookies, relevant: [metal box], relation: inside}
+  - {scene: shopping, text: "move the cookie box into the metal box", movable: cookies, relevant: [metal box], relation: inside}
+  - {scene: shopping, text: "put the cookies in the square box", movable: cookies, relevant: [metal box], relation: inside}
+  - {scene: shopping, text: "put the cookies inside the metal container", movable: cookies, relevant: [metal box], relation: inside}
+  - {scene: shopping, text: "put the cokies in the metal box", movable: cookies, relevant: [metal box], relation: inside}
+  - {scene: shopping, text: "put the banana in the wicker basket", movable: banana, relevant: [basket], relation: inside}
+  - {scene: shopping, text: "place the banana into the basket", movable: banana, relevant: [basket], relation: inside}
+  - {scene: shopping, text: "banana inside basket please", movable: banana, relevant: [basket], relation: inside}
+  - {scene: shopping, text: "put the bananna in the baskt", movable: banana, relevant: [basket], relation: inside}
+  - {scene: shopping, text: "could you put the banana into the woven basket", movable: banana, relevant: [basket], relation: inside}
+  - {scene: shopping, text: "put the apple on the lego brick", movable: apple, relevant: [lego brick], relation: "on"}
+  - {scene: shopping, text: "put the duck in the mug", movable: duck, relevant: [mug], relation: inside}
+  - {scene: shopping, text: "put the rubber duck inside the cup", movable: duck, relevant: [mug], relation: inside}
+  - {scene: shopping, text: "place the lego brick next to the mug", movable: lego brick, relevant: [mug], relation: beside}
+  - {scene: shopping, text: "put the red brick behind the basket", movable: lego brick, relevant: [basket], relation: behind}
+  - {scene: shopping, text: "put the apple in front of the bowl", movable: apple, relevant: [bowl], relation: in_front_of}
+  - {scene: shopping, text: "move the banana to the left of the bowl", movable: banana, relevant: [bowl], relation: left_of}
+  - {scene: shopping, text: "put the orange to the right of the basket", movable: orange, relevant: [basket], relation: right_of}
+  - {scene: shopping, text: "put the orange on the right side of the basket", movable: orange, relevant: [basket], relation: right_of}
+  - {scene: shopping, text: "put the apple between the bowl and the basket", movable: apple, relevant: [bowl, basket], relation: between}
+  - {scene: shopping, text: "place the orange in between the mug and the duck", movable: orange, relevant: [mug, duck], relation: between}
+  - {scene: shopping, text: "put the apple under the basket", movable: apple, relevant: [basket], relation: under}
+  - {scene: shopping, text: "put the duck on top of the metal box", movable: duck, relevant: [metal box], relation: "on"}
+  - {scene: shopping, text: "put the mug onto the metal box", movable: mug, relevant: [metal box], relation: "on"}
+  - {scene: shopping, text: "put the lego on the box of cookies", movable: lego brick, relevant: [cookies], relation: "on"}
+  - {scene: shopping, text: "hey robot, put the orange next to the banana", movable: orange, relevant: [banana], relation: beside}
+  - {scene: shopping, text: "put the apple near the yellow duck", movable: apple, relevant: [duck], relation: near}
+  - {scene: shopping, text: "put the banana infront of the basket", movable: banana, relevant: [basket], relation: in_front_of}
+  - {scene: shopping, text: "put the duck bhind the cookies", movable: duck, relevant: [cookies], relation: behind}
+  - {scene: shopping, text: "put the white mug beneath the bowl", movable: mug, relevant: [bowl], relation: under}
+  - {scene: shopping, text: "the banana belongs in the basket", movable: banana, relevant: [basket], relation: inside}
+
+  # --- shelf: the fallen bottle ---------------------------------------------
+  - {scene: shelf, text: "put the bottle lying on its side in front of the book", movable: lying bottle, relevant: [book], relation: in_front_of}
+  - {scene: shelf, text: "stand the fallen bottle upright in front of the red book", movable: lying bottle, relevant: [book], relation: in_front_of}
+  - {scene: shelf, text: "place the lying bottle in front of the book", movable: lying bottle, relevant: [book], relation: in_front_of}
+  - {scene: shelf, text: "put the bottle in front of the book", movable: lying bottle, relevant: [book], relation: in_front_of}
+  - {scene: shelf, text: "move the knocked over bottle in front of the book", movable: lying bottle, relevant: [book], relation: in_front_of}
+  - {scene: shelf, text: "put the green bottle that fell over in front of the book", movable: lying bottle, relevant: [book], relation: in_front_of}
+  - {scene: shelf, text: "put the fallen bottle in front of the red book, please.", movable: lying bottle, relevant: [book], relation: in_front_of}
+  - {scene: shelf, text: "put the lying bottle near the plant", movable: lying bottle, relevant: [plant], relation: near}
+  - {scene: shelf, text: "place the fallen bottle close to the potted plant", movable: lying bottle, relevant: [plant], relation: near}
+  - {scene: shelf, text: "move the bottle on its side next to the plant", movable: lying bottle, relevant: [plant], relation: beside}
+  - {scene: shelf, text: "put the toppled bottle beside the plant", movable: lying bottle, relevant: [plant], relation: beside}
+  - {scene: shelf, text: "put the bottle lying down near the plant", movable: lying bottle, relevant: [plant], relation: near}
+  - {scene: shelf, text: "the lying bottle goes next to the plant", movable: lying bottle, relevant: [plant], relation: beside}
+  - {scene: shelf, text: "put the bottle near the plant", movable: lying bottle, relevant: [plant], relation: near}
+  - {scene: shelf, text: "make the bottles into a row", movable: lying bottle, relevant: [bottle 1, bottle 2, bottle 3], relation: row}
+  - {scene: shelf, text: "line up the bottles", movable: lying bottle, relevant: [bottle 1, bottle 2, bottle 3], relation: row}
+  - {scene: shelf, text: "line the bottles up", movable: lying bottle, relevant: [bottle 1, bottle 2, bottle 3], relation: row}
+  - {scene: shelf, text: "put the lying bottle in a row with the other bottles", movable: lying bottle, relevant: [bottle 1, bottle 2, bottle 3], relation: row}
+  - {scene: shelf, text: "stand the fallen bottle up to make a row with the others", movable: lying bottle, relevant: [bottle 1, bottle 2, bottle 3], relation: row}
+  - {scene: shelf, text: "arrange the bottles in a neat line", movable: lying bottle, relevant: [bottle 1, bottle 2, bottle 3], relation: row}
+  - {scene: shelf, text: "make a row of bottles", movable: lying bottle, relevant: [bottle 1, bottle 2, bottle 3], relation: row}
+  - {scene: shelf, text: "complete the row of bottles with the lying bottle", movable: lying bottle, relevant: [bottle 1, bottle 2, bottle 3], relation: row}
+  - {scene: shelf, text: "put the bottle lying on its side in line with the other bottles", movable: lying bottle, relevant: [bottle 1, bottle 2, bottle 3], relation: row}
+  - {scene: shelf, text: "make the bottles stand in a row", movable: lying bottle, relevant: [bottle 1, bottle 2, bottle 3], relation: row}
+  - {scene: shelf, text: "please line up the green bottles.", movable: lying bottle, relevant: [bottle 1, bottle 2, bottle 3], relation: row}
+  - {scene: shelf, text: "pick up the fallen bottle and put it in a row with the rest", movable: lying bottle, relevant: [bottle 1, bottle 2, bottle 3], relation: row}
+  - {scene: shelf, text: "put the lying bottle next to the book", movable: lying bottle, relevant: [book], relation: beside}
+  - {scene: shelf, text: "put the bottle lying on its side behind the plant", movable: lying bottle, relevant: [plant], relation: behind}
+  - {scene: shelf, text: "place the fallen bottle on the shelf", movable: lying bottle, relevant: [shelf], relation: "on"}
+  - {scene: shelf, text: "put the lying bottle upright on the shelf", movable: lying bottle, relevant: [shelf], relation: "on"}
+  - {scene: shelf, text: "could you stand the knocked-over bottle next to the other bottles", movable: lying bottle, relevant: [bottle 1, bottle 2, bottle 3], relation: beside}
+  - {scene: shelf, text: "put the plant next to the book", movable: plant, relevant: [book], relation: beside}
+  - {scene: shelf, text: "put the book on the shelf", movable: book, relevant: [shelf], relation: "on"}
+  - {scene: shelf, text: "put bottle 2 next to the plant", movable: bottle 2, relevant: [plant], relation: beside}
+  - {scene: shelf, text: "put the second bottle behind the book", movable: bottle 2, relevant: [book], relation: behind}
+  - {scene: shelf, text: "put the fallen botle in frnt of the book", movable: lying bottle, relevant: [book], relation: in_front_of}
+
+  # --- pool: complete the triangle ------------------------------------------
+  - {scene: pool_triangle, text: "complete the triangle with the black ball", movable: black ball, relevant: "*others", relation: triangle}
+  - {scene: pool_triangle, text: "complete the triangle of 12 balls with the black ball", movable: black ball, relevant: "*others", relation: triangle}
+  - {scene: pool_triangle, text: "use the black ball to complete the triangle", movable: black ball, relevant: "*others", relation: triangle}
+  - {scene: pool_triangle, text: "put the black ball so the balls form a triangle", movable: black ball, relevant: "*others", relation: triangle}
+  - {scene: pool_triangle, text: "add the black ball to the triangle", movable: black ball, relevant: "*others", relation: triangle}
+  - {scene: pool_triangle, text: "finish the triangle using the black ball", movable: black ball, relevant: "*others", relation: triangle}
+  - {scene: pool_triangle, text: "put the black ball in the gap to complete the triangle", movable: black ball, relevant: "*others", relation: triangle}
+  - {scene: pool_triangle, text: "place the black ball where it completes the triangle", movable: black ball, relevant: "*others", relation: triangle}
+  - {scene: pool_triangle, text: "complete the traingle with the blak ball", movable: black ball, relevant: "*others", relation: triangle}
+  - {scene: pool_triangle, text: "please make a triangle with the balls using the black ball", movable: black ball, relevant: "*others", relation: triangle}
+  - {scene: pool_triangle, text: "arrange the black ball so that the balls make a triangular shape", movable: black ball, relevant: "*others", relation: triangle}
+  - {scene: pool_triangle, text: "rack the balls with the black ball", movable: black ball, relevant: "*others", relation: triangle}
+  - {scene: pool_triangle, text: "put the black ball in the triangle", movable: black ball, relevant: "*others", relation: triangle}
+  - {scene: pool_triangle, text: "the black ball should complete the triangle", movable: black ball, relevant: "*others", relation: triangle}
+  - {scene: pool_triangle, text: "Complete the triangle, with the black ball!", movable: black ball, relevant: "*others", relation: triangle}
+  - {scene: pool_triangle, text: "move the black ball to finish the triangle of balls", movable: black ball, relevant: "*others", relation: triangle}
+  - {scene: pool_triangle, text: "put the black ball into the missing corner of the triangle", movable: black ball, relevant: "*others", relation: triangle}
+  - {scene: pool_triangle, text: "complete the pyramid with the black ball", movable: black ball, relevant: "*others", relation: triangle}
+  - {scene: pool_triangle, text: "could you complete the triangle formation with the black ball please", movable: black ball, relevant: "*others", relation: triangle}
+  - {scene: pool_triangle, text: "with the black ball complete the triangle", movable: black ball, relevant: "*others", relation: triangle}
+  - {scene: pool_triangle, text: "put the white ball so the balls form a triangle", movable: white ball, relevant: "*others", relation: triangle}
+
+  # --- pool: complete the X -------------------------------------------------
+  - {scene: pool_x, text: "complete the X with the black ball", movable: black ball, relevant: "*others", relation: x_shape}
+  - {scene: pool_x, text: "put the black ball so the balls form an X", movable: black ball, relevant: "*others", relation: x_shape}
+  - {scene: pool_x, text: "complete the X of 9 balls with the black ball", movable: black ball, relevant: "*others", relation: x_shape}
+  - {scene: pool_x, text: "use the black ball to finish the x shape", movable: black ball, relevant: "*others", relation: x_shape}
+  - {scene: pool_x, text: "put the black ball in the middle of the X", movable: black ball, relevant: "*others", relation: x_shape}
+  - {scene: pool_x, text: "make an X-shape with the balls using the black ball", movable: black ball, relevant: "*others", relation: x_shape}
+  - {scene: pool_x, text: "add the black ball to complete the cross", movable: black ball, relevant: "*others", relation: x_shape}
+  - {scene: pool_x, text: "place the black ball so that the balls make an x", movable: black ball, relevant: "*others", relation: x_shape}
+  - {scene: pool_x, text: "complete the x-shaped pattern with the black ball", movable: black ball, relevant: "*others", relation: x_shape}
+  - {scene: pool_x, text: "finish the X using the blak ball", movable: black ball, relevant: "*others", relation: x_shape}
+  - {scene: pool_x, text: "the black ball completes the X", movable: black ball, relevant: "*others", relation: x_shape}
+  - {scene: pool_x, text: "please, put the black ball such that the balls form an X shape", movable: black ball, relevant: "*others", relation: x_shape}
+
+  # --- kitchen --------------------------------------------------------------
+  - {scene: kitchen, text: "put the spoon in the cup", movable: spoon, relevant: [cup], relation: inside}
+  - {scene: kitchen, text: "place the fork on the plate", movable: fork, relevant: [plate], relation: "on"}
+  - {scene: kitchen, text: "put the sponge next to the kettle", movable: sponge, relevant: [kettle], relation: beside}
+  - {scene: kitchen, text: "put the cup on the tray", movable: cup, relevant: [tray], relation: "on"}
+  - {scene: kitchen, text: "move the jar of honey behind the kettle", movable: jar, relevant: [kettle], relation: behind}
+  - {scene: kitchen, text: "put the honey jar beside the frying pan", movable: jar, relevant: [pan], relation: beside}
+  - {scene: kitchen, text: "set the cup to the left of the plate", movable: cup, relevant: [plate], relation: left_of}
+  - {scene: kitchen, text: "put the fork between the plate and the cup", movable: fork, relevant: [plate, cup], relation: between}
+  - {scene: kitchen, text: "put the spoon inside the frying pan", movable: spoon, relevant: [pan], relation: inside}
+  - {scene: kitchen, text: "place the kettle on the wooden tray", movable: kettle, relevant: [tray], relation: "on"}
+  - {scene: kitchen, text: "put the mug on the plate", movable: cup, relevant: [plate], relation: "on"}
+  - {scene: kitchen, text: "put the silver fork into the cup", movable: fork, relevant: [cup], relation: inside}
+  - {scene: kitchen, text: "could you put the spoon under the plate", movable: spoon, relevant: [plate], relation: under}
+  - {scene: kitchen, text: "put the white cup in front of the kettle", movable: cup, relevant: [kettle], relation: in_front_of}
+  - {scene: kitchen, text: "put teh spoon on the tray pls", movable: spoon, relevant: [tray], relation: "on"}
+  - {scene: kitchen, text: "move the sponge to the pan", movable: sponge, relevant: [pan], relation: inside}
+  - {scene: kitchen, text: "put the plate near the cup", movable: plate, relevant: [cup], relation: near}
+  - {scene: kitchen, text: "put the kettel on the tray", movable: kettle, relevant: [tray], relation: "on"}
+  - {scene: kitchen, text: "on the tray, put the jar", movable: jar, relevant: [tray], relation: "on"}
+
+  # --- office ---------------------------------------------------------------
+  - {scene: office, text: "put the pen in the desk tray", movable: pen, relevant: [desk tray], relation: inside}
+  - {scene: office, text: "place the pencil next to the notebook", movable: pencil, relevant: [notebook], relation: beside}
+  - {scene: office, text: "put the stapler on the notebook", movable: stapler, relevant: [notebook], relation: "on"}
+  - {scene: office, text: "put the phone beside the laptop", movable: phone, relevant: [laptop], relation: beside}
+  - {scene: office, text: "put the eraser in the tray", movable: eraser, relevant: [desk tray], relation: inside}
+  - {scene: office, text: "move the blue pen to the right of the laptop", movable: pen, relevant: [laptop], relation: right_of}
+  - {scene: office, text: "put the mug next to the laptop", movable: coffee mug, relevant: [laptop], relation: beside}
+  - {scene: office, text: "place the coffee cup behind the laptop", movable: coffee mug, relevant: [laptop], relation: behind}
+  - {scene: office, text: "put the smartphone on the notebook", movable: phone, relevant: [notebook], relation: "on"}
+  - {scene: office, text: "put the pencil between the pen and the eraser", movable: pencil, relevant: [pen, eraser], relation: between}
+  - {scene: office, text: "put the rubber in the tray", movable: eraser, relevant: [desk tray], relation: inside}
+  - {scene: office, text: "put the notebook under the laptop", movable: notebook, relevant: [laptop], relation: under}
+  - {scene: office, text: "place the yellow pencil in front of the stapler", movable: pencil, relevant: [stapler], relation: in_front_of}
+  - {scene: office, text: "put the stapler to the left of the phone", movable: stapler, relevant: [phone], relation: left_of}
+  - {scene: office, text: "could you please move the pen near the coffee mug", movable: pen, relevant: [coffee mug], relation: near}
+  - {scene: office, text: "put the pen in the green mug", movable: pen, relevant: [coffee mug], relation: inside}
+  - {scene: office, text: "put the laptop on the desk tray", movable: laptop, relevant: [desk tray], relation: "on"}
+  - {scene: office, text: "put the pencil in the mug", movable: pencil, relevant: [coffee mug], relation: inside}
+  - {scene: office, text: "put the staplr next to the pencl", movable: stapler, relevant: [pencil], relation: beside}
+
+  # --- toys -----------------------------------------------------------------
+  - {scene: toys, text: "put the red block on the blue block", movable: red block, relevant: [blue block], relation: "on"}
+  - {scene: toys, text: "stack the red block on top of the blue block", movable: red block, relevant: [blue block], relation: "on"}
+  - {scene: toys, text: "place the green block next to the yellow block", movable: green block, relevant: [yellow block], relation: beside}
+  - {scene: toys, text: "put the teddy bear in the toy box", movable: teddy bear, relevant: [toy box], relation: inside}
+  - {scene: toys, text: "put the teddy into the box", movable: teddy bear, relevant: [toy box], relation: inside}
+  - {scene: toys, text: "put the toy car beside the teddy", movable: toy car, relevant: [teddy bear], relation: beside}
+  - {scene: toys, text: "put the car in the toy box", movable: toy car, relevant: [toy box], relation: inside}
+  - {scene: toys, text: "put the ball in the toy box", movable: ball, relevant: [toy box], relation: inside}
+  - {scene: toys, text: "put the bouncy ball between the red block and the green block", movable: ball, relevant: [red block, green block], relation: between}
+  - {scene: toys, text: "put the yellow block in a row with the other blocks", movable: yellow block, relevant: [red block, blue block, green block], relation: row}
+  - {scene: toys, text: "make a line of blocks with the green block", movable: green block, relevant: [red block, blue block, yellow block], relation: row}
+  - {scene: toys, text: "put the blue block behind the toy car", movable: blue block, relevant: [toy car], relation: behind}
+  - {scene: toys, text: "put the teddy bear to the right of the toy box", movable: teddy bear, relevant: [toy box], relation: right_of}
+  - {scene: toys, text: "put the red car near the bear", movable: toy car, relevant: [teddy bear], relation: near}
+  - {scene: toys, text: "the blue block - put it on the red block", movable: blue block, relevant: [red block], relation: "on"}
+
+  # --- cans: a row with one knocked over -----------------------------------
+  - {scene: cans, text: "line up the cans", movable: tipped can, relevant: [can 1, can 2], relation: row}
+  - {scene: cans, text: "make the soda cans into a row", movable: tipped can, relevant: [can 1, can 2], relation: row}
+  - {scene: cans, text: "stand the tipped can in a row with the other cans", movable: tipped can, relevant: [can 1, can 2], relation: row}
+  - {scene: cans, text: "put the can that fell over next to the cereal", movable: tipped can, relevant: [cereal], relation: beside}
+  - {scene: cans, text: "put the knocked over can beside the milk", movable: tipped can, relevant: [milk], relation: beside}
+  - {scene: cans, text: "put the can in front of the cereal box", movable: tipped can, relevant: [cereal], relation: in_front_of}
+  - {scene: cans, text: "put the milk carton next to the cereal", movable: milk, relevant: [cereal], relation: beside}
+  - {scene: cans, text: "put the cereal behind the milk", movable: cereal, relevant: [milk], relation: behind}
+
+  # --- fruit: look-alike objects ----------------------------------------------
+  - {scene: fruit, text: "put the red apple in the glass bowl", movable: red apple, relevant: [glass bowl], relation: inside}
+  - {scene: fruit, text: "put the green apple in the wooden bowl", movable: green apple, relevant: [bowl], relation: inside}
+  - {scene: fruit, text: "place the pear on the plate", movable: pear, relevant: [plate], relation: "on"}
+  - {scene: fruit, text: "put the lemon between the red apple and the green apple", movable: lemon, relevant: [red apple, green apple], relation: between}
+  - {scene: fruit, text: "put the pear in the large glass bowl", movable: pear, relevant: [glass bowl], relation: inside}
+  - {scene: fruit, text: "put the yellow pear next to the lemon", movable: pear, relevant: [lemon], relation: beside}
+  - {scene: fruit, text: "put the red apple on the white plate", movable: red apple, relevant: [plate], relation: "on"}
+  - {scene: fruit, text: "put the lemon in the wooden bowl", movable: lemon, relevant: [bowl], relation: inside}
+  - {scene: fruit, text: "put the lemon between the two bowls", movable: lemon, relevant: [bowl, glass bowl], relation: between}
+
+  # --- failures: must be refused, never guessed --------------------------------
+  - {scene: shopping, text: "put the pear in the bowl", error: not_found}
+  - {scene: shopping, text: "put the apple in the fridge", error: not_found}
+  - {scene: shopping, text: "put the fruit in the bowl", error: ambiguous}
+  - {scene: shopping, text: "put the apple and the orange in the bowl", error: instruction}
+  - {scene: shopping, text: "put the apple", error: instruction}
+  - {scene: shopping, text: "move it over there", error: instruction}
+  - {scene: pool_triangle, text: "put the red ball in the triangle", error: ambiguous}
+  - {scene: pool_triangle, text: "make a triangle with the balls", error: ambiguous}
+  - {scene: shelf, text: "put the vase near the plant", error: not_found}
+  - {scene: shelf, text: "put the lying bottle next to the bottle", error: ambiguous}
+  - {scene: toys, text: "line up the blocks", error: ambiguous}
+  - {scene: toys, text: "put the block in the toy box", error: ambiguous}
+  - {scene: fruit, text: "put the apple in the glass bowl", error: ambiguous}
+  - {scene: fruit, text: "put the red apple in the bowl", movable: red apple, relevant: [bowl], relation: inside}  # "bowl", not "glass bowl"
+  - {scene: office, text: "put the pen in the drawer", error: not_found}
+  - {scene: kitchen, text: "put the knife in the cup", error: not_found}
+  - {scene: kitchen, text: "put the spoon next to", error: instruction}
+
+  # --- held out: written after the parser, run once unchanged (see docs/LANGUAGE.md) ---
+  - {heldout: true, scene: shopping, text: "Could you pop the apple into the bowl for me?", movable: apple, relevant: [bowl], relation: inside}
+  - {heldout: true, scene: shopping, text: "I'd like the banana to end up in the basket", movable: banana, relevant: [basket], relation: inside}
+  - {heldout: true, scene: shopping, text: "stick the orange in the blue and white bowl", movable: orange, relevant: [bowl], relation: inside}
+  - {heldout: true, scene: shopping, text: "the cookies need to go in the metal box", movable: cookies, relevant: [metal box], relation: inside}
+  - {heldout: true, scene: shopping, text: "place the yellow duck to the left of the mug", movable: duck, relevant: [mug], relation: left_of}
+  - {heldout: true, scene: shopping, text: "put the apple right beside the bowl", movable: apple, relevant: [bowl], relation: beside}
+  - {heldout: true, scene: shopping, text: "please put the apple inside the bowl, the blue and white one", movable: apple, relevant: [bowl], relation: inside}
+  - {heldout: true, scene: shopping, text: "move the lego brick onto the cookies", movable: lego brick, relevant: [cookies], relation: "on"}
+  - {heldout: true, scene: shopping, text: "put the orange between the apple and the banana", movable: orange, relevant: [apple, banana], relation: between}
+  - {heldout: true, scene: shopping, text: "can the banana go next to the mug?", movable: banana, relevant: [mug], relation: beside}
+  - {heldout: true, scene: shopping, text: "Put apple beside bowl", movable: apple, relevant: [bowl], relation: beside}
+  - {heldout: true, scene: shopping, text: "i need the mug behind the duck", movable: mug, relevant: [duck], relation: behind}
+  - {heldout: true, scene: shopping, text: "place the appple in the bowl", movable: apple, relevant: [bowl], relation: inside}
+  - {heldout: true, scene: shelf, text: "pick up the bottle that's lying down and put it in front of the book", movable: lying bottle, relevant: [book], relation: in_front_of}
+  - {heldout: true, scene: shelf, text: "set the fallen-over bottle upright next to the plant", movable: lying bottle, relevant: [plant], relation: beside}
+  - {heldout: true, scene: shelf, text: "arrange all the bottles in a row", movable: lying bottle, relevant: [bottle 1, bottle 2, bottle 3], relation: row}
+  - {heldout: true, scene: shelf, text: "make a neat row out of the bottles", movable: lying bottle, relevant: [bottle 1, bottle 2, bottle 3], relation: row}
+  - {heldout: true, scene: shelf, text: "stand the bottle up in front of the book", movable: lying bottle, relevant: [book], relation: in_front_of}
+  - {heldout: true, scene: shelf, text: "put the horizontal bottle beside the plant", movable: lying bottle, relevant: [plant], relation: beside}
+  - {heldout: true, scene: shelf, text: "tidy up the bottles into a straight line", movable: lying bottle, relevant: [bottle 1, bottle 2, bottle 3], relation: row}
+  - {heldout: true, scene: shelf, text: "put the book next to the plant", movable: book, relevant: [plant], relation: beside}
+  - {heldout: true, scene: pool_triangle, text: "fill the gap in the triangle with the black ball", movable: black ball, relevant: "*others", relation: triangle}
+  - {heldout: true, scene: pool_triangle, text: "black ball completes the triangle", movable: black ball, relevant: "*others", relation: triangle}
+  - {heldout: true, scene: pool_triangle, text: "use the black one to complete the triangle", movable: black ball, relevant: "*others", relation: triangle}
+  - {heldout: true, scene: pool_triangle, text: "place the black ball to make the triangle complete", movable: black ball, relevant: "*others", relation: triangle}
+  - {heldout: true, scene: pool_x, text: "complete the X pattern using the black ball", movable: black ball, relevant: "*others", relation: x_shape}
+  - {heldout: true, scene: pool_x, text: "the balls should form an X; add the black ball", movable: black ball, relevant: "*others", relation: x_shape}
+  - {heldout: true, scene: kitchen, text: "place the sponge inside the cup", movable: sponge, relevant: [cup], relation: inside}
+  - {heldout: true, scene: kitchen, text: "move the kettle next to the frying pan", movable: kettle, relevant: [pan], relation: beside}
+  - {heldout: true, scene: kitchen, text: "put the fork to the right of the plate", movable: fork, relevant: [plate], relation: right_of}
+  - {heldout: true, scene: kitchen, text: "put the jar on the tray please", movable: jar, relevant: [tray], relation: "on"}
+  - {heldout: true, scene: kitchen, text: "pop the spoon in the pan", movable: spoon, relevant: [pan], relation: inside}
+  - {heldout: true, scene: office, text: "put the pen into the coffee mug", movable: pen, relevant: [coffee mug], relation: inside}
+  - {heldout: true, scene: office, text: "place my phone on top of the laptop", movable: phone, relevant: [laptop], relation: "on"}
+  - {heldout: true, scene: office, text: "put the pink eraser next to the pencil", movable: eraser, relevant: [pencil], relation: beside}
+  - {heldout: true, scene: office, text: "slide the notebook under the laptop", movable: notebook, relevant: [laptop], relation: under}
+  - {heldout: true, scene: office, text: "put the stapler between the laptop and the phone", movable: stapler, relevant: [laptop, phone], relation: between}
+  - {heldout: true, scene: toys, text: "put the teddy in the cardboard box", movable: teddy bear, relevant: [toy box], relation: inside}
+  - {heldout: true, scene: toys, text: "place the toy car on the yellow block", movable: toy car, relevant: [yellow block], relation: "on"}
+  - {heldout: true, scene: toys, text: "put the blue block between the red and green blocks", movable: blue block, relevant: [red block, green block], relation: between}
+  - {heldout: true, scene: toys, text: "put the ball inside the toy box", movable: ball, relevant: [toy box], relation: inside}
+  - {heldout: true, scene: cans, text: "put the fallen can upright next to the milk", movable: tipped can, relevant: [milk], relation: beside}
+  - {heldout: true, scene: cans, text: "line the cans up in a row", movable: tipped can, relevant: [can 1, can 2], relation: row}
+  - {heldout: true, scene: fruit, text: "put the green apple on the plate", movable: green apple, relevant: [plate], relation: "on"}
+  - {heldout: true, scene: fruit, text: "put the lemon inside the glass bowl", movable: lemon, relevant: [glass bowl], relation: inside}
+  - {heldout: true, scene: fruit, text: "place the yellow pear in the wooden bowl", movable: pear, relevant: [bowl], relation: inside}
+  - {heldout: true, scene: bathroom, text: "put the toothbrush in the cup", movable: toothbrush, relevant: [cup], relation: inside}
+  - {heldout: true, scene: bathroom, text: "put the toothpaste next to the toothbrush", movable: toothpaste, relevant: [toothbrush], relation: beside}
+  - {heldout: true, scene: bathroom, text: "place the soap on the towel", movable: soap, relevant: [towel], relation: "on"}
+  - {heldout: true, scene: bathroom, text: "put the shampoo bottle behind the soap", movable: shampoo, relevant: [soap], relation: behind}
+  - {heldout: true, scene: bathroom, text: "put the pink sponge beside the shampoo", movable: sponge, relevant: [shampoo], relation: beside}
+  - {heldout: true, scene: bathroom, text: "put the tube of toothpaste inside the plastic cup", movable: toothpaste, relevant: [cup], relation: inside}
+  - {heldout: true, scene: bathroom, text: "move the bar of soap to the left of the sponge", movable: soap, relevant: [sponge], relation: left_of}
+  - {heldout: true, scene: bathroom, text: "put the towel under the cup", movable: towel, relevant: [cup], relation: under}
+  - {heldout: true, scene: shopping, text: "put the grapes in the basket", error: not_found}
+  - {heldout: true, scene: bathroom, text: "put the razor in the cup", error: not_found}
+  - {heldout: true, scene: toys, text: "put the block on the teddy bear", error: ambiguous}
+  - {heldout: true, scene: kitchen, text: "put the white thing on the tray", error: ambiguous}
+
+  # --- added after the held-out run: forms it prompted ------------------------
+  - {scene: shopping, text: "move the apple from the basket to the bowl", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "take the apple out of the basket and put it in the bowl", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "put the aple in the bwl", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: kitchen, text: "put the spoon in the cup near the kettle", movable: spoon, relevant: [cup], relation: inside}
+  - {scene: shopping, text: "put the mug upside down on the metal box", movable: mug, relevant: [metal box], relation: "on"}
+  - {scene: shopping, text: "could you put that apple in there, the bowl I mean", movable: apple, relevant: [bowl], relation: inside}
+  - {scene: shopping, text: "put the apple in the bowl and the orange in the basket", error: instruction}
+  - {scene: shopping, text: "do not put the apple in the bowl", error: instruction}
+  - {scene: shelf, text: "put the bottles next to the plant", error: instruction}
+  - {scene: shelf, text: "line up the books", error: instruction}
