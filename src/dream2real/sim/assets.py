@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -534,13 +535,16 @@ def write_obj(asset: Asset, folder: Path, scale: float = 1.0) -> tuple[Path, Pat
     vis, col, mtl, png = (folder / f"{key}{s}" for s in ("_vis.obj", "_col.obj", ".mtl", ".png"))
     if vis.exists() and col.exists():
         return vis, col
+    # write under temporary names and rename, so concurrent processes sharing the
+    # cache never read a half-written file
+    tmp = folder / f".{key}.{os.getpid()}"
     tile, per_row = 4, 32
     rows = int(np.ceil(len(palette) / per_row))
     img = np.zeros((rows * tile, per_row * tile, 3), np.uint8)
     for k, c in enumerate(palette):
         r, cidx = divmod(k, per_row)
         img[r * tile:(r + 1) * tile, cidx * tile:(cidx + 1) * tile] = c
-    Image.fromarray(img).save(png)
+    Image.fromarray(img).save(f"{tmp}.png", format="PNG")
     ks = np.arange(len(palette))
     uv = np.stack([((ks % per_row) * tile + tile / 2) / (per_row * tile),
                    1.0 - ((ks // per_row) * tile + tile / 2) / (rows * tile)], 1)
@@ -559,11 +563,20 @@ def write_obj(asset: Asset, folder: Path, scale: float = 1.0) -> tuple[Path, Pat
     t, n1 = idx + 1, nidx + 1
     lines += [f"f {f[i, 0]}/{t[i]}/{n1[i, 0]} {f[i, 1]}/{t[i]}/{n1[i, 1]} {f[i, 2]}/{t[i]}/{n1[i, 2]}"
               for i in range(len(f))]
-    vis.write_text("\n".join(lines) + "\n")
-    mtl.write_text(f"newmtl palette\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nmap_Kd {png.name}\n")
+    Path(f"{tmp}.vis").write_text("\n".join(lines) + "\n")
+    Path(f"{tmp}.mtl").write_text(f"newmtl palette\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nmap_Kd {png.name}\n")
     clines = [f"v {a:.6f} {b:.6f} {c:.6f}" for a, b, c in v] + [f"f {a} {b} {c}" for a, b, c in f]
-    col.write_text("\n".join(clines) + "\n")
+    Path(f"{tmp}.col").write_text("\n".join(clines) + "\n")
+    for suffix, final in ((".png", png), (".mtl", mtl), (".col", col), (".vis", vis)):
+        os.replace(f"{tmp}{suffix}", final)
     return vis, col
+
+
+def asset_cache_dir() -> Path:
+    """Where generated OBJ files are kept (content-addressed, shared by all worlds)."""
+    root = os.environ.get("DREAM2REAL_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "dream2real")
+    return Path(root) / "assets"
 
 
 def asset_key(shape: dict[str, Any], scale: float) -> str:

@@ -2,17 +2,14 @@
 
 from __future__ import annotations
 
-import shutil
-import tempfile
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from dream2real.scan.camera import CV_TO_GL, Intrinsics
-from dream2real.sim.assets import Asset, generate, write_obj
+from dream2real.sim.assets import Asset, asset_cache_dir, generate, write_obj
 from dream2real.sim.scene import ObjectSpec, SceneSpec
 
 ROBOT_MASK_ID = 255  # mask value of the robot's own pixels
@@ -64,7 +61,7 @@ class SimWorld:
         self.scene = scene
         self.render_cfg = render or RenderConfig()
         self.client = p.connect(p.DIRECT)
-        self._asset_dir = Path(tempfile.mkdtemp(prefix="dream2real-assets-"))
+        self._asset_dir = asset_cache_dir()
         p.setGravity(0, 0, -9.81, physicsClientId=self.client)
         self.objects: dict[str, PlacedObject] = {}
         self._table = self._add_static(generate({"type": "table"}), [0, 0, -TABLE_HEIGHT])
@@ -164,7 +161,6 @@ class SimWorld:
         if self.client is not None:
             self.p.disconnect(physicsClientId=self.client)
             self.client = None
-        shutil.rmtree(self._asset_dir, ignore_errors=True)
 
     def __enter__(self) -> SimWorld:
         return self
