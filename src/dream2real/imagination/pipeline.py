@@ -1,0 +1,172 @@
+"""SceneModel + TaskSpec -> the best physically valid goal pose (see docs/IMAGINATION.md)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from dream2real.errors import UserError
+from dream2real.imagination.config import ImagineConfig
+from dream2real.imagination.poses import CandidateGrid, build_grid, quaternion_xyzw
+from dream2real.imagination.scorers import SCORERS, ScoringContext
+from dream2real.imagination.search import search
+from dream2real.imagination.validity import ValidityResult, check_grid
+
+
+class NoValidPoseError(UserError):
+    """No candidate pose passed the physical checks."""
+
+
+@dataclass
+class ImagineResult:
+    movable_id: int
+    movable_name: str
+    goal_transform: np.ndarray  # (4, 4) pose of the object frame (origin at the scanned centroid, world axes)
+    goal_motion: np.ndarray  # (4, 4) world-frame transform taking the scanned object to the goal
+    goal_position: np.ndarray  # (3,)
+    goal_quaternion: np.ndarray  # (4,) x, y, z, w
+    score: float  # smoothed score of the chosen pose
+    raw_score: float
+    scorer: str
+    scorer_model: str | None
+    timings: dict[str, float]
+    counts: dict[str, int]
+    grid: CandidateGrid
+    valid: np.ndarray  # (X, Y, Z, O) bool
+    scores: np.ndarray  # (X, Y, Z, O) float32, NaN where not scored
+    smoothed: np.ndarray
+    best_index: tuple[int, int, int, int]
+    top: list[dict[str, Any]]
+    images: dict[str, Any] = field(default_factory=dict)  # "best", "topk" (list), "heatmap": uint8 HxWx3
+    search_levels: list[dict] = field(default_factory=list)
+    validity: dict[str, Any] = field(default_factory=dict)
+    task: Any = None
+    config: ImagineConfig | None = None
+    notes: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        r = lambda a, n=6: np.round(np.asarray(a, float), n).tolist()  # noqa: E731
+        return {
+            "movable": {"id": self.movable_id, "name": self.movable_name},
+            "goal": {
+                "position": r(self.goal_position), "quaternion": r(self.goal_quaternion, 8),
+                "transform": r(self.goal_transform), "motion": r(self.goal_motion),
+                "frame": "world (z up, metres); pose of the movable's object frame: origin at its scanned "
+                         "centroid, axes of the world. motion = transform @ inv(scanned pose) maps scanned "
+                         "points to their goal positions",
+                "scanned_centroid": r(self.grid.centroid),
+                "grid_index": list(self.best_index),
+            },
+            "score": float(self.score), "raw_score": float(self.raw_score),
+            "scorer": self.scorer, "scorer_model": self.scorer_model,
+            "timings": {k: round(v, 4) for k, v in self.timings.items()},
+            "counts": self.counts,
+            "grid": {"shape": list(self.grid.shape), "workspace": self.grid.workspace.to_dict(),
+                     "orientations": len(self.grid.rotations)},
+            "search": self.search_levels, "validity": self.validity,
+            "top": self.top,
+            "task": self.task.to_dict() if hasattr(self.task, "to_dict") else None,
+            "config": self.config.to_dict() if self.config else None,
+            "notes": self.notes,
+        }
+
+
+def _visible(task, cfg: ImagineConfig) -> list[int]:
+    ids = [i for i in task.relevant if i != task.movable]
+    if cfg.show_distractors:
+        ids += [i for i in task.distractors if i != task.movable and i not in ids]
+    return ids
+
+
+def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool | None = None) -> ImagineResult:
+    """Find the best goal pose of ``task.movable`` in ``model`` (deterministic for a given seed)."""
+    cfg = cfg or ImagineConfig()
+    timings: dict[str, float] = {}
+    t = time.perf_counter()
+    try:
+        movable = model.object(task.movable)
+    except KeyError:
+        raise UserError(f"the task's movable object id {task.movable} is not in the scene model "
+                        f"(objects: {', '.join(f'{o.id} {o.name}' for o in model.objects)})") from None
+    for i in [*task.relevant, *(task.relation.references if task.relation else [])]:
+        if i != task.movable and all(o.id != i for o in model.objects):
+            raise UserError(f"the task refers to object id {i} which is not in the scene model")
+    grid = build_grid(model, movable, cfg)
+    timings["grid"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    vres: ValidityResult = check_grid(model, movable, grid, cfg, show_progress)
+    timings["validity"] = time.perf_counter() - t
+    counts = vres.counts()
+    if counts["valid"] == 0:
+        raise NoValidPoseError(f"no physically valid pose for the {movable.name} in the workspace "
+                               f"{grid.workspace.to_dict()['min'][:2]}..{grid.workspace.to_dict()['max'][:2]}: "
+                               f"{vres.why_none()}")
+
+    t = time.perf_counter()
+    ctx = ScoringContext(model, task, grid, cfg)
+    scorer = SCORERS.create(cfg.scorer, ctx)
+    timings["scorer_load"] = time.perf_counter() - t
+    size = cfg.render_size or getattr(scorer, "input_size", 0) or 224
+
+    from dream2real.imagination.render import PointRenderer
+
+    t = time.perf_counter()
+    renderer = PointRenderer(model, movable.id, _visible(task, cfg), size, cfg.views, cfg.visual_model,
+                             getattr(scorer, "device", "cpu"))
+    timings["render_setup"] = time.perf_counter() - t
+    acc = {"render": 0.0, "score": 0.0}
+
+    def score_fn(flat: np.ndarray) -> np.ndarray:
+        images = None
+        if scorer.needs_images:
+            t0 = time.perf_counter()
+            images = renderer.render(grid.poses(flat))
+            acc["render"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        s = scorer.score(ctx, flat, images)
+        acc["score"] += time.perf_counter() - t0
+        return s
+
+    t = time.perf_counter()
+    batch = cfg.batch_size if scorer.needs_images else 65536
+    res = search(vres.valid, score_fn, coarse_to_fine=cfg.coarse_to_fine, smoothing=cfg.smoothing,
+                 sigma=cfg.smooth_sigma, size=cfg.smooth_size, stride=cfg.c2f_stride, modes=cfg.c2f_modes,
+                 fraction=cfg.c2f_fraction, batch=batch, top_k=cfg.top_k, show_progress=show_progress)
+    total = time.perf_counter() - t
+    timings["render"] = acc["render"]
+    timings["score"] = acc["score"]
+    timings["search"] = total - acc["render"] - acc["score"]
+
+    best = res.best
+    T = grid.poses(np.array([best]))[0]
+    M = grid.motions(np.array([best]))[0]
+    counts["scored"] = res.n_scored
+    counts["rendered"] = res.n_scored if scorer.needs_images else 0
+    top = []
+    for f in res.top:
+        P = grid.poses(np.array([f]))[0]
+        top.append({"position": np.round(P[:3, 3], 6).tolist(),
+                    "quaternion": np.round(quaternion_xyzw(P[:3, :3]), 8).tolist(),
+                    "score": float(res.smoothed.reshape(-1)[f]), "raw_score": float(res.scores.reshape(-1)[f]),
+                    "grid_index": [int(x[0]) for x in grid.unravel(np.array([f]))]})
+
+    t = time.perf_counter()
+    from dream2real.imagination.output import heatmap_image
+
+    ims = renderer.render(grid.poses(np.array(res.top)))[:, 0].permute(0, 2, 3, 1).cpu().numpy()
+    images = {"best": ims[res.top.index(best)], "topk": list(ims),
+              "heatmap": heatmap_image(model, grid, res.smoothed, vres.valid, best)}
+    timings["figures"] = time.perf_counter() - t
+    timings["total"] = sum(timings.values())
+    return ImagineResult(
+        movable.id, movable.name, T, M, T[:3, 3].copy(), quaternion_xyzw(T[:3, :3]),
+        float(res.smoothed.reshape(-1)[best]), float(res.scores.reshape(-1)[best]), scorer.name,
+        getattr(scorer, "model_name", None), timings, counts, grid, vres.valid, res.scores, res.smoothed,
+        tuple(int(x[0]) for x in grid.unravel(np.array([best]))), top, images, res.levels,
+        {"voxel": [round(float(v), 6) for v in vres.voxel], "lattice": list(vres.lattice_shape),
+         "seconds": {k: round(v, 4) for k, v in vres.seconds.items()}},
+        task, cfg, [])

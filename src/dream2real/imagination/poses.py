@@ -1,0 +1,171 @@
+"""Candidate goal poses: a regular grid of positions times discretised orientations.
+
+Object frame (the convention of every goal pose this stage returns): origin at the movable
+object's *original* centroid (mean of its fused surface points), axes parallel to the world's.
+A candidate is a rotation ``R`` about that centroid and a translation ``t`` (where the centroid
+goes), so a scanned point ``p`` moves to ``R (p - c) + t``. The pose of the object frame is the
+4x4 ``[R | t]``; the world-frame motion that takes the scanned object to the goal is
+``[R | t - R c]``.
+
+Grid axes: ``xs`` and ``ys`` are centroid positions; ``zs`` are heights of the object's *lowest
+point* (so every orientation can rest on the same support levels); the centroid height of
+candidate ``(i, j, k, o)`` is ``zs[k] - low[o]``. Score and validity arrays have shape
+``(X, Y, Z, O)``.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from dream2real.errors import UserError
+from dream2real.imagination.config import ImagineConfig
+from dream2real.perception.model import ObjectModel, SceneModel
+
+
+def axis_rotations(kind: str) -> np.ndarray:
+    """(O, 3, 3) rotations: identity only, or the 24 proper axis-aligned rotations (identity first)."""
+    if kind == "none":
+        return np.eye(3)[None]
+    mats = []
+    for perm in itertools.permutations(range(3)):
+        for signs in itertools.product((1, -1), repeat=3):
+            m = np.zeros((3, 3))
+            m[np.arange(3), perm] = signs
+            if np.linalg.det(m) > 0:
+                mats.append(m)
+    mats.sort(key=lambda m: (not np.allclose(m, np.eye(3)), tuple(-m.reshape(-1))))
+    return np.array(mats)
+
+
+@dataclass
+class Workspace:
+    lo: np.ndarray  # (3,) x, y min and lowest-point height min
+    hi: np.ndarray  # (3,)
+    source: str
+
+    def to_dict(self) -> dict:
+        return {"min": self.lo.round(5).tolist(), "max": self.hi.round(5).tolist(), "source": self.source}
+
+
+def support_height(model: SceneModel) -> float:
+    """Height of the support plane below the scene centre (plane a x + b y + c z + d = 0, c > 0)."""
+    a, b, c, d = (float(v) for v in model.support_plane)
+    if abs(c) < 1e-6:
+        return 0.0
+    cx, cy = (model.support.centroid[:2] if len(model.support.points) else (0.0, 0.0))
+    return float(-(a * cx + b * cy + d) / c)
+
+
+def default_workspace(model: SceneModel, movable: ObjectModel, cfg: ImagineConfig) -> Workspace:
+    """Explicit config > ``model.config['workspace']`` > support bounds trimmed around the objects."""
+    ws = cfg.workspace
+    source = "config"
+    if ws is None:
+        ws = model.config.get("workspace") if isinstance(model.config, dict) else None
+        source = "scene model"
+    z0 = support_height(model) + cfg.height_clearance
+    others = [o for o in model.objects if o.id != movable.id and len(o.points)]
+    top = max([float(o.points[:, 2].max()) for o in others], default=z0) + cfg.height_clearance
+    if ws is not None:
+        ws = [float(v) for v in ws]
+        zlo, zhi = (ws[4], ws[5]) if len(ws) == 6 else (z0, top)
+        if ws[2] <= ws[0] or ws[3] <= ws[1] or zhi < zlo:
+            raise UserError(f"workspace {ws} is empty; give [xmin, ymin, xmax, ymax] with min < max")
+        return Workspace(np.array([ws[0], ws[1], zlo]), np.array([ws[2], ws[3], zhi]), source)
+    # Default: the support surfaces' x-y bounds, trimmed to the objects' bounding box plus a margin of
+    # the movable's size (a scan sees far more table than the objects use, which would waste the grid).
+    pts = [o.points for o in [*model.objects] if len(o.points)]
+    if len(model.support.points):
+        slo, shi = model.support.points[:, :2].min(0), model.support.points[:, :2].max(0)
+    else:
+        slo, shi = np.full(2, -np.inf), np.full(2, np.inf)
+    if pts:
+        allp = np.concatenate(pts)[:, :2]
+        margin = max(0.05, float(movable.size[:2].max()))
+        olo, ohi = allp.min(0) - margin, allp.max(0) + margin
+        lo, hi = np.maximum(slo, olo), np.minimum(shi, ohi)
+    else:
+        lo, hi = slo, shi
+    if not np.all(np.isfinite(lo)) or np.any(hi <= lo):
+        raise UserError("cannot derive a workspace: the scene model has no support points or objects; "
+                        "pass a workspace [xmin, ymin, xmax, ymax]")
+    return Workspace(np.array([lo[0], lo[1], z0]), np.array([hi[0], hi[1], top]), "support bounds")
+
+
+@dataclass
+class CandidateGrid:
+    xs: np.ndarray  # (X,) centroid x
+    ys: np.ndarray  # (Y,) centroid y
+    zs: np.ndarray  # (Z,) height of the lowest point
+    rotations: np.ndarray  # (O, 3, 3)
+    low: np.ndarray  # (O,) lowest z of the rotated object-frame points
+    ext_lo: np.ndarray  # (O, 3) rotated object-frame bbox min
+    ext_hi: np.ndarray  # (O, 3) rotated object-frame bbox max
+    centroid: np.ndarray  # (3,) original centroid = object-frame origin
+    workspace: Workspace
+
+    @property
+    def shape(self) -> tuple[int, int, int, int]:
+        return (len(self.xs), len(self.ys), len(self.zs), len(self.rotations))
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.shape))
+
+    def unravel(self, flat: np.ndarray) -> tuple[np.ndarray, ...]:
+        return np.unravel_index(np.asarray(flat, np.int64), self.shape)
+
+    def translations(self, flat: np.ndarray) -> np.ndarray:
+        """(N, 3) goal centroid positions of flat candidate indices."""
+        i, j, k, o = self.unravel(flat)
+        return np.stack([self.xs[i], self.ys[j], self.zs[k] - self.low[o]], axis=1)
+
+    def rotation_of(self, flat: np.ndarray) -> np.ndarray:
+        return self.rotations[self.unravel(flat)[3]]
+
+    def poses(self, flat: np.ndarray) -> np.ndarray:
+        """(N, 4, 4) poses of the object frame (see the module doc)."""
+        flat = np.atleast_1d(flat)
+        T = np.tile(np.eye(4), (len(flat), 1, 1))
+        T[:, :3, :3] = self.rotation_of(flat)
+        T[:, :3, 3] = self.translations(flat)
+        return T
+
+    def motions(self, flat: np.ndarray) -> np.ndarray:
+        """(N, 4, 4) world-frame transforms mapping scanned points to their goal positions."""
+        T = self.poses(flat)
+        T[:, :3, 3] -= T[:, :3, :3] @ self.centroid
+        return T
+
+
+def _axis(lo: float, hi: float, n: int) -> np.ndarray:
+    return np.array([0.5 * (lo + hi)]) if n == 1 else np.linspace(lo, hi, n)
+
+
+def build_grid(model: SceneModel, movable: ObjectModel, cfg: ImagineConfig) -> CandidateGrid:
+    if not len(movable.points):
+        raise UserError(f"movable object {movable.name!r} has no points in the scene model; rebuild it")
+    ws = default_workspace(model, movable, cfg)
+    c = movable.centroid.astype(np.float64)
+    q = movable.points.astype(np.float64) - c
+    rots = axis_rotations(cfg.orientations)
+    rq = np.einsum("oij,nj->oni", rots, q)
+    ext_lo, ext_hi = rq.min(1), rq.max(1)
+    foot = ext_hi[:, :2] - ext_lo[:, :2]
+    room = ws.hi[:2] - ws.lo[:2]
+    if not np.any(np.all(foot <= room + 1e-9, axis=1)):
+        raise UserError(f"movable object {movable.name!r} ({foot.min(0)[0]:.3f} x {foot.min(0)[1]:.3f} m) is too "
+                        f"large for the workspace ({room[0]:.3f} x {room[1]:.3f} m) in every orientation; "
+                        "enlarge the workspace")
+    nx, ny, nz = cfg.grid
+    return CandidateGrid(_axis(ws.lo[0], ws.hi[0], nx), _axis(ws.lo[1], ws.hi[1], ny),
+                         np.array([ws.lo[2]]) if nz == 1 else np.linspace(ws.lo[2], ws.hi[2], nz),
+                         rots, ext_lo[:, 2].copy(), ext_lo, ext_hi, c, ws)
+
+
+def quaternion_xyzw(R: np.ndarray) -> np.ndarray:
+    return Rotation.from_matrix(R).as_quat()

@@ -1,0 +1,222 @@
+"""Offline geometric scoring of a TaskSpec's spatial relation on imagined arrangements.
+
+Every relation is a graded score in [0, 1] (smooth, so the search and the smoothing see a
+landscape rather than a 0/1 plateau), computed from the moved object's bounding box at the
+candidate pose and the references' centroids/boxes from the SceneModel. Directions follow the
+first scan camera: *front* is toward it (smaller horizontal distance; for a near-overhead camera,
+toward the bottom of its image, where the robot stands), *left/right* as seen in its image.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dream2real.errors import UserError
+from dream2real.perception.model import SceneModel
+
+
+@dataclass
+class RefBox:
+    centroid: np.ndarray  # (3,)
+    lo: np.ndarray
+    hi: np.ndarray
+
+    @property
+    def half(self) -> np.ndarray:
+        return 0.5 * (self.hi - self.lo)
+
+    @property
+    def center(self) -> np.ndarray:
+        return 0.5 * (self.hi + self.lo)
+
+
+def _g(x, s):
+    return np.exp(-0.5 * (np.asarray(x) / s) ** 2)
+
+
+def _sig(x, s):
+    return 1.0 / (1.0 + np.exp(-np.clip(np.asarray(x) / s, -50, 50)))
+
+
+class RelationGeometry:
+    """Precomputed references and camera directions for one task."""
+
+    def __init__(self, model: SceneModel, relation_type: str, references: list[int]) -> None:
+        self.type = relation_type
+        try:
+            objs = [model.object(i) for i in references]
+        except KeyError as exc:
+            raise UserError(f"the relation refers to object id {exc} which is not in the scene model") from None
+        if not objs and relation_type not in ("row", "triangle", "x_shape"):
+            raise UserError(f"relation {relation_type!r} needs a reference object")
+        self.refs = [RefBox(o.centroid.astype(np.float64), *(b.astype(np.float64) for b in o.bbox)) for o in objs]
+        self.all_refs = list(self.refs)
+        if relation_type in ("row", "triangle", "x_shape") and len(self.refs) > 2:
+            self.refs = self._pattern_members(self.refs)
+        cam = model.poses[0]
+        eye = cam[:3, 3]
+        axis = cam[:3, 2]
+        self.right = self._horizontal(cam[:3, 0], np.array([0.0, -1.0]))
+        self.overhead = abs(axis[2]) > np.cos(np.deg2rad(30))
+        down = self._horizontal(cam[:3, 1], np.array([-1.0, 0.0]))
+        self.eye = eye
+        self.image_down = down
+
+    @staticmethod
+    def _horizontal(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+        h = np.asarray(v[:2], float)
+        n = np.linalg.norm(h)
+        return h / n if n > 1e-6 else fallback
+
+    def front_dir(self, ref: RefBox) -> np.ndarray:
+        if self.overhead:
+            return self.image_down
+        return self._horizontal(self.eye[:2] - ref.centroid[:2], self.image_down)
+
+    # ------------------------------------------------------------------ scoring
+    def score(self, c: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Scores of N candidates: moved centroid c (N, 3) and moved bbox lo/hi (N, 3)."""
+        fn = getattr(self, f"_{self.type}", None)
+        if fn is None:
+            raise UserError(f"the offline relations scorer does not handle relation {self.type!r}; use --scorer clip")
+        return np.clip(np.asarray(fn(c, lo, hi), np.float64), 0.0, 1.0)
+
+    def _level(self, lo, ref: RefBox, s=0.03):
+        """Resting at the reference's level (same support)."""
+        return _g(lo[:, 2] - ref.lo[2], s)
+
+    def _gap(self, lo, hi, ref: RefBox):
+        """Signed horizontal gap between boxes (negative when footprints overlap)."""
+        gx = np.maximum(ref.lo[0] - hi[:, 0], lo[:, 0] - ref.hi[0])
+        gy = np.maximum(ref.lo[1] - hi[:, 1], lo[:, 1] - ref.hi[1])
+        pos = np.sqrt(np.maximum(gx, 0) ** 2 + np.maximum(gy, 0) ** 2)
+        return np.where((gx < 0) & (gy < 0), np.maximum(gx, gy), pos)
+
+    def _inside(self, c, lo, hi):
+        r = self.refs[0]
+        d = np.linalg.norm(c[:, :2] - r.center[:2], axis=1)
+        s = max(0.3 * float(r.half[:2].min()), 0.01)
+        below_rim = _sig(r.hi[2] - c[:, 2], 0.01)
+        low = _g(lo[:, 2] - r.lo[2], max(0.5 * float(r.hi[2] - r.lo[2]), 0.01))
+        return _g(d, s) * below_rim * (0.5 + 0.5 * low)
+
+    def _on(self, c, lo, hi):
+        r = self.refs[0]
+        d = np.linalg.norm(c[:, :2] - r.center[:2], axis=1)
+        return _g(d, max(0.4 * float(r.half[:2].min()), 0.01)) * _g(lo[:, 2] - r.hi[2], 0.015)
+
+    def _under(self, c, lo, hi):
+        r = self.refs[0]
+        d = np.linalg.norm(c[:, :2] - r.center[:2], axis=1)
+        return _g(d, max(0.4 * float(r.half[:2].min()), 0.01)) * _sig(r.lo[2] - hi[:, 2], 0.01)
+
+    def _beside(self, c, lo, hi):
+        r = self.refs[0]
+        return _g(self._gap(lo, hi, r) - 0.02, 0.02) * self._level(lo, r)
+
+    def _near(self, c, lo, hi):
+        r = self.refs[0]
+        g = self._gap(lo, hi, r)
+        return np.exp(-np.maximum(g, 0) / 0.06) * _sig(g + 0.005, 0.004) * self._level(lo, r)
+
+    def _directional(self, c, lo, hi, direction: np.ndarray, r: RefBox):
+        rel = c[:, :2] - r.centroid[:2]
+        a = rel @ direction
+        lat = rel @ np.array([-direction[1], direction[0]])
+        half_sum = np.abs(direction) @ r.half[:2] + np.abs((hi - lo)[:, :2] * 0.5) @ np.abs(direction)
+        width = max(float(np.abs(np.array([-direction[1], direction[0]])) @ r.half[:2]), 0.02)
+        return _g(a - half_sum - 0.03, 0.03) * _g(lat, width) * self._level(lo, r)
+
+    def _in_front_of(self, c, lo, hi):
+        r = self.refs[0]
+        return self._directional(c, lo, hi, self.front_dir(r), r)
+
+    def _behind(self, c, lo, hi):
+        r = self.refs[0]
+        return self._directional(c, lo, hi, -self.front_dir(r), r)
+
+    def _right_of(self, c, lo, hi):
+        return self._directional(c, lo, hi, self.right, self.refs[0])
+
+    def _left_of(self, c, lo, hi):
+        return self._directional(c, lo, hi, -self.right, self.refs[0])
+
+    def _between(self, c, lo, hi):
+        if len(self.refs) < 2:
+            return self._near(c, lo, hi)
+        a, b = self.refs[0].centroid[:2], self.refs[1].centroid[:2]
+        mid, ab = 0.5 * (a + b), b - a
+        L = max(float(np.linalg.norm(ab)), 1e-3)
+        u = ab / L
+        rel = c[:, :2] - mid
+        along, lat = rel @ u, rel @ np.array([-u[1], u[0]])
+        return _g(along, 0.2 * L) * _g(lat, 0.025) * self._level(lo, self.refs[0])
+
+    # ------------------------------------------------------------------ patterns
+    @staticmethod
+    def _pattern_members(refs: list[RefBox]) -> list[RefBox]:
+        """The like objects that form the pattern: the largest group linked at about the typical spacing
+        (a parser may name every ball on the table; strays far from the pattern are left out)."""
+        P = np.array([r.centroid[:2] for r in refs])
+        d = np.linalg.norm(P[:, None] - P[None], axis=-1)
+        np.fill_diagonal(d, np.inf)
+        link = 1.6 * float(np.median(d.min(1)))
+        from scipy.sparse.csgraph import connected_components
+
+        n, lab = connected_components(d <= link, directed=False)
+        big = np.bincount(lab).argmax()
+        keep = [r for r, lb in zip(refs, lab, strict=True) if lb == big]
+        return keep if len(keep) >= 2 else refs
+
+    def _spacing(self) -> float:
+        P = np.array([r.centroid[:2] for r in self.refs])
+        if len(P) < 2:
+            return 0.05
+        d = np.linalg.norm(P[:, None] - P[None], axis=-1)
+        d[np.eye(len(P), dtype=bool)] = np.inf
+        return float(np.median(d.min(1)))
+
+    def _row(self, c, lo, hi):
+        if len(self.refs) < 2:
+            return self._beside(c, lo, hi)
+        P = np.array([r.centroid for r in self.refs])
+        m = P.mean(0)
+        _, _, vt = np.linalg.svd(P[:, :2] - m[:2])
+        u = vt[0]
+        order = np.argsort((P[:, :2] - m[:2]) @ u)
+        P = P[order]
+        steps = np.diff(P, axis=0)
+        step = steps.mean(0)
+        d = max(float(np.linalg.norm(step[:2])), 1e-3)
+        ends = np.stack([P[0] - step, P[-1] + step])
+        dist = np.linalg.norm(c[:, None, :] - ends[None], axis=-1).min(1)
+        ext_ref = np.mean([r.hi - r.lo for r in self.refs], axis=0)
+        ext = hi - lo
+        shape = _g(np.linalg.norm(ext - ext_ref, axis=1), 0.2 * float(np.linalg.norm(ext_ref)) + 1e-3)
+        return _g(dist, 0.3 * d) * shape
+
+    def _symmetric(self, c, k: int):
+        """Completes a k-fold rotationally symmetric pattern with the references (in x-y)."""
+        P = np.array([r.centroid[:2] for r in self.refs])
+        d = self._spacing()
+        n = len(c)
+        out = np.empty(n)
+        ang = 2 * np.pi / k
+        rot = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
+        zref = np.mean([r.centroid[2] for r in self.refs])
+        for s in range(0, n, 4096):
+            cc = c[s:s + 4096, :2]
+            S = np.concatenate([np.broadcast_to(P, (len(cc), *P.shape)), cc[:, None]], axis=1)  # (b, n+1, 2)
+            m = S.mean(1, keepdims=True)
+            Sr = (S - m) @ rot.T + m
+            dist = np.linalg.norm(Sr[:, :, None] - S[:, None], axis=-1).min(2)
+            out[s:s + 4096] = dist.mean(1)
+        return np.exp(-out / (0.15 * d)) * _g(c[:, 2] - zref, 0.02)
+
+    def _triangle(self, c, lo, hi):
+        return self._symmetric(c, 3)
+
+    def _x_shape(self, c, lo, hi):
+        return self._symmetric(c, 4)

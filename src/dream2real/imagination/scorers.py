@@ -1,0 +1,236 @@
+"""Scorers of imagined arrangements, registered by name.
+
+- ``clip``: transformers ``CLIPModel`` (name or local folder, never downloaded). Score =
+  sim(image, goal caption) / sim(image, normalising caption); ``use_norm=False`` drops the
+  division (D2R-No-Norm), ``vis_prior`` scores the normalising caption alone (D2R-Vis-Prior).
+  Several views are averaged.
+- ``relations``: offline geometric score of the TaskSpec's relation (:mod:`.relations`).
+- ``random``: a seeded hash of the pose index (Physics-Only).
+- ``auto``: ``clip`` when its weights load, otherwise ``relations`` with a printed notice.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from dream2real.errors import UserError, WeightsNotFoundError
+from dream2real.registry import Registry
+
+CLIP_GPU_DEFAULT = "openai/clip-vit-large-patch14-336"
+CLIP_CPU_DEFAULT = "openai/clip-vit-base-patch32"
+OPENAI_MEAN = (0.48145466, 0.4578275, 0.40821073)
+OPENAI_STD = (0.26862954, 0.26130258, 0.27577711)
+
+
+@dataclass
+class ScoringContext:
+    model: Any  # SceneModel
+    task: Any  # TaskSpec
+    grid: Any  # CandidateGrid
+    cfg: Any  # ImagineConfig
+
+
+class Scorer(Protocol):
+    name: str
+    needs_images: bool
+    input_size: int  # preferred render size (0 = any)
+
+    def score(self, ctx: ScoringContext, flat: np.ndarray, images: Any | None) -> np.ndarray: ...
+
+
+SCORERS: Registry[Scorer] = Registry("scorer")
+
+
+def resolve_device(device: str) -> str:
+    if device != "auto":
+        return device
+    import torch
+
+    return "cuda" if torch.cuda.is_available() else "cpu"
+
+
+# ---------------------------------------------------------------------------- relations
+class RelationsScorer:
+    name = "relations"
+    needs_images = False
+    input_size = 0
+
+    def __init__(self, ctx: ScoringContext) -> None:
+        from dream2real.imagination.relations import RelationGeometry
+
+        rel = ctx.task.relation
+        if rel is None:
+            raise UserError("the instruction has no spatial relation the offline relations scorer understands "
+                            "(inside, on, beside, near, in front of, behind, left/right of, under, between, row, "
+                            "triangle, X); rephrase it or use --scorer clip")
+        self.geom = RelationGeometry(ctx.model, rel.type, list(rel.references))
+        self.geom.score(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)))  # fail early on unknown types
+
+    def score(self, ctx: ScoringContext, flat: np.ndarray, images: Any | None = None) -> np.ndarray:
+        g = ctx.grid
+        t = g.translations(flat)
+        o = g.unravel(flat)[3]
+        return self.geom.score(t, t + g.ext_lo[o], t + g.ext_hi[o])
+
+
+@SCORERS.register("relations")
+def _relations(ctx: ScoringContext) -> Scorer:
+    return RelationsScorer(ctx)
+
+
+# ---------------------------------------------------------------------------- random
+class RandomScorer:
+    name = "random"
+    needs_images = False
+    input_size = 0
+
+    def __init__(self, ctx: ScoringContext) -> None:
+        self.seed = np.uint64(ctx.cfg.seed & 0xFFFFFFFF)
+
+    def score(self, ctx: ScoringContext, flat: np.ndarray, images: Any | None = None) -> np.ndarray:
+        # splitmix64 of (index, seed): the same pose always gets the same score, whatever is scored with it
+        with np.errstate(over="ignore"):
+            x = np.asarray(flat, np.uint64) * np.uint64(0x9E3779B97F4A7C15) + self.seed * np.uint64(0xBF58476D1CE4E5B9)
+            x ^= x >> np.uint64(30)
+            x *= np.uint64(0xBF58476D1CE4E5B9)
+            x ^= x >> np.uint64(27)
+            x *= np.uint64(0x94D049BB133111EB)
+            x ^= x >> np.uint64(31)
+        return (x >> np.uint64(11)).astype(np.float64) / float(1 << 53)
+
+
+@SCORERS.register("random")
+def _random(ctx: ScoringContext) -> Scorer:
+    return RandomScorer(ctx)
+
+
+# ---------------------------------------------------------------------------- clip
+def _hf_cache_dir() -> str:
+    try:
+        from huggingface_hub.constants import HF_HUB_CACHE
+
+        return str(HF_HUB_CACHE)
+    except Exception:  # pragma: no cover - very old hub
+        return str(Path.home() / ".cache" / "huggingface" / "hub")
+
+
+def clip_weights_available(name: str) -> bool:
+    """Cheap check (no transformers import): a local folder with a config, or a cached snapshot."""
+    p = Path(name).expanduser()
+    if p.is_dir():
+        return (p / "config.json").is_file()
+    try:
+        from huggingface_hub import try_to_load_from_cache
+
+        return isinstance(try_to_load_from_cache(name, "config.json"), str)
+    except Exception:
+        return False
+
+
+def _missing(name: str) -> WeightsNotFoundError:
+    return WeightsNotFoundError(
+        f"CLIP weights {name!r} not found (looked in the folder {Path(name).expanduser()} and the Hugging Face "
+        f"cache {_hf_cache_dir()}; downloads are disabled); on a connected machine run "
+        f"`huggingface-cli download {name}` and copy the cache, or pass --clip-model /path/to/saved/model")
+
+
+class ClipScorer:
+    name = "clip"
+    needs_images = True
+
+    def __init__(self, ctx: ScoringContext) -> None:
+        os.environ.setdefault("HF_HUB_OFFLINE", "1")
+        os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
+        import torch
+
+        cfg = ctx.cfg
+        self.device = resolve_device(cfg.device)
+        name = cfg.clip_model or (CLIP_GPU_DEFAULT if self.device.startswith("cuda") else CLIP_CPU_DEFAULT)
+        self.model_name = name
+        if not clip_weights_available(name):
+            raise _missing(name)
+        try:
+            from transformers import AutoTokenizer, CLIPModel
+
+            self.model = CLIPModel.from_pretrained(name, local_files_only=True).to(self.device).eval()
+            self.tokenizer = AutoTokenizer.from_pretrained(name, local_files_only=True)
+        except (OSError, ValueError) as exc:
+            raise _missing(name) from exc
+        mean, std = OPENAI_MEAN, OPENAI_STD
+        pp = Path(name).expanduser() / "preprocessor_config.json"
+        if pp.is_file():
+            import json
+
+            d = json.loads(pp.read_text())
+            mean, std = tuple(d.get("image_mean", mean)), tuple(d.get("image_std", std))
+        self.mean = torch.tensor(mean, device=self.device).view(1, 3, 1, 1)
+        self.std = torch.tensor(std, device=self.device).view(1, 3, 1, 1)
+        self.input_size = int(self.model.config.vision_config.image_size)
+        self.batch = cfg.batch_size
+        self.use_norm, self.vis_prior = cfg.use_norm, cfg.vis_prior
+        caps = [ctx.task.goal_caption, ctx.task.normalising_caption]
+        with torch.no_grad():
+            tok = self.tokenizer(caps, padding=True, truncation=True, return_tensors="pt").to(self.device)
+            tf = self.model.get_text_features(**tok)
+            tf = tf if isinstance(tf, torch.Tensor) else tf.pooler_output
+            self.text = torch.nn.functional.normalize(tf.float(), dim=-1)
+        self.scale = float(self.model.logit_scale.detach().exp())
+
+    def preprocess(self, images):
+        """uint8/float (N, 3, H, W) tensors -> normalised model input (resize on the tensor, no PIL)."""
+        import torch
+
+        x = images.to(self.device, non_blocking=True).float()
+        if images.dtype == torch.uint8:
+            x = x / 255.0
+        if x.shape[-1] != self.input_size or x.shape[-2] != self.input_size:
+            x = torch.nn.functional.interpolate(x, size=(self.input_size, self.input_size), mode="bicubic",
+                                                align_corners=False, antialias=True).clamp(0, 1)
+        return (x - self.mean) / self.std
+
+    def similarities(self, images):
+        """(N, 2) scaled cosine similarities to (goal, normalising) captions."""
+        import torch
+
+        out = []
+        with torch.no_grad():
+            for s in range(0, len(images), self.batch):
+                f = self.model.get_image_features(pixel_values=self.preprocess(images[s:s + self.batch]))
+                f = f if isinstance(f, torch.Tensor) else f.pooler_output
+                out.append(self.scale * torch.nn.functional.normalize(f.float(), dim=-1) @ self.text.T)
+        return torch.cat(out).cpu().numpy().astype(np.float64)
+
+    def score(self, ctx: ScoringContext, flat: np.ndarray, images: Any | None) -> np.ndarray:
+        if images is None:
+            raise ValueError("clip scorer needs rendered images")
+        B, V = images.shape[:2]
+        sims = self.similarities(images.reshape(B * V, *images.shape[2:])).reshape(B, V, 2)
+        goal, norm = sims[..., 0], sims[..., 1]
+        if self.vis_prior:
+            s = norm
+        elif self.use_norm:
+            s = goal / np.where(np.abs(norm) < 1e-6, 1e-6, norm)
+        else:
+            s = goal
+        return s.mean(1)
+
+
+@SCORERS.register("clip")
+def _clip(ctx: ScoringContext) -> Scorer:
+    return ClipScorer(ctx)
+
+
+@SCORERS.register("auto")
+def _auto(ctx: ScoringContext) -> Scorer:
+    try:
+        return ClipScorer(ctx)
+    except WeightsNotFoundError as exc:
+        print(f"dream2real imagine: notice: {str(exc).split(';')[0]}; using the offline relations scorer instead",
+              file=sys.stderr)
+        return RelationsScorer(ctx)

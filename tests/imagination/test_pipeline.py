@@ -1,0 +1,135 @@
+"""imagine() end to end, the run folder, bad input and the CLI command."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from conftest import make_task
+from dream2real.errors import UserError
+from dream2real.imagination import ImagineConfig, NoValidPoseError, imagine, write_run
+from dream2real.utils.io import OutputExistsError
+
+CFG = ImagineConfig(grid=(41, 41, 3), scorer="relations")
+
+
+def test_deterministic_and_complete(scene):
+    a = imagine(scene, make_task(), CFG, show_progress=False)
+    b = imagine(scene, make_task(), CFG, show_progress=False)
+    assert np.array_equal(a.goal_transform, b.goal_transform)
+    assert a.scorer == "relations"
+    T = a.goal_transform
+    assert np.allclose(T[:3, 3], a.goal_position) and a.goal_quaternion.shape == (4,)
+    # the motion moves the scanned centroid onto the goal position
+    c = scene.object(1).centroid
+    assert np.allclose(a.goal_motion[:3, :3] @ c + a.goal_motion[:3, 3], a.goal_position, atol=1e-6)
+    assert a.valid[a.best_index]
+    assert {"sampled", "valid", "scored"} <= set(a.counts) and a.counts["scored"] <= a.counts["valid"]
+    assert {"validity", "score", "search"} <= set(a.timings)
+    assert a.images["best"].shape[2] == 3 and len(a.images["topk"]) == len(a.top)
+
+
+def test_random_scorer_is_seeded(scene):
+    cfg = CFG.replace(scorer="random", seed=5)
+    a = imagine(scene, make_task(), cfg, show_progress=False)
+    b = imagine(scene, make_task(), cfg, show_progress=False)
+    c = imagine(scene, make_task(), cfg.replace(seed=6), show_progress=False)
+    assert a.best_index == b.best_index and a.valid[a.best_index] and c.valid[c.best_index]
+
+
+def test_ablation_switches_run(scene):
+    r = imagine(scene, make_task(), CFG.replace(smoothing=False, coarse_to_fine=False, show_distractors=True,
+                                                visual_model="one_view"), show_progress=False)
+    assert r.counts["scored"] == r.counts["valid"]
+
+
+def test_write_run(scene, tmp_path):
+    r = imagine(scene, make_task(), CFG, show_progress=False)
+    out = write_run(r, tmp_path / "run")
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["best.png", "heatmap.png", "report.html", "result.json", "scores.npz", "topk.png"]
+    d = json.loads((out / "result.json").read_text())
+    assert len(d["goal"]["position"]) == 3 and len(d["goal"]["quaternion"]) == 4
+    assert np.array(d["goal"]["transform"]).shape == (4, 4)
+    assert d["movable"] == {"id": 1, "name": "ball"} and d["scorer"] == "relations"
+    assert "heatmap.png" in (out / "report.html").read_text()
+    with pytest.raises(OutputExistsError):
+        write_run(r, tmp_path / "run")
+    write_run(r, tmp_path / "run", overwrite=True)
+
+
+def test_no_valid_pose_says_why(scene):
+    # a workspace inside the block: every pose collides
+    cfg = CFG.replace(workspace=(0.03, -0.07, 0.17, 0.07, 0.003, 0.04), grid=(5, 5, 2))
+    with pytest.raises(NoValidPoseError, match="collide"):
+        imagine(scene, make_task(), cfg, show_progress=False)
+    # every height far above anything: unsupported
+    cfg = CFG.replace(workspace=(-0.2, -0.2, 0.2, 0.2, 0.3, 0.4), grid=(5, 5, 2))
+    with pytest.raises(NoValidPoseError, match="nothing within the support gap"):
+        imagine(scene, make_task(), cfg, show_progress=False)
+
+
+def test_bad_task_ids(scene):
+    t = make_task()
+    t.movable = 99
+    with pytest.raises(UserError, match="99"):
+        imagine(scene, t, CFG, show_progress=False)
+
+
+# ------------------------------------------------------------------------ CLI
+@pytest.fixture
+def fake_perception(monkeypatch, scene):
+    import dream2real.perception as perception
+
+    calls = {}
+
+    @dataclasses.dataclass
+    class PerceptionConfig:  # stands in for the perception stage's config
+        segmenter: str = "geometric"
+        labels: str = "oracle"
+
+        def __post_init__(self):
+            calls["cfg"] = dataclasses.asdict(self)
+
+    def load_or_build(scan_root, cfg=None, rebuild=False):
+        calls["scan"] = scan_root
+        return scene
+
+    monkeypatch.setattr(perception, "PerceptionConfig", PerceptionConfig, raising=False)
+    monkeypatch.setattr(perception, "load_or_build", load_or_build, raising=False)
+    return calls
+
+
+def test_cli_imagine(tmp_path, fake_perception, capsys):
+    from dream2real.cli import main
+
+    out = tmp_path / "run"
+    rc = main(["imagine", str(tmp_path), "put the ball next to the block", "--out", str(out), "--scorer",
+               "relations", "--grid", "31x31x3", "--segmenter", "sam"])
+    assert rc == 0, capsys.readouterr().err
+    d = json.loads((out / "result.json").read_text())
+    assert d["movable"]["name"] == "ball" and d["scorer"] == "relations"
+    assert "parse" in d["timings"] and fake_perception["cfg"] == {"segmenter": "sam", "labels": "oracle"}
+    assert (out / "report.html").is_file()
+
+
+def test_cli_missing_weights_writes_nothing(tmp_path, fake_perception, capsys):
+    from dream2real.cli import main
+
+    out = tmp_path / "run"
+    rc = main(["imagine", str(tmp_path), "put the ball next to the block", "--out", str(out), "--scorer", "clip",
+               "--clip-model", str(tmp_path / "no-such-model"), "--grid", "11x11x1"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "no-such-model" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists() and not list(tmp_path.glob(".run*"))
+
+
+def test_cli_bad_grid(tmp_path, fake_perception, capsys):
+    from dream2real.cli import main
+
+    rc = main(["imagine", str(tmp_path), "put the ball next to the block", "--out", str(tmp_path / "r"),
+               "--grid", "huge"])
+    assert rc == 2 and "--grid" in capsys.readouterr().err

@@ -1,0 +1,100 @@
+"""Candidate grids and the FFT validity checks against per-point and exact mesh checks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dream2real.errors import UserError
+from dream2real.imagination import GRID_PRESETS, ImagineConfig, parse_grid
+from dream2real.imagination.exact import exact_check
+from dream2real.imagination.poses import axis_rotations, build_grid
+from dream2real.imagination.validity import check_grid, check_poses
+
+
+def test_axis24_rotations_are_the_proper_signed_permutations():
+    R = axis_rotations("axis24")
+    assert R.shape == (24, 3, 3)
+    assert np.allclose(R[0], np.eye(3))
+    assert np.allclose(np.linalg.det(R), 1.0)
+    assert len({tuple(r.reshape(-1).astype(int)) for r in R}) == 24
+    assert axis_rotations("none").shape == (1, 3, 3)
+
+
+@pytest.mark.parametrize("name,total", [("shopping", 70_000), ("pool", 112_500), ("shelf", 829_440)])
+def test_paper_grid_presets(name, total):
+    shape, ori = parse_grid(name)
+    n_ori = 24 if ori == "axis24" else 1
+    assert int(np.prod(shape)) * n_ori == total
+    assert name in GRID_PRESETS
+
+
+def test_parse_grid_custom_and_bad():
+    assert parse_grid("60x40x5") == ((60, 40, 5), None)
+    with pytest.raises(UserError):
+        parse_grid("lots")
+
+
+def test_grid_geometry(scene):
+    cfg = ImagineConfig(grid=(11, 11, 3))
+    g = build_grid(scene, scene.object(1), cfg)
+    assert g.shape == (11, 11, 3, 1)
+    assert np.isclose(g.xs[0], -0.25) and np.isclose(g.xs[-1], 0.25)  # workspace from the model's config
+    T = g.poses(np.arange(g.size))
+    M = g.motions(np.arange(g.size))
+    c = scene.object(1).centroid
+    # the motion takes the scanned centroid to the pose's position, and the lowest point to the grid height
+    assert np.allclose(np.einsum("nij,j->ni", M[:, :3, :3], c) + M[:, :3, 3], T[:, :3, 3], atol=1e-6)
+    i, j, k, o = g.unravel(np.arange(g.size))
+    low = (scene.object(1).points - c)[:, 2].min()
+    assert np.allclose(T[:, 2, 3] + low, g.zs[k])
+
+
+def test_too_large_movable(scene):
+    with pytest.raises(UserError, match="too large"):
+        build_grid(scene, scene.object(4), ImagineConfig(workspace=(-0.05, -0.05, 0.05, 0.05)))
+
+
+def test_known_cases(scene):
+    # heights of the lowest point: 0.012 (just above the box's 1 cm floor), 0.042, 0.072, 0.102
+    cfg = ImagineConfig(grid=(51, 51, 4), workspace=(-0.25, -0.25, 0.25, 0.25, 0.012, 0.102))
+    mov = scene.object(1)
+    g = build_grid(scene, mov, cfg)
+    r = check_grid(scene, mov, g, cfg, show_progress=False)
+
+    def cell(x, y, k):
+        return np.argmin(abs(g.xs - x)), np.argmin(abs(g.ys - y)), k, 0
+
+    assert r.valid[cell(-0.1, -0.05, 0)]  # free table (1.2 cm gap: supported)
+    assert r.colliding[cell(0.1, 0.0, 0)]  # inside the block
+    assert r.unsupported[cell(-0.1, -0.05, 2)]  # floating
+    assert r.valid[cell(0.05, -0.17, 0)]  # inside the open box, resting on its floor
+    assert r.colliding[cell(0.05 + 0.065, -0.17, 0)]  # in the box's wall
+    assert r.outside[cell(-0.25, 0.0, 0)]  # sticks out of the workspace
+    c = r.counts()
+    assert c["sampled"] == g.size and c["valid"] == int(r.valid.sum()) > 0
+
+
+def test_fft_agrees_with_point_fallback_and_exact_mesh_check(scene):
+    cfg = ImagineConfig(grid=(41, 41, 4))
+    mov = scene.object(1)
+    g = build_grid(scene, mov, cfg)
+    r = check_grid(scene, mov, g, cfg, show_progress=False)
+    idx = np.random.default_rng(1).choice(g.size, 100, replace=False)
+    ws = (g.workspace.lo, g.workspace.hi)
+    pp = check_poses(scene, mov, g.rotation_of(idx), g.translations(idx), cfg, ws)
+    ex = exact_check(scene, mov, g.rotation_of(idx), g.translations(idx), cfg, ws, samples=1500)
+    fft = r.valid.reshape(-1)[idx]
+    assert (fft == pp["valid"]).mean() >= 0.95
+    assert (fft == ex["valid"]).mean() >= 0.95
+
+
+def test_axis24_validity_runs_and_matches_points(scene):
+    cfg = ImagineConfig(grid=(9, 9, 5), orientations="axis24")
+    mov = scene.object(3)  # the can: orientation matters (upright vs lying)
+    g = build_grid(scene, mov, cfg)
+    r = check_grid(scene, mov, g, cfg, show_progress=False)
+    assert r.valid.shape == (9, 9, 5, 24) and r.valid.any()
+    idx = np.random.default_rng(2).choice(g.size, 80, replace=False)
+    pp = check_poses(scene, mov, g.rotation_of(idx), g.translations(idx), cfg, (g.workspace.lo, g.workspace.hi))
+    assert (r.valid.reshape(-1)[idx] == pp["valid"]).mean() >= 0.93

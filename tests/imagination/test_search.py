@@ -1,0 +1,54 @@
+"""Smoothing and coarse-to-fine search on synthetic score fields."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dream2real.imagination.search import search, smooth
+
+
+def test_smoothing_excludes_invalid_cells():
+    s = np.zeros((5, 5, 1, 1), np.float32)
+    s[2, 2] = 1.0
+    s[2, 3] = 100.0  # invalid: must not leak
+    mask = np.ones_like(s, bool)
+    mask[2, 3] = False
+    out = smooth(s, mask)
+    assert np.isnan(out[2, 3, 0, 0])
+    assert out[2, 2, 0, 0] < 1.0 and out[2, 1, 0, 0] > 0
+    assert np.nanmax(out) < 1.0
+
+
+def _field(shape, centre, seed):
+    rng = np.random.default_rng(seed)
+    i, j = np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij")
+    f = np.exp(-((i - centre[0]) ** 2 + (j - centre[1]) ** 2) / (2 * 6.0 ** 2))
+    f = f[..., None, None] * np.array([1.0, 0.8, 0.6])[None, None, :, None]
+    return (f + 0.01 * rng.random(f.shape)).astype(np.float32)
+
+
+def test_coarse_to_fine_matches_dense_with_few_scores():
+    shape = (100, 100, 3, 1)
+    hits = 0
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        centre = rng.uniform(10, 90, 2)
+        f = _field(shape, centre, seed)
+        valid = rng.random(shape) > 0.2
+
+        def fn(flat, f=f):
+            return f.reshape(-1)[flat]
+
+        dense = search(valid, fn, coarse_to_fine=False)
+        c2f = search(valid, fn, coarse_to_fine=True)
+        assert c2f.n_scored <= 0.05 * valid.size
+        hits += dense.best == c2f.best
+    assert hits >= 5
+
+
+def test_no_smooth_picks_raw_argmax():
+    shape = (20, 20, 1, 1)
+    f = np.random.default_rng(0).random(shape).astype(np.float32)
+    valid = np.ones(shape, bool)
+    r = search(valid, lambda flat: f.reshape(-1)[flat], coarse_to_fine=False, smoothing=False)
+    assert r.best == int(np.argmax(f))
