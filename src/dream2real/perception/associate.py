@@ -1,0 +1,329 @@
+"""Association across views by projection (camera poses are known); replaces XMem tracking.
+
+Objects start as the first view's segments, lifted to 3D. Every later view is
+clustered the same way; each of its clusters is matched to the objects whose
+3D points its pixels land on (a pixel's back-projected point within a few mm of
+an object's point), which both grows the objects' point sets with surfaces the
+first view did not see and splits clusters where objects touch in that view.
+A cluster that matches nothing is a new object (first visible in a later view).
+Finally every view is labelled against the fused points: a pixel belongs to the
+object whose surface its depth reading lies on, so occlusion is handled by depth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from dream2real.perception.config import PerceptionConfig, warn
+from dream2real.perception.geometry import Support, View
+from dream2real.perception.segment import Segmentation, foreground, split_components
+from dream2real.scan.camera import Intrinsics
+from dream2real.utils.progress import progress
+
+STRUCTURE = -1  # label of scene-structure points in the association trees
+
+
+def voxel_down(pts: np.ndarray, size: float, cols: np.ndarray | None = None):
+    """Keep one point per voxel (the first); vectorised with np.unique."""
+    if len(pts) == 0:
+        return (pts, cols) if cols is not None else pts
+    key = np.floor(pts / size).astype(np.int64)
+    _, idx = np.unique(key, axis=0, return_index=True)
+    return (pts[idx], cols[idx]) if cols is not None else pts[idx]
+
+
+@dataclass
+class Association:
+    labels: dict[int, np.ndarray]  # view index -> (H, W) int32 object ids (0 = none)
+    points: dict[int, np.ndarray]  # object id -> (N, 3) float32 points gathered from all views
+    structure: np.ndarray  # (M, 3) scene-structure points (shelf sides and such): part of the support
+    border: dict[int, bool]  # object id -> touches the first view's border
+    first_seen: dict[int, int] = field(default_factory=dict)  # object id -> first view it was found in
+
+
+def pose_consistent(ref: View, view: View, intr: Intrinsics, rng: np.random.Generator, tol: float) -> float | None:
+    """Share of the reference view's points that ``view``'s depth agrees with (None: too little overlap).
+
+    A point seen in front of the surface ``view`` measured (the ray passes through it)
+    contradicts the poses; one behind it is merely occluded.
+    """
+    pts = ref.points[ref.valid]
+    if len(pts) > 5000:
+        pts = pts[rng.choice(len(pts), 5000, replace=False)]
+    w2c = np.linalg.inv(view.pose)
+    pc = pts @ w2c[:3, :3].T.astype(np.float32) + w2c[:3, 3].astype(np.float32)
+    z = pc[:, 2]
+    ok = z > 1e-3
+    u = np.round(intr.fx * pc[ok, 0] / z[ok] + intr.cx).astype(np.int64)
+    v = np.round(intr.fy * pc[ok, 1] / z[ok] + intr.cy).astype(np.int64)
+    h, w = view.shape
+    ins = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    if ins.sum() < 100:
+        return None
+    d = view.depth[v[ins], u[ins]]
+    zz = z[ok][ins]
+    has = d > 0
+    r = d[has] - zz[has]
+    agree = np.abs(r) < tol
+    through = r > tol
+    if agree.sum() + through.sum() < 100:
+        return None
+    return float(agree.sum() / (agree.sum() + through.sum()))
+
+
+def _half(v: View) -> View:
+    return View(v.index, v.rgb[::2, ::2], v.depth[::2, ::2], v.pose, v.points[::2, ::2], v.normals[::2, ::2],
+                v.valid[::2, ::2])
+
+
+def _half_intr(intr: Intrinsics) -> Intrinsics:
+    # pixel (u, v) of the half image is pixel (2u, 2v) of the full one
+    return Intrinsics((intr.width + 1) // 2, (intr.height + 1) // 2, intr.fx / 2, intr.fy / 2, intr.cx / 2,
+                      intr.cy / 2)
+
+
+class _Index:
+    """All current object / structure points with their ids, for nearest-surface queries."""
+
+    def __init__(self, points: dict[int, np.ndarray], structure: np.ndarray) -> None:
+        parts = [p for p in points.values()] + [structure]
+        ids = [np.full(len(p), k, np.int32) for k, p in points.items()] + [np.full(len(structure), STRUCTURE,
+                                                                                  np.int32)]
+        self.pts = np.concatenate(parts) if parts else np.zeros((0, 3), np.float32)
+        self.ids = np.concatenate(ids) if ids else np.zeros(0, np.int32)
+        self.tree = cKDTree(self.pts) if len(self.pts) else None
+        obj = self.pts[self.ids > 0]
+        self.obj_tree = cKDTree(obj) if len(obj) else None
+
+    def query(self, q: np.ndarray, dist: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(ids within ``dist``, 0 where none), the ids of the nearest point at any distance, and that distance."""
+        if self.tree is None or not len(q):
+            z = np.zeros(len(q), np.int32)
+            return z, z, np.full(len(q), np.inf)
+        d, i = self.tree.query(q, k=1, workers=-1)
+        near = self.ids[i]
+        return np.where(d < dist, near, 0).astype(np.int32), near.astype(np.int32), d
+
+
+def associate(views: list[View], support: Support, seg0: Segmentation, intr: Intrinsics, cfg: PerceptionConfig,
+              notes: list[str]) -> Association:
+    tau = cfg.assign_distance
+    grow = 0.05  # how far (metres) one view may extend an object beyond its known surface
+    ds = max(cfg.voxel_size * 0.75, 0.002)  # point-set resolution kept for matching
+    v0 = views[0]
+    points: dict[int, np.ndarray] = {}
+    border: dict[int, bool] = {}
+    first_seen: dict[int, int] = {}
+    for k in range(1, int(seg0.objects.max()) + 1):
+        m = seg0.objects == k
+        if m.any():
+            points[k] = voxel_down(v0.points[m], ds)
+            border[k] = seg0.touches_border[k - 1]
+            first_seen[k] = v0.index
+    structure = voxel_down(v0.points[seg0.structure], ds * 2)
+    next_id = max(points, default=0) + 1
+
+    for full in progress(views[1:], desc="associating views", total=len(views) - 1):
+        # matching needs no full resolution: large views are clustered at half size (4x fewer pixels)
+        view, vintr = (_half(full), _half_intr(intr)) if full.shape[1] > 400 else (full, intr)
+        fg = foreground(view, support)
+        seg = split_components(view, support, vintr, cfg, fg)
+        min_new = max(12, int(cfg.min_object_px * view.shape[0] * view.shape[1] / (640 * 480)) * 2)
+        index = _Index(points, structure)
+        sel = fg.ravel()
+        q = view.points.reshape(-1, 3)[sel]
+        near, nearest, dist = index.query(q, tau)
+        comp = seg.objects.ravel()[sel]
+        struct_px = seg.structure.ravel()[sel]
+        new_pts: dict[int, list[np.ndarray]] = {}
+        n_comp = int(seg.objects.max())
+        for c in range(1, n_comp + 1):
+            mc = comp == c
+            size = int(mc.sum())
+            nc = near[mc]
+            matched = nc != 0
+            if size == 0 or matched.mean() < 0.2:
+                # nothing known here: an object first visible in this view, if it rests on a support
+                # (a shelf's roof first seen from above does not)
+                if size >= min_new and _rests(q[mc], support):
+                    points[next_id] = voxel_down(q[mc], ds)
+                    border[next_id] = seg.touches_border[c - 1]
+                    first_seen[next_id] = view.index
+                    next_id += 1
+                continue
+            ids, cnt = np.unique(nc[matched], return_counts=True)
+            cand = ids[cnt >= 0.15 * matched.sum()]
+            if len(cand) == 1 and cand[0] == STRUCTURE:
+                new_pts.setdefault(STRUCTURE, []).append(q[mc][~matched])
+                continue
+            cand = cand[cand != STRUCTURE]
+            if not len(cand):
+                continue
+            # unmatched pixels of the cluster grow the candidate object they are nearest to, if they are
+            # within a few cm of it: new sides of an object border its known surface, while a cluster that
+            # leaked onto the shelf behind a book must not make the shelf part of the book
+            un = ~matched
+            guess = nearest[mc][un]
+            ok = np.isin(guess, cand) & (dist[mc][un] < grow)
+            qc = q[mc][un][ok]
+            guess = guess[ok]
+            for oid in np.unique(guess):
+                new_pts.setdefault(int(oid), []).append(qc[guess == oid])
+        # structure clusters grow the structure, but never within a few cm of a known object (a cluster
+        # that joins a bottle's unseen side to the shelf must not turn the bottle into shelf)
+        if struct_px.any():
+            ns = near[struct_px]
+            if (ns > 0).mean() < 0.5:
+                qs = q[struct_px][ns == 0]
+                if index.obj_tree is not None and len(qs):
+                    d_obj, _ = index.obj_tree.query(qs, k=1, distance_upper_bound=0.03, workers=-1)
+                    qs = qs[~np.isfinite(d_obj)]
+                new_pts.setdefault(STRUCTURE, []).append(qs)
+        for oid, lst in new_pts.items():
+            add = np.concatenate(lst)
+            if oid == STRUCTURE:
+                structure = voxel_down(np.concatenate([structure, add]), ds * 2)
+            elif oid in points:
+                points[oid] = voxel_down(np.concatenate([points[oid], add]), ds)
+
+    # drop objects that stayed tiny (noise found once in a single view)
+    for oid in [o for o, p in points.items() if len(p) < 20]:
+        del points[oid]
+    structure = fold_slivers(points, structure, support, len(views) > 1)
+    merge_contained(points, support, first_seen, border)
+    structure = absorb_structure(points, structure)
+    labels = label_views(views, support, points, structure, tau)
+    # objects never labelled anywhere (swallowed by a neighbour) disappear; renumber 1..K in first-seen order
+    present = set()
+    for lab in labels.values():
+        present.update(np.unique(lab).tolist())
+    keep = [o for o in sorted(points, key=lambda o: (first_seen.get(o, 0), o)) if o in present]
+    if len(keep) > 254:
+        warn(f"{len(keep)} objects found; keeping the 254 largest (label images are 8-bit)", notes)
+        keep = sorted(keep, key=lambda o: -len(points[o]))[:254]
+    remap = np.zeros(max(points, default=0) + 1, np.int32)
+    for new, old in enumerate(keep, start=1):
+        remap[old] = new
+    labels = {v: remap[lab] for v, lab in labels.items()}
+    return Association(labels, {int(remap[o]): points[o] for o in keep}, structure,
+                       {int(remap[o]): bool(border.get(o, False)) for o in keep},
+                       {int(remap[o]): int(first_seen.get(o, 0)) for o in keep})
+
+
+def _rests(p: np.ndarray, support: Support, tol: float = 0.03) -> bool:
+    h = support.height(p)
+    lo = float(np.percentile(h, 2))
+    return lo < tol or any(abs(lo - s.height) < tol for s in support.surfaces)
+
+
+def absorb_structure(points: dict[int, np.ndarray], structure: np.ndarray, dist: float = 0.01) -> np.ndarray:
+    """Objects lying mostly along the scene structure (a strip of a shelf's back panel) become structure."""
+    if not len(structure):
+        return structure
+    tree = cKDTree(structure)
+    for oid in list(points):
+        d, _ = tree.query(points[oid], k=1, distance_upper_bound=dist, workers=-1)
+        if np.mean(np.isfinite(d)) >= 0.3:
+            structure = np.concatenate([structure, points.pop(oid)])
+    return structure
+
+
+def _sliver(p: np.ndarray, support: Support, multi_view: bool) -> bool:
+    """A thin strip: a low one (the edge of a board or cloth, mixed pixels along a rim), or, in a multi-view
+    scan, a flat piece seen from one side only (a book's side seen edge-on, a strip of a shelf's back
+    panel between objects). Real objects seen from several views have thickness; in one view they may not."""
+    h = support.height(p)
+    if float(np.ptp(h)) < 0.012:
+        p2 = support.to_plane2d(p).astype(np.float64)
+        ev = np.linalg.eigvalsh(np.cov((p2 - p2.mean(0)).T)) if len(p2) > 2 else np.zeros(2)
+        if float(np.sqrt(max(ev[0], 0.0))) < 0.003:
+            return True
+    if multi_view and len(p) < 2000:
+        q = p.astype(np.float64)
+        ev3 = np.linalg.eigvalsh(np.cov((q - q.mean(0)).T))
+        return float(np.sqrt(max(ev3[0], 0.0))) < 0.0015
+    return False
+
+
+def fold_slivers(points: dict[int, np.ndarray], structure: np.ndarray, support: Support, multi_view: bool,
+                 reach: float = 0.01) -> np.ndarray:
+    """Slivers join what they lie along (an object or the structure, by median distance) if they touch it
+    (within ``reach``), else they are dropped. Returns the (possibly grown) structure points."""
+    slivers = [o for o, p in points.items() if _sliver(p, support, multi_view)]
+    solid = [o for o in points if o not in slivers]
+    trees = {o: cKDTree(points[o]) for o in solid}
+    if len(structure):
+        trees[STRUCTURE] = cKDTree(structure)
+    for s_id in slivers:
+        best, best_med = None, np.inf
+        for o, t in trees.items():
+            d = t.query(points[s_id], k=1, workers=-1)[0]
+            if d.min() < reach and np.median(d) < best_med:
+                best, best_med = o, float(np.median(d))
+        if best == STRUCTURE:
+            structure = np.concatenate([structure, points[s_id]])
+        elif best is not None:
+            points[best] = np.concatenate([points[best], points[s_id]])
+        del points[s_id]
+    return structure
+
+
+def merge_contained(points: dict[int, np.ndarray], support: Support, first_seen: dict[int, int],
+                    border: dict[int, bool]) -> None:
+    """Fold pieces that lie inside another object's footprint and are flat, or sit on top of it, into it.
+
+    From above, the floor of an open box or a mug's inside is cut off from the
+    walls by the depth jump at the rim; it is flat and lies within the container's
+    footprint. An object standing in a container (a can in a bowl) is neither.
+    """
+    from dream2real.perception.geometry import convex_hull_2d, points_in_hull
+
+    ids = sorted(points, key=lambda o: -len(points[o]))
+    stats = {}
+    for o in ids:
+        p = points[o]
+        h = support.height(p)
+        p2 = support.to_plane2d(p)
+        hull, _ = convex_hull_2d(p2[:: max(1, len(p2) // 3000)])
+        stats[o] = (p2, h, hull)
+    merged: set[int] = set()
+    for b in reversed(ids):  # smallest first
+        p2b, hb, _ = stats[b]
+        flat = float(np.ptp(hb)) <= 0.015
+        for a in ids:
+            if a == b or a in merged or len(points[a]) <= len(points[b]):
+                continue
+            p2a, ha, hull = stats[a]
+            if len(hull) < 3:
+                continue
+            inside = points_in_hull(p2b, hull, margin=0.005).mean()
+            # a plant's leaves on its pot, a duck's head: above the top of the larger object, over it, within 2 cm
+            on_top = False
+            if not flat and np.percentile(hb, 2) >= ha.max() - 0.02 and \
+                    points_in_hull(p2b.mean(0, keepdims=True), hull, margin=0.005)[0]:
+                d, _ = cKDTree(points[a]).query(points[b], k=1, distance_upper_bound=0.02)
+                on_top = bool(np.isfinite(d).any())
+            if (inside >= 0.7 and flat) or on_top:
+                points[a] = np.concatenate([points[a], points[b]])
+                first_seen[a] = min(first_seen.get(a, 0), first_seen.get(b, 0))
+                border[a] = border.get(a, False) or border.get(b, False)
+                del points[b]
+                merged.add(b)
+                break
+
+
+def label_views(views: list[View], support: Support, points: dict[int, np.ndarray], structure: np.ndarray,
+                tau: float) -> dict[int, np.ndarray]:
+    """Per-view masks: each foreground pixel takes the object whose fused surface its depth lies on."""
+    index = _Index(points, structure)
+    out: dict[int, np.ndarray] = {}
+    for view in progress(views, desc="labelling views", total=len(views)):
+        fg = foreground(view, support)
+        lab = np.zeros(view.shape, np.int32)
+        near, _, _ = index.query(view.points[fg], tau)
+        lab[fg] = np.maximum(near, 0)
+        out[view.index] = lab
+    return out

@@ -1,0 +1,306 @@
+"""Geometry and visual models: per-object TSDF fusion, meshes, coloured points, signed-distance fields.
+
+Fusion uses Open3D's tensor ``VoxelBlockGrid`` (the legacy ScalableTSDFVolume
+returns empty meshes on Open3D 0.20). Each object is fused from its eroded
+masks only, so its mesh and points hold nothing but that object; the support
+("background") is fused from the unlabelled pixels.
+
+Signed distance: the TSDF mesh of an object is open where it rests on its
+support and wherever no camera looked, so ray-parity signs are unreliable. The
+magnitude is the distance to the fused mesh; the sign comes from space carving
+over all used views: a voxel is inside if no view sees through it or sees
+another surface there, and some view sees the object in front of it. With one
+view that is the object's visible surface extruded down to the support, the
+natural one-view model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from dream2real.perception.config import PerceptionConfig
+from dream2real.perception.geometry import Support, View, points_in_hull
+from dream2real.perception.model import FAR, SUPPORT_ID, ObjectModel, VoxelField
+from dream2real.scan.camera import Intrinsics
+
+
+@dataclass
+class Fused:
+    vertices: np.ndarray
+    triangles: np.ndarray
+    colors: np.ndarray
+    normals: np.ndarray
+
+
+def _o3d():
+    import open3d as o3d
+    import open3d.core as o3c
+
+    return o3d, o3c
+
+
+def erode(mask: np.ndarray, px: int) -> np.ndarray:
+    return ndimage.binary_erosion(mask, iterations=px) if px > 0 else mask
+
+
+def tsdf_fuse(views: list[View], masks: list[np.ndarray], intr: Intrinsics, voxel: float,
+              depth_max: float = 4.0) -> Fused:
+    """Fuse the masked depth of ``views`` into a coloured mesh (vertices, triangles, colours, normals)."""
+    o3d, o3c = _o3d()
+    K = o3c.Tensor(intr.K, o3c.float64)
+    # blocks of 8^3 voxels: enough for the largest surface area one view sees, times the truncation band
+    area = max((float(np.sum((v.depth[m] / intr.fx) * (v.depth[m] / intr.fy))) for v, m in zip(views, masks,
+                                                                                                strict=True)),
+               default=0.0)
+    blocks = int(min(100000, 400 + 8 * area / (8 * voxel) ** 2))
+    vbg = o3d.t.geometry.VoxelBlockGrid(("tsdf", "weight", "color"), (o3c.float32, o3c.float32, o3c.float32),
+                                        ((1), (1), (3)), voxel, 8, blocks, o3c.Device("CPU:0"))
+    used = 0
+    for view, m in zip(views, masks, strict=True):
+        if m.sum() < 10:
+            continue
+        d = np.where(m, view.depth, 0).astype(np.float32)
+        di = o3d.t.geometry.Image(o3c.Tensor(d))
+        ci = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(view.rgb, np.float32) / 255.0))
+        ex = o3c.Tensor(np.linalg.inv(view.pose), o3c.float64)
+        try:
+            fr = vbg.compute_unique_block_coordinates(di, K, ex, 1.0, depth_max, trunc_voxel_multiplier=4.0)
+            vbg.integrate(fr, di, ci, K, K, ex, 1.0, depth_max, trunc_voxel_multiplier=4.0)
+        except RuntimeError:  # nothing of the mask within range in this view
+            continue
+        used += 1
+    empty = Fused(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.int32), np.zeros((0, 3), np.float32),
+                  np.zeros((0, 3), np.float32))
+    if not used:
+        return empty
+    try:
+        mesh = vbg.extract_triangle_mesh(weight_threshold=0.5)  # one view gives weight 1
+    except RuntimeError:
+        return empty
+    if mesh.vertex.positions.shape[0] == 0:
+        return empty
+    v = mesh.vertex.positions.numpy().astype(np.float32)
+    t = mesh.triangle.indices.numpy().astype(np.int32)
+    try:
+        c = np.clip(mesh.vertex.colors.numpy(), 0, 1).astype(np.float32)
+    except KeyError:
+        c = np.full_like(v, 0.5)
+    try:
+        nrm = mesh.vertex.normals.numpy().astype(np.float32)
+    except KeyError:
+        nrm = np.zeros_like(v)
+    return _clean(Fused(v, t, c, nrm))
+
+
+def _clean(f: Fused, min_share: float = 0.05) -> Fused:
+    """Drop small floating pieces (mixed pixels at silhouettes) and unreferenced vertices."""
+    o3d, _ = _o3d()
+    if len(f.triangles) == 0:
+        return f
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(f.vertices.astype(np.float64)),
+                                  o3d.utility.Vector3iVector(f.triangles))
+    tri_cl, counts, _ = m.cluster_connected_triangles()
+    tri_cl, counts = np.asarray(tri_cl), np.asarray(counts)
+    keep_cl = counts >= max(20, min_share * counts.max())
+    keep_t = keep_cl[tri_cl]
+    t = f.triangles[keep_t]
+    used = np.zeros(len(f.vertices), bool)
+    used[t.ravel()] = True
+    remap = -np.ones(len(f.vertices), np.int64)
+    remap[used] = np.arange(used.sum())
+    nrm = f.normals[used]
+    ln = np.linalg.norm(nrm, axis=1, keepdims=True)
+    nrm = np.where(ln > 0, nrm / np.maximum(ln, 1e-12), 0)
+    return Fused(f.vertices[used], remap[t].astype(np.int32), f.colors[used], nrm.astype(np.float32))
+
+
+def _grid(lo: np.ndarray, hi: np.ndarray, voxel: float, max_voxels: int = 6_000_000) -> tuple[np.ndarray, float, tuple]:
+    vs = voxel
+    while True:
+        dims = np.ceil((hi - lo) / vs).astype(int) + 1
+        if np.prod(dims) <= max_voxels:
+            return lo, vs, tuple(int(x) for x in dims)
+        vs *= 1.25
+
+
+def _centres(lo: np.ndarray, vs: float, dims: tuple) -> np.ndarray:
+    axes = [lo[d] + vs * np.arange(dims[d]) for d in range(3)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3).astype(np.float32)
+
+
+def carve(centres: np.ndarray, views: list[View], labels: list[np.ndarray], oid: int, intr: Intrinsics,
+          tol: float) -> np.ndarray:
+    """Occupancy of object ``oid`` at voxel centres by space carving (see module docstring)."""
+    free = np.zeros(len(centres), bool)
+    seen = np.zeros(len(centres), bool)
+    h, w = labels[0].shape
+    for view, lab in zip(views, labels, strict=True):
+        w2c = np.linalg.inv(view.pose)
+        pc = centres @ w2c[:3, :3].T.astype(np.float32) + w2c[:3, 3].astype(np.float32)
+        z = pc[:, 2]
+        front = z > 1e-3
+        zs = np.where(front, z, 1.0)
+        u = np.round(intr.fx * pc[:, 0] / zs + intr.cx).astype(np.int64)
+        v = np.round(intr.fy * pc[:, 1] / zs + intr.cy).astype(np.int64)
+        ins = front & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        ui, vi = np.where(ins, u, 0), np.where(ins, v, 0)
+        d = view.depth[vi, ui]
+        L = lab[vi, ui]
+        has = ins & (d > 0)
+        r = d - z
+        free |= has & (r > tol)  # the ray passed through: empty
+        free |= has & (np.abs(r) <= tol) & (L != oid)  # someone else's surface
+        seen |= has & (L == oid) & (r <= tol)  # on or behind this object's surface
+    return seen & ~free
+
+
+def mesh_distance(vertices: np.ndarray, triangles: np.ndarray, q: np.ndarray) -> np.ndarray:
+    o3d, o3c = _o3d()
+    scene = o3d.t.geometry.RaycastingScene()
+    m = o3d.t.geometry.TriangleMesh()
+    m.vertex.positions = o3c.Tensor(np.ascontiguousarray(vertices, np.float32))
+    m.triangle.indices = o3c.Tensor(np.ascontiguousarray(triangles, np.int32))
+    scene.add_triangles(m)
+    return scene.compute_distance(o3c.Tensor(np.ascontiguousarray(q, np.float32))).numpy()
+
+
+def surface_distance(f: Fused, pts: np.ndarray, q: np.ndarray, vs: float) -> np.ndarray:
+    """Unsigned distance to the fused surface: nearest vertex far away (cheap), exact near the surface."""
+    from scipy.spatial import cKDTree
+
+    if not len(f.triangles):
+        return cKDTree(pts).query(q, k=1, workers=-1)[0].astype(np.float32)
+    dist = cKDTree(f.vertices).query(q, k=1, workers=-1)[0].astype(np.float32)
+    band = dist < 3.0 * vs  # vertex spacing is about a voxel: only here does the difference matter
+    if band.any():
+        dist[band] = mesh_distance(f.vertices, f.triangles, q[band])
+    return dist
+
+
+def object_field(f: Fused, pts: np.ndarray, views: list[View], labels: list[np.ndarray], oid: int,
+                 intr: Intrinsics, support: Support, cfg: PerceptionConfig) -> VoxelField:
+    """Signed distance of one object: |distance to its mesh| with the sign of the carved occupancy."""
+    vs = cfg.voxel_size
+    geo = f.vertices if len(f.triangles) else pts
+    n = support.plane[:3].astype(np.float32)
+    # include the object's footprint on the support so the carved volume can reach down to it
+    foot = geo - (support.height(geo)[:, None] * n[None])
+    allp = np.concatenate([geo, foot])
+    margin = 3 * vs + 0.01
+    lo, vs, dims = _grid(allp.min(0) - margin, allp.max(0) + margin, vs, 3_000_000)
+    c = _centres(lo, vs, dims)
+    tol = max(1.0 * vs, 2.5 * support.sigma, 0.003)
+    occ = carve(c, views, labels, oid, intr, tol) & (support.height(c) > 0)
+    dist = surface_distance(f, pts, c, vs)
+    sd = np.where(occ, -dist, dist).astype(np.float32)
+    return VoxelField(lo.astype(np.float64), float(vs), sd.reshape(dims))
+
+
+def support_field(support: Support, bg_points: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                  cfg: PerceptionConfig) -> VoxelField:
+    """Signed distance of the support: the plane's half-space under the table, plus thin shells on the
+    other background surfaces (shelf boards and sides, cloths) so they collide and support."""
+    lo, vs, dims = _grid(lo, hi, cfg.voxel_size, 2_500_000)
+    c = _centres(lo, vs, dims)
+    h = support.height(c)
+    inside_table = points_in_hull(support.to_plane2d(c), support.hull, margin=0.01) if len(support.hull) >= 3 \
+        else np.ones(len(c), bool)
+    sd = np.where(inside_table, h, np.maximum(np.abs(h), FAR * 0.1)).astype(np.float32)
+    elev = bg_points[support.height(bg_points) > 2 * support.thr] if len(bg_points) else bg_points
+    if len(elev):
+        idx = np.floor((elev - lo) / vs + 0.5).astype(np.int64)
+        ok = np.all((idx >= 0) & (idx < np.array(dims)), axis=1)
+        occ = np.zeros(dims, bool)
+        occ[tuple(idx[ok].T)] = True
+        dist = ndimage.distance_transform_edt(~occ).astype(np.float32) * vs
+        shell = dist.reshape(-1) - 1.5 * vs  # surfaces get 1.5 voxels of thickness
+        sd = np.minimum(sd, shell)
+    return VoxelField(lo.astype(np.float64), float(vs), sd.reshape(dims))
+
+
+def first_view_cloud(view: View, mask: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
+    from dream2real.perception.associate import voxel_down
+
+    m = mask & view.valid
+    p = view.points[m].astype(np.float32)
+    c = view.rgb[m].astype(np.float32) / 255.0
+    p, c = voxel_down(p, voxel / 2, c)
+    return p.astype(np.float32), c.astype(np.float32)
+
+
+def build_object(oid: int, views: list[View], labels: list[np.ndarray], intr: Intrinsics, support: Support,
+                 pts: np.ndarray, cfg: PerceptionConfig) -> ObjectModel:
+    scale = views[0].shape[1] / 640
+    px = int(round(cfg.erode_px * scale)) if cfg.erode_px > 0 else 0
+    px = max(1, px) if cfg.erode_px > 0 else 0
+    masks = [erode(lab == oid, px) for lab in labels]
+    if sum(int(m.sum()) for m in masks) < 30:  # too thin to erode: fuse unshrunk
+        masks = [lab == oid for lab in labels]
+    f = tsdf_fuse(views, masks, intr, cfg.voxel_size)
+    if len(f.vertices) == 0:  # nothing fused (tiny or only seen at grazing angles): fall back to points
+        p = pts.astype(np.float32)
+        f = Fused(p, np.zeros((0, 3), np.int32), np.full_like(p, 0.5), np.zeros_like(p))
+    fv_p, fv_c = first_view_cloud(views[0], erode(labels[0] == oid, px), cfg.voxel_size)
+    if len(fv_p) == 0:
+        fv_p, fv_c = first_view_cloud(views[0], labels[0] == oid, cfg.voxel_size)
+    sdf = object_field(f, pts, views, labels, oid, intr, support, cfg)
+    return ObjectModel(oid, f"object {oid}", "", f.vertices, f.colors, f.normals, f.vertices, f.triangles, f.colors,
+                       sdf, fv_p, fv_c)
+
+
+def build_support(views: list[View], labels: list[np.ndarray], intr: Intrinsics, support: Support,
+                  objects: list[ObjectModel], structure: np.ndarray, cfg: PerceptionConfig) -> ObjectModel:
+    """The background model: support surfaces and scene structure near the objects (not the whole room)."""
+    from dream2real.perception.associate import voxel_down
+
+    scale = views[0].shape[1] / 640
+    px = max(1, int(round(cfg.erode_px * scale))) if cfg.erode_px > 0 else 0
+    # region of interest in the support's frame: the table's extent, heights from just under it to above
+    # the tallest object or structure
+    if len(support.hull) >= 3:
+        lo2, hi2 = support.hull.min(0) - 0.02, support.hull.max(0) + 0.02
+    else:
+        allp = np.concatenate([o.points for o in objects]) if objects else views[0].points[views[0].valid]
+        p2 = support.to_plane2d(allp)
+        lo2, hi2 = p2.min(0) - 0.2, p2.max(0) + 0.2
+    tops = [float(support.height(o.points).max()) for o in objects if len(o.points)]
+    if len(structure):
+        tops.append(float(np.percentile(support.height(structure), 99)))
+    top = max(tops, default=0.1) + 0.05
+    masks, bg_pts, bg_cols = [], [], []
+    for view, lab in zip(views, labels, strict=True):
+        bgm = erode(view.valid & (lab == 0), px)
+        p = view.points
+        hh = support.height(p)
+        p2 = support.to_plane2d(p)
+        roi = (hh > -0.03) & (hh < top) & np.all((p2 >= lo2) & (p2 <= hi2), axis=-1)
+        m = bgm & roi
+        masks.append(m)
+        sub = m.copy()
+        sub[::2, :] = False  # half the pixels are plenty for the support's point model
+        bg_pts.append(p[sub])
+        bg_cols.append(view.rgb[sub].astype(np.float32) / 255.0)
+    # the support is large: fuse it at twice the object voxel size unless the user asked for fine voxels
+    f = tsdf_fuse(views, masks, intr, max(cfg.voxel_size, 0.004))
+    P = np.concatenate(bg_pts).astype(np.float32) if bg_pts else np.zeros((0, 3), np.float32)
+    C = np.concatenate(bg_cols).astype(np.float32) if bg_cols else np.zeros((0, 3), np.float32)
+    P, C = voxel_down(P, cfg.voxel_size, C)
+    geo = np.concatenate([P, structure.astype(np.float32)]) if len(structure) else P
+    n = support.plane[:3].astype(np.float32)
+    corners = []
+    for a in (lo2[0], hi2[0]):
+        for b in (lo2[1], hi2[1]):
+            base = support.basis[0] * a + support.basis[1] * b - support.plane[3] * support.plane[:3]
+            corners += [base - 0.03 * n, base + top * n]
+    corners = np.asarray(corners, np.float32)
+    fld = support_field(support, geo, corners.min(0), corners.max(0), cfg)
+    fv = labels[0] == 0
+    fv_p, fv_c = first_view_cloud(views[0], erode(fv & views[0].valid, px), cfg.voxel_size * 2)
+    nrm = f.normals if len(f.vertices) else np.zeros_like(P)
+    pts = f.vertices if len(f.vertices) else P
+    cols = f.colors if len(f.vertices) else C
+    return ObjectModel(SUPPORT_ID, "support", "the support surfaces (table, shelves) and scene structure", pts,
+                       cols, nrm, f.vertices, f.triangles, f.colors, fld, fv_p, fv_c, 1.0, "geometry")

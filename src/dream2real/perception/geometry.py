@@ -1,0 +1,332 @@
+"""RGB-D geometry for perception: point maps, normals, support planes (fitted, never assumed).
+
+Everything is vectorised over pixels. The support plane is the dominant plane of
+the first view (a RANSAC fit refined by least squares), with its normal pointing
+toward the camera, so one-frame real scans (camera at the origin, y down) work
+the same as simulated ones (z up). Further horizontal surfaces parallel to it
+(a shelf's boards, a felt cloth) are found as height peaks of upward-facing
+points and treated as support too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import ndimage
+
+from dream2real.errors import ScanError
+from dream2real.scan.camera import Intrinsics
+
+
+@dataclass
+class View:
+    """One RGB-D frame prepared for perception (world frame)."""
+
+    index: int
+    rgb: np.ndarray  # (H, W, 3) uint8
+    depth: np.ndarray  # (H, W) float32 metres, 0 = hole
+    pose: np.ndarray  # (4, 4) camera-to-world
+    points: np.ndarray  # (H, W, 3) float32 world points (garbage where not valid)
+    normals: np.ndarray  # (H, W, 3) float32 world normals facing the camera (0 where unknown)
+    valid: np.ndarray  # (H, W) bool: depth reading present
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.depth.shape  # type: ignore[return-value]
+
+    @property
+    def centre(self) -> np.ndarray:
+        return self.pose[:3, 3]
+
+
+def point_map(depth: np.ndarray, intr: Intrinsics) -> np.ndarray:
+    """(H, W, 3) camera-frame points of a z-depth image."""
+    h, w = depth.shape
+    u = (np.arange(w, dtype=np.float32) - np.float32(intr.cx)) / np.float32(intr.fx)
+    v = (np.arange(h, dtype=np.float32) - np.float32(intr.cy)) / np.float32(intr.fy)
+    z = depth.astype(np.float32)
+    return np.stack([u[None, :] * z, v[:, None] * z, z], axis=-1)
+
+
+def normal_map(pc: np.ndarray, valid: np.ndarray, k: int) -> np.ndarray:
+    """Camera-frame normals from central differences over +-k pixels; 0 where a neighbour is missing.
+
+    Normals are flipped to face the camera (n . p < 0).
+    """
+    h, w = valid.shape
+    n = np.zeros_like(pc)
+    if h <= 2 * k or w <= 2 * k:
+        return n
+    dx = pc[k:-k, 2 * k:] - pc[k:-k, :-2 * k]
+    dy = pc[2 * k:, k:-k] - pc[:-2 * k, k:-k]
+    ok = valid[k:-k, 2 * k:] & valid[k:-k, :-2 * k] & valid[2 * k:, k:-k] & valid[:-2 * k, k:-k] & valid[k:-k, k:-k]
+    c = np.cross(dx, dy)
+    norm = np.linalg.norm(c, axis=-1, keepdims=True)
+    c = c / np.maximum(norm, 1e-12)
+    flip = np.sum(c * pc[k:-k, k:-k], axis=-1) > 0
+    c[flip] *= -1
+    c[~ok] = 0
+    n[k:-k, k:-k] = c
+    return n
+
+
+def fill_small_holes(depth: np.ndarray, k: int = 2) -> np.ndarray:
+    """Fill missing readings from their valid neighbours where those agree (smooth surface, no depth edge).
+
+    Real sensors drop pixels on dark, shiny or grazing surfaces; small gaps would cut
+    objects apart and spoil normals. Holes next to depth edges are left empty.
+    """
+    valid = depth > 0
+    if valid.all() or not valid.any():
+        return depth
+    size = 2 * k + 1
+    cnt = ndimage.uniform_filter(valid.astype(np.float32), size) * size * size
+    tot = ndimage.uniform_filter(depth, size) * size * size
+    hi = ndimage.maximum_filter(depth, size)
+    lo = ndimage.minimum_filter(np.where(valid, depth, np.inf), size)
+    mean = tot / np.maximum(cnt, 1)
+    ok = ~valid & (cnt >= 0.3 * size * size) & np.isfinite(lo) & (hi - lo < 0.01 + 0.01 * mean)
+    out = depth.copy()
+    out[ok] = mean[ok]
+    return out
+
+
+def make_view(index: int, rgb: np.ndarray, depth: np.ndarray, pose: np.ndarray, intr: Intrinsics) -> View:
+    depth = np.nan_to_num(depth.astype(np.float32), nan=0.0, posinf=0.0, neginf=0.0)
+    depth[depth < 0] = 0
+    depth = fill_small_holes(depth)
+    valid = depth > 0
+    pc = point_map(depth, intr)
+    k = max(1, int(round(intr.width / 320)))
+    # smooth the point map over valid pixels for normals only (sensor noise and 1 mm quantisation)
+    wsum = ndimage.uniform_filter(valid.astype(np.float32), 2 * k + 1)
+    pcs = np.stack([ndimage.uniform_filter(pc[..., i] * valid, 2 * k + 1) for i in range(3)], -1)
+    pcs = pcs / np.maximum(wsum, 1e-6)[..., None]
+    nc = normal_map(pcs, valid & (wsum > 0.99), k)
+    R, t = pose[:3, :3].astype(np.float32), pose[:3, 3].astype(np.float32)
+    pw = pc @ R.T + t
+    nw = nc @ R.T
+    return View(index, rgb, depth, pose, pw.astype(np.float32), nw.astype(np.float32), valid)
+
+
+# ------------------------------------------------------------------ planes
+
+
+def fit_plane_lsq(pts: np.ndarray) -> np.ndarray:
+    c = pts.mean(0)
+    _, _, vt = np.linalg.svd(pts - c, full_matrices=False)
+    n = vt[-1]
+    return np.append(n, -n @ c)
+
+
+def ransac_plane(pts: np.ndarray, thr: float, rng: np.random.Generator,
+                 iters: int = 300) -> tuple[np.ndarray, np.ndarray]:
+    """Dominant plane of (N, 3) points: (plane (4,), inlier mask). Batched hypotheses, no Python loop per point."""
+    n = len(pts)
+    if n < 3:
+        raise ScanError("too few depth readings to find a support plane")
+    sub = pts if n <= 20000 else pts[rng.choice(n, 20000, replace=False)]
+    idx = rng.integers(0, len(sub), size=(iters, 3))
+    a, b, c = sub[idx[:, 0]], sub[idx[:, 1]], sub[idx[:, 2]]
+    nrm = np.cross(b - a, c - a)
+    ln = np.linalg.norm(nrm, axis=1)
+    good = ln > 1e-9
+    nrm, a = nrm[good] / ln[good, None], a[good]
+    if not len(nrm):
+        raise ScanError("depth points are degenerate (all on a line); cannot find a support plane")
+    d = -np.sum(nrm * a, axis=1)
+    best, best_count = 0, -1
+    for s in range(0, len(nrm), 64):  # chunks keep memory at 64 x 20000
+        dist = np.abs(sub @ nrm[s:s + 64].T + d[s:s + 64])
+        counts = (dist < thr).sum(0)
+        j = int(np.argmax(counts))
+        if counts[j] > best_count:
+            best, best_count = s + j, int(counts[j])
+    plane = np.append(nrm[best], d[best])
+    for _ in range(3):  # refine on all points
+        inl = np.abs(pts @ plane[:3] + plane[3]) < thr
+        if inl.sum() < 3:
+            break
+        plane = fit_plane_lsq(pts[inl])
+    inl = np.abs(pts @ plane[:3] + plane[3]) < thr
+    return plane, inl
+
+
+def orient_plane(plane: np.ndarray, toward: np.ndarray) -> np.ndarray:
+    """Flip the plane so ``toward`` (e.g. the camera centre) is on its positive side."""
+    plane = plane / np.linalg.norm(plane[:3])
+    return -plane if plane[:3] @ toward + plane[3] < 0 else plane
+
+
+def plane_basis(normal: np.ndarray) -> np.ndarray:
+    """(2, 3) orthonormal in-plane axes."""
+    a = np.array([1.0, 0, 0]) if abs(normal[0]) < 0.9 else np.array([0, 1.0, 0])
+    e1 = np.cross(normal, a)
+    e1 /= np.linalg.norm(e1)
+    return np.stack([e1, np.cross(normal, e1)])
+
+
+@dataclass
+class SupportSurface:
+    """A horizontal surface parallel to the main support: the plane at ``height`` above it, within a 2-D hull."""
+
+    height: float
+    hull: np.ndarray  # (K, 2) convex hull in the main plane's in-plane coordinates
+    area: float
+
+
+@dataclass
+class Support:
+    plane: np.ndarray  # (4,) unit normal toward the camera of the first view
+    thr: float  # inlier distance used (metres)
+    sigma: float  # robust noise estimate of plane residuals
+    basis: np.ndarray  # (2, 3)
+    hull: np.ndarray  # (K, 2) hull of the main plane's inliers (where the table is)
+    surfaces: list[SupportSurface] = field(default_factory=list)  # further parallel surfaces (shelf boards)
+    z_ref: float = 1.0  # median range of the table's inliers, where sigma was measured
+
+    def threshold(self, depth: np.ndarray | float) -> np.ndarray:
+        """Support inlier distance at a given range: sensor noise grows about as depth squared."""
+        z = np.asarray(depth, np.float32)
+        return np.maximum(np.float32(self.thr), np.float32(3.0 * self.sigma) * (z / np.float32(self.z_ref)) ** 2)
+
+    def height(self, pts: np.ndarray) -> np.ndarray:
+        return pts @ self.plane[:3].astype(np.float32) + np.float32(self.plane[3])
+
+    def to_plane2d(self, pts: np.ndarray) -> np.ndarray:
+        return pts @ self.basis.T.astype(np.float32)
+
+    def background_mask(self, view: View) -> np.ndarray:
+        """Pixels that are support surface, or below the support (floor): not objects."""
+        h = self.height(view.points)
+        cosang = view.normals @ self.plane[:3].astype(np.float32)
+        bg = ~view.valid | (h < self.threshold(view.depth))
+        # faces up, or normal unknown; loose, since normals smear where an object stands on the surface
+        flat = (cosang > 0.5) | (np.abs(view.normals).sum(-1) == 0)
+        if self.surfaces:
+            p2 = self.to_plane2d(view.points)
+            for s in self.surfaces:
+                near = np.abs(h - s.height) < self.thr
+                cand = near & flat & view.valid
+                if cand.any():
+                    inside = np.zeros_like(cand)
+                    inside[cand] = points_in_hull(p2[cand], s.hull, margin=0.01)
+                    bg |= inside
+        return bg
+
+
+def points_in_hull(p: np.ndarray, hull: np.ndarray, margin: float = 0.0) -> np.ndarray:
+    """(N,) whether 2-D points lie inside a convex polygon (counter-clockwise), grown by ``margin``."""
+    if len(hull) < 3:
+        return np.zeros(len(p), bool)
+    if len(p) > 20000:  # many points: shapely's vectorised test is much faster than edge-by-edge numpy
+        import shapely
+
+        poly = shapely.Polygon(hull)
+        if margin:
+            poly = poly.buffer(margin)
+        return shapely.contains_xy(poly, p[:, 0].astype(np.float64), p[:, 1].astype(np.float64))
+    a = hull
+    b = np.roll(hull, -1, axis=0)
+    e = b - a
+    ln = np.linalg.norm(e, axis=1)
+    # signed distance to each edge's line, positive inside for counter-clockwise order
+    cross = (e[:, 0][None] * (p[:, 1][:, None] - a[:, 1][None]) - e[:, 1][None] * (p[:, 0][:, None] - a[:, 0][None]))
+    return np.all(cross / np.maximum(ln, 1e-12)[None] >= -margin, axis=1)
+
+
+def convex_hull_2d(p: np.ndarray) -> tuple[np.ndarray, float]:
+    from scipy.spatial import ConvexHull, QhullError
+
+    if len(p) < 3:
+        return np.zeros((0, 2)), 0.0
+    try:
+        h = ConvexHull(p)
+    except (QhullError, ValueError):
+        return np.zeros((0, 2)), 0.0
+    return p[h.vertices], float(h.volume)  # scipy orders 2-D hull vertices counter-clockwise
+
+
+def _largest_component(mask: np.ndarray) -> np.ndarray:
+    lab, n = ndimage.label(mask)
+    if n <= 1:
+        return mask
+    sizes = ndimage.sum(mask, lab, index=np.arange(1, n + 1))
+    return lab == (1 + int(np.argmax(sizes)))
+
+
+def find_support(view: View, min_height: float, rng: np.random.Generator | None = None) -> Support:
+    """Fit the main support plane and further parallel support surfaces in ``view``."""
+    rng = rng or np.random.default_rng(0)
+    pts = view.points[view.valid]
+    if len(pts) < 500:
+        raise ScanError(f"view {view.index} has only {len(pts)} depth readings; cannot find the support plane "
+                        "(is the depth image empty or all holes?)")
+    z_med = float(np.median(view.depth[view.valid]))
+    # RANSAC tolerance grows with range: sensor noise and quantisation of real depth grow ~ z^2
+    thr = max(min_height, 0.0025 + 0.0025 * z_med * z_med)
+    plane, inl = ransac_plane(pts, thr, rng)
+    plane = orient_plane(plane, view.centre)
+    cands = [(plane, inl)]
+    # a second parallel plane closer to the camera with comparable support (table above a floor)
+    rest = ~inl
+    if rest.sum() > 1000:
+        p2, inl2 = ransac_plane(pts[rest], thr, rng)
+        p2 = orient_plane(p2, view.centre)
+        if abs(p2[:3] @ plane[:3]) > 0.97 and inl2.sum() > 0.5 * inl.sum() and (p2[3] - plane[3]) < -0.1 \
+                and p2[:3] @ plane[:3] > 0:
+            full = np.zeros(len(pts), bool)
+            full[np.flatnonzero(rest)[inl2]] = True
+            cands.append((p2, full))
+            plane, inl = p2, full
+    frac = inl.mean()
+    if frac < 0.08:
+        raise ScanError(f"no support plane found in view {view.index} (best plane holds {frac:.0%} of the depth "
+                        "points); perception needs a table or other flat support in view")
+    res = pts[inl] @ plane[:3] + plane[3]
+    sigma = float(1.4826 * np.median(np.abs(res - np.median(res))))
+    # final inlier distance: a few sigma of the real noise, at least min_height
+    thr_f = max(min_height, 3.0 * sigma)
+    basis = plane_basis(plane[:3])
+    inl_img = np.zeros(view.shape, bool)
+    inl_img[view.valid] = np.abs(pts @ plane[:3] + plane[3]) < max(thr_f, 0.5 * thr)
+    table = _largest_component(inl_img)
+    hull, _ = convex_hull_2d((view.points[table] @ basis.T)[:: max(1, int(table.sum() // 20000))])
+    z_in = view.depth[view.valid][inl]
+    sup = Support(plane.astype(np.float64), float(thr_f), sigma, basis, hull, z_ref=float(np.median(z_in)))
+    sup.surfaces = _find_surfaces(view, sup)
+    return sup
+
+
+def _find_surfaces(view: View, sup: Support) -> list[SupportSurface]:
+    """Height peaks of upward-facing points above the support, big enough to be furniture, not object tops."""
+    h = sup.height(view.points)
+    up = view.valid & (h > 2 * sup.thr) & ((view.normals @ sup.plane[:3].astype(np.float32)) > 0.95)
+    if up.sum() < 200:
+        return []
+    bin_w = max(sup.thr, 0.003)
+    hv = h[up]
+    edges = np.arange(hv.min(), hv.max() + 2 * bin_w, bin_w)
+    if len(edges) < 2:
+        return []
+    hist, _ = np.histogram(hv, edges)
+    out: list[SupportSurface] = []
+    order = np.argsort(-hist)
+    used = np.zeros(len(hist), bool)
+    p2 = sup.to_plane2d(view.points)
+    for b in order[:6]:
+        if used[max(0, b - 2): b + 3].any() or hist[b] < 200:
+            continue
+        used[b] = True
+        lo, hi = edges[max(0, b - 1)], edges[min(len(edges) - 1, b + 2)]
+        sel = up & (h >= lo) & (h < hi)
+        sel = _largest_component(sel)
+        hull, area = convex_hull_2d(p2[sel][:: max(1, int(sel.sum() // 5000))])
+        if len(hull) < 3:
+            continue
+        ext = np.ptp(hull, axis=0)
+        # furniture-sized: at least 0.05 m^2 and 0.25 m long (a cookie box top is neither)
+        if area >= 0.05 and ext.max() >= 0.25:
+            out.append(SupportSurface(float(np.median(h[sel])), hull, area))
+    return out

@@ -1,0 +1,324 @@
+"""First-view segmentation back-ends: ``geometric`` (default, no weights), ``sam``, ``oracle`` (privileged).
+
+A segmenter turns one prepared :class:`~dream2real.perception.geometry.View` into
+an int32 label image (0 = not an object, 1..K = objects). The geometric
+clustering is also what association uses on later views to grow objects and
+discover ones the first view did not see.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from dream2real.errors import ScanError, WeightsNotFoundError
+from dream2real.perception.config import PerceptionConfig
+from dream2real.perception.geometry import Support, View, points_in_hull
+from dream2real.registry import Registry
+from dream2real.scan.camera import Intrinsics
+from dream2real.scan.format import Scan
+
+
+@dataclass
+class Segmentation:
+    objects: np.ndarray  # (H, W) int32: 0 none, 1..K object segments
+    structure: np.ndarray  # (H, W) bool: large non-support scene structure (shelf sides, walls)
+    touches_border: list[bool]  # per object segment (index k-1)
+
+
+class Segmenter(Protocol):
+    def segment(self, view: View, support: Support, intr: Intrinsics) -> Segmentation: ...
+
+
+SEGMENTERS: Registry[Segmenter] = Registry("segmenter")
+
+
+def _scaled_px(cfg: PerceptionConfig, shape: tuple[int, int]) -> int:
+    return max(12, int(cfg.min_object_px * shape[0] * shape[1] / (640 * 480)))
+
+
+def foreground(view: View, support: Support) -> np.ndarray:
+    return view.valid & ~support.background_mask(view)
+
+
+def cluster(view: View, fg: np.ndarray, intr: Intrinsics, colour_split: float) -> tuple[np.ndarray, int]:
+    """Connected components of foreground pixels, cut at depth jumps and at creases with a colour change.
+
+    Two touching objects meet at a crease (their normals differ sharply); cutting
+    there only when the colour changes too keeps striped or textured objects and
+    the inner corners of open boxes in one piece.
+    """
+    h, w = fg.shape
+    P, N = view.points, view.normals
+    k = max(1, int(round(w / 320)))
+    col = ndimage.uniform_filter(view.rgb.astype(np.float32) / 255.0, size=(3, 3, 1))
+    z = np.where(view.valid, view.depth, 1.0)
+    rows, cols = [], []
+    idx = np.arange(h * w).reshape(h, w)
+    for axis in (0, 1):  # down and right neighbours
+        if axis == 1:
+            a, b = (slice(None), slice(0, w - 1)), (slice(None), slice(1, w))
+        else:
+            a, b = (slice(0, h - 1), slice(None)), (slice(1, h), slice(None))
+        both = fg[a] & fg[b]
+        d = np.linalg.norm(P[a] - P[b], axis=-1)
+        # allowed jump: a few pixel footprints (grazing surfaces stretch them), at least 5 mm
+        tau = np.maximum(0.005, 4.0 * z[a] / intr.fx)
+        keep = both & (d < tau)
+        # samples k and 2k pixels to either side of the edge (the normals are smoothed over +-k, which can
+        # blur a crease at k): a concave crease (LCCP's criterion: (na - nb) . (pa - pb) < 0) with a colour
+        # change is where two objects meet; convex edges (a can's rim) stay joined whatever the colour
+        for o in (k, 2 * k):
+            na, nb = np.roll(N, o, axis=axis)[a], np.roll(N, -o, axis=axis)[b]
+            pa, pb = np.roll(P, o, axis=axis)[a], np.roll(P, -o, axis=axis)[b]
+            crease = (np.sum(na * nb, axis=-1) < 0.9) & (np.sum((na - nb) * (pa - pb), axis=-1) < 0) \
+                & (np.abs(na).sum(-1) > 0) & (np.abs(nb).sum(-1) > 0)
+            cdiff = np.linalg.norm(np.roll(col, o, axis=axis)[a] - np.roll(col, -o, axis=axis)[b], axis=-1) \
+                > colour_split
+            keep &= ~(crease & cdiff)
+        rows.append(idx[a][keep])
+        cols.append(idx[b][keep])
+    r = np.concatenate(rows)
+    c = np.concatenate(cols)
+    g = coo_matrix((np.ones(len(r), np.int8), (r, c)), shape=(h * w, h * w))
+    n, lab = connected_components(g, directed=False)
+    lab = lab.reshape(h, w) + 1
+    lab[~fg] = 0
+    return lab, n
+
+
+def merge_parts(view: View, lab: np.ndarray, fx: float, ratio: float = 0.35, gap: float = 0.005,
+                max_size: float = 0.45) -> np.ndarray:
+    """Merge small clusters into a much larger one they touch in 3D (a mug's handle, a duck's beak).
+
+    Clusters below ``ratio`` of a touching neighbour's size are taken as parts of it:
+    a crease with a colour change splits them off, but objects are rarely that small
+    next to what they touch.
+    """
+    from scipy.spatial import cKDTree
+
+    counts = np.bincount(lab.ravel())
+    counts[0] = 0
+    order = np.argsort(counts)  # smallest first, so chains of parts collapse
+    sl = ndimage.find_objects(lab)
+    h, w = lab.shape
+    extent: dict[int, float] = {}
+
+    def too_big(t: int) -> bool:  # scene structure (a shelf) takes no parts: a bottle on it is no handle
+        if t not in extent:
+            p = view.points[lab == t]
+            extent[t] = float(np.ptp(p, axis=0).max()) if len(p) else 0.0
+        return extent[t] > max_size
+
+    for cid in order:
+        if cid == 0 or counts[cid] == 0 or sl[cid - 1] is None:
+            continue
+        ys, xs = sl[cid - 1]
+        y0, y1 = max(0, ys.start - 3), min(h, ys.stop + 3)
+        x0, x1 = max(0, xs.start - 3), min(w, xs.stop + 3)
+        sub = lab[y0:y1, x0:x1]
+        m = sub == cid
+        ring = ndimage.binary_dilation(m, iterations=3) & ~m & (sub > 0)
+        if not ring.any():
+            continue
+        nb = np.bincount(sub[ring], minlength=cid + 1)
+        nb[cid] = 0
+        t = int(np.argmax(nb * (counts[: len(nb)] * ratio > counts[cid])))
+        if t == 0 or nb[t] == 0 or counts[t] * ratio <= counts[cid] or too_big(t):
+            continue
+        P = view.points[y0:y1, x0:x1]
+        d, _ = cKDTree(P[m]).query(P[ring & (sub == t)], k=1)
+        zf = float(np.median(np.linalg.norm(P[m] - view.centre, axis=1))) / fx
+        gap_px = max(gap, 4.0 * zf)  # the ring is up to 3 pixels away
+        # joined along much of the shared boundary (a can standing in a bowl is not: depth jumps round its rim)
+        enclosed = nb[t] >= 0.95 * ring.sum()
+        joined = np.mean(d < gap_px) >= 0.3
+        # a stem or dimple inside an apple, a handle hanging on a mug: small, enclosed or within ~1.5 cm
+        # (a can standing in a bowl is enclosed by it too, but stands well clear of the bowl's inside)
+        part = (enclosed and np.median(d) < 0.04) or \
+            (not enclosed and counts[cid] < 0.2 * counts[t] and np.percentile(d, 10) < 0.015)
+        if joined or part:
+            lab[lab == cid] = t
+            extent.pop(t, None)
+            counts[t] += counts[cid]
+            counts[cid] = 0
+    return lab
+
+
+def split_components(view: View, support: Support, intr: Intrinsics, cfg: PerceptionConfig,
+                     fg: np.ndarray | None = None) -> Segmentation:
+    """Cluster a view's foreground and sort the clusters into objects, structure and noise."""
+    if fg is None:
+        fg = foreground(view, support)
+    lab, _ = cluster(view, fg, intr, cfg.colour_split)
+    h, w = fg.shape
+    # renumber compactly, drop specks, then fold small parts into what they hang on
+    flat = lab.ravel()
+    counts = np.bincount(flat)
+    keep = counts >= 4
+    keep[0] = False
+    remap = np.zeros(counts.size, np.int32)
+    remap[keep] = np.arange(1, keep.sum() + 1)
+    lab = merge_parts(view, remap[lab], intr.fx, max_size=cfg.max_object_size)
+    flat = lab.ravel()
+    counts = np.bincount(flat)
+    min_px = _scaled_px(cfg, (h, w))
+    ids = np.flatnonzero(counts >= min_px)
+    ids = ids[ids > 0]
+    out = np.zeros((h, w), np.int32)
+    structure = np.zeros((h, w), bool)
+    border: list[bool] = []
+    if not len(ids):
+        return Segmentation(out, structure, border)
+    # per-cluster statistics in one pass: bounding boxes in the support's frame, heights, centroids
+    pts = view.points.reshape(-1, 3)
+    sel = np.isin(flat, ids)
+    li = flat[sel]
+    remap = np.zeros(counts.size, np.int64)
+    remap[ids] = np.arange(len(ids))
+    j = remap[li]
+    p = pts[sel].astype(np.float64)
+    p2 = support.to_plane2d(p.astype(np.float32)).astype(np.float64)
+    hh = support.height(p.astype(np.float32)).astype(np.float64)
+    q = np.concatenate([p2, hh[:, None]], axis=1)
+    lo = np.full((len(ids), 3), np.inf)
+    hi = np.full((len(ids), 3), -np.inf)
+    np.minimum.at(lo, j, q)
+    np.maximum.at(hi, j, q)
+    cen = np.zeros((len(ids), 2))
+    np.add.at(cen, j, p2)
+    cen /= counts[ids][:, None]
+    zmean = np.zeros(len(ids))
+    np.add.at(zmean, j, view.depth.ravel()[sel].astype(np.float64))
+    zmean /= counts[ids]
+    min_top = 2.5 * support.threshold(zmean)  # far away, noise bumps on the table are taller
+    ext = hi - lo
+    over_table = points_in_hull(cen, support.hull, margin=0.03) if len(support.hull) >= 3 \
+        else np.ones(len(ids), bool)
+    vv, uu = np.divmod(np.flatnonzero(sel), w)
+    on_border = np.zeros(len(ids), bool)
+    edge = (uu <= 1) | (vv <= 1) | (uu >= w - 2) | (vv >= h - 2)
+    np.logical_or.at(on_border, j, edge)
+    k = 0
+    for n, cid in enumerate(ids):
+        size = float(np.max(ext[n]))
+        if size > cfg.max_object_size:
+            structure |= lab == cid
+            continue
+        # tiny bumps (noise, a sheet of paper) and things not standing over the table are not objects
+        if hi[n, 2] < min_top[n] or not over_table[n]:
+            continue
+        k += 1
+        out[lab == cid] = k
+        border.append(bool(on_border[n]))
+    return Segmentation(out, structure, border)
+
+
+@SEGMENTERS.register("geometric")
+class GeometricSegmenter:
+    """Support-plane removal and clustering of RGB-D points (depth jumps, creases + colour)."""
+
+    def __init__(self, cfg: PerceptionConfig, scan: Scan | None = None) -> None:
+        self.cfg = cfg
+
+    def segment(self, view: View, support: Support, intr: Intrinsics) -> Segmentation:
+        return split_components(view, support, intr, self.cfg)
+
+
+def _from_masks(view: View, support: Support, masks: list[np.ndarray], cfg: PerceptionConfig,
+                intr: Intrinsics) -> Segmentation:
+    """Turn possibly overlapping binary masks into a label image; small masks win overlaps."""
+    h, w = view.shape
+    fg = foreground(view, support)
+    base = split_components(view, support, intr, cfg, fg)
+    out = np.zeros((h, w), np.int32)
+    min_px = _scaled_px(cfg, (h, w))
+    k = 0
+    border: list[bool] = []
+    for m in sorted(masks, key=lambda m: -int(m.sum())):  # large first, so smaller ones overwrite
+        m = m & fg & ~base.structure
+        if m.sum() < min_px:
+            continue
+        k += 1
+        out[m] = k
+    # renumber survivors, drop those overwritten below the size limit
+    final = np.zeros_like(out)
+    n = 0
+    for lab in range(1, k + 1):
+        m = out == lab
+        if m.sum() >= min_px:
+            n += 1
+            final[m] = n
+            vv, uu = np.nonzero(m)
+            border.append(bool(uu.min() <= 1 or vv.min() <= 1 or uu.max() >= w - 2 or vv.max() >= h - 2))
+    return Segmentation(final, base.structure, border)
+
+
+@SEGMENTERS.register("oracle")
+class OracleSegmenter:
+    """Ground-truth instance masks of the first view. PRIVILEGED: simulated scans only."""
+
+    def __init__(self, cfg: PerceptionConfig, scan: Scan | None = None) -> None:
+        if scan is None or not scan.has_masks or not scan.has_ground_truth:
+            raise ScanError("the oracle segmenter needs a simulated scan with masks/ and scene.json; "
+                            "use --segmenter geometric for real scans")
+        self.cfg, self.scan = cfg, scan
+        gt = scan.ground_truth()
+        robot = int(gt.get("robot_mask_id", 255))
+        # furniture and cloths are support surfaces, not objects to rearrange
+        self.ids = [int(o["id"]) for o in gt.get("objects", [])
+                    if not ({"support", "furniture"} & set(o.get("tags", []))) and int(o["id"]) != robot]
+
+    def segment(self, view: View, support: Support, intr: Intrinsics) -> Segmentation:
+        gt = self.scan.mask(view.index)
+        masks = [gt == i for i in self.ids if (gt == i).any()]
+        return _from_masks(view, support, masks, self.cfg, intr)
+
+
+@SEGMENTERS.register("sam")
+class SamSegmenter:
+    """Segment Anything (transformers' SamModel), automatic masks; masks over 30% of the image dropped."""
+
+    def __init__(self, cfg: PerceptionConfig, scan: Scan | None = None) -> None:
+        self.cfg = cfg
+        self._pipe = None
+        self._load()  # on construction (not import): a missing model fails before the slow work
+
+    def _load(self):
+        if self._pipe is None:
+            try:
+                from transformers import SamModel, SamProcessor, pipeline
+            except ImportError as exc:
+                raise WeightsNotFoundError("the sam segmenter needs transformers: pip install 'dream2real[clip]'") \
+                    from exc
+            name = self.cfg.sam_model
+            local = Path(name).expanduser()
+            src = str(local) if local.is_dir() else name
+            try:
+                model = SamModel.from_pretrained(src, local_files_only=True).eval()
+                proc = SamProcessor.from_pretrained(src, local_files_only=True)
+                self._pipe = pipeline("mask-generation", model=model, image_processor=proc.image_processor,
+                                      device=self.cfg.device)
+            except (OSError, ValueError) as exc:
+                raise WeightsNotFoundError(
+                    f"Segment Anything model {name!r} not found (looked in {local} and the Hugging Face hub cache); "
+                    f"download it once with `huggingface-cli download {name}` on a machine with internet or pass a "
+                    f"local folder with --sam-model PATH, or use --segmenter geometric ({type(exc).__name__})"
+                ) from None
+        return self._pipe
+
+    def segment(self, view: View, support: Support, intr: Intrinsics) -> Segmentation:
+        from PIL import Image
+
+        pipe = self._load()
+        res = pipe(Image.fromarray(view.rgb), points_per_batch=64)
+        h, w = view.shape
+        masks = [np.asarray(m, bool) for m in res["masks"]]
+        masks = [m for m in masks if m.shape == (h, w) and m.mean() <= 0.30]
+        return _from_masks(view, support, masks, self.cfg, intr)
