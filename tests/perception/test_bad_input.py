@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from tests.perception.conftest import synthetic_frame, write_one_frame
 
 from dream2real.errors import ScanError
 from dream2real.perception import PerceptionConfig, PerceptionWarning, build_scene_model, load_or_build
 from dream2real.scan.format import Frame, load_scan, write_scan
+from tests.perception.conftest import synthetic_frame, write_one_frame
 
 FAST = PerceptionConfig(labels="basic", voxel_size=0.006)
 

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-from tests.perception.conftest import synthetic_frame
 
 from dream2real.perception.geometry import find_support, make_view, points_in_hull, ransac_plane
+from tests.perception.conftest import synthetic_frame
 
 
 def test_ransac_finds_dominant_plane_despite_outliers():

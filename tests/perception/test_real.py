@@ -11,13 +11,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from tests.perception.conftest import real_frame_scan
 
 from dream2real.perception import PerceptionConfig, build_scene_model
 from dream2real.perception.geometry import find_support, make_view
 from dream2real.perception.pipeline import draw_overview, save_overview
 from dream2real.perception.segment import split_components
 from dream2real.scan.format import load_scan
+from tests.perception.conftest import real_frame_scan
 
 
 @pytest.mark.parametrize("index", [0, 1, 2, 3])
