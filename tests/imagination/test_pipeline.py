@@ -8,10 +8,10 @@ import json
 import numpy as np
 import pytest
 
-from conftest import make_task
 from dream2real.errors import UserError
 from dream2real.imagination import ImagineConfig, NoValidPoseError, imagine, write_run
 from dream2real.utils.io import OutputExistsError
+from tests.imagination.conftest import make_task
 
 CFG = ImagineConfig(grid=(41, 41, 3), scorer="relations")
 

@@ -8,12 +8,12 @@ import string
 import numpy as np
 import pytest
 
-from conftest import make_task
 from dream2real.errors import WeightsNotFoundError
 from dream2real.imagination import SCORERS, ImagineConfig, imagine
 from dream2real.imagination.poses import build_grid
 from dream2real.imagination.relations import RelationGeometry
 from dream2real.imagination.scorers import ScoringContext
+from tests.imagination.conftest import make_task
 
 
 def _best(scene, relation, refs=(2,), **kw):
