@@ -1,0 +1,138 @@
+"""``dream2real demo``: the whole pipeline end to end, offline: scan, perceive, parse, imagine, execute."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+NAME = "demo"
+HELP = "run everything end to end offline on a simulated scene: scan, perceive, parse, imagine, execute, report"
+DESCRIPTION = (HELP + ". Writes OUT/scan (the RGB-D scan and scene model) and OUT/run (goal pose, score heatmap, "
+               "before/after images, motion.gif, report.html).")
+ORDER = 5
+
+DEFAULT_INSTRUCTION = {"shopping": "put the apple inside the blue and white bowl"}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("instruction", nargs="?", default=None,
+                        help=f"what to do (default for shopping: {DEFAULT_INSTRUCTION['shopping']!r})")
+    parser.add_argument("--scene", default="shopping", help="built-in scene name or scene file (default shopping)")
+    parser.add_argument("--out", type=Path, default=None, help="output folder (default ./runs/demo-SCENE)")
+    parser.add_argument("--views", type=int, default=None, help="scan views (default 24, 8 with --fast)")
+    parser.add_argument("--fast", action="store_true", help="fewer, smaller views and no shadows (a quick look)")
+    parser.add_argument("--no-gif", action="store_true", help="do not record motion.gif")
+    parser.add_argument("--overwrite", action="store_true", help="replace a non-empty output folder")
+
+
+def _stage(msg: str) -> None:
+    print(f"[demo] {msg}", flush=True)
+
+
+def _pipeline():
+    """Import the stages by name; a clear error if one is not installed in this build."""
+    from dream2real.errors import UserError
+
+    missing = []
+    try:
+        from dream2real.perception import PerceptionConfig, load_or_build  # type: ignore[attr-defined]
+    except ImportError as exc:
+        missing.append(f"perception ({exc})")
+    try:
+        from dream2real.language import parse_instruction
+        from dream2real.language.objects import ObjectInfo
+    except ImportError as exc:
+        missing.append(f"language ({exc})")
+    try:
+        from dream2real.imagination import ImagineConfig, imagine, write_run  # type: ignore[attr-defined]
+    except ImportError as exc:
+        missing.append(f"imagination ({exc})")
+    if missing:
+        raise UserError("the demo needs every pipeline stage, but these are not available: " + "; ".join(missing))
+    return PerceptionConfig, load_or_build, parse_instruction, ObjectInfo, ImagineConfig, imagine, write_run
+
+
+def _index_html(run_dir: Path, summary: list[str]) -> None:
+    """Make sure report.html exists and links every image of the run."""
+    import html
+
+    from dream2real.execution.run import _replace_file
+
+    report = run_dir / "report.html"
+    images = sorted(p.name for p in run_dir.iterdir() if p.suffix.lower() in (".png", ".gif", ".jpg"))
+    empty = "<!doctype html><html><body><h1>Dream2Real demo</h1></body></html>"
+    text = report.read_text() if report.is_file() else empty
+    unlinked = [n for n in images if n not in text]
+    block = ['<section id="demo"><h2>Summary</h2><ul>'] + [f"<li>{html.escape(s)}</li>" for s in summary] + ["</ul>"]
+    if unlinked:
+        block += ["<h3>All images</h3><p>"] + [f'<a href="{n}"><img src="{n}" alt="{n}" style="max-width:320px">'
+                                               f"</a>" for n in unlinked] + ["</p>"]
+    block.append("</section>")
+    section = "\n".join(block)
+    text = text.replace("</body>", section + "\n</body>", 1) if "</body>" in text else text + section
+    _replace_file(report, text.encode())
+
+
+def run(args: argparse.Namespace) -> int:
+    from dream2real.errors import UserError
+    from dream2real.execution import ExecutionConfig, execute_run
+    from dream2real.sim.scanner import ScanConfig, scan_scene
+    from dream2real.sim.scene import load_scene
+    from dream2real.sim.world import RenderConfig
+    from dream2real.utils.io import atomic_output_dir, check_output_dir
+
+    scene = load_scene(args.scene)
+    instruction = args.instruction or DEFAULT_INSTRUCTION.get(scene.name)
+    if not instruction:
+        raise UserError(f"scene {scene.name!r} has no default instruction; give one, e.g. "
+                        f"dream2real demo --scene {args.scene} \"put the ... inside the ...\"")
+    views = args.views if args.views is not None else (8 if args.fast else 24)
+    if views < 1:
+        raise UserError("--views must be at least 1")
+    out = args.out or Path("runs") / f"demo-{scene.name}"
+    if args.out is None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    check_output_dir(out, args.overwrite)
+    stages = _pipeline()  # fail before the slow scan if a stage is missing
+    PerceptionConfig, load_or_build, parse_instruction, ObjectInfo, ImagineConfig, imagine, write_run = stages
+
+    t_all = time.perf_counter()
+    with atomic_output_dir(out, args.overwrite) as tmp:
+        scan_dir, run_dir = tmp / "scan", tmp / "run"
+        t0 = time.perf_counter()
+        _stage(f"1/5 scanning scene {scene.name!r} with {views} views ...")
+        size = (320, 240) if args.fast else (640, 480)
+        scan_scene(scene, scan_dir, ScanConfig(views=views, width=size[0], height=size[1],
+                                               render=RenderConfig(shadows=not args.fast)))
+        _stage(f"    scan done in {time.perf_counter() - t0:.1f} s")
+        t0 = time.perf_counter()
+        _stage("2/5 building the scene model (segmentation, association, geometry) ...")
+        # a simulated scan: object identities from the simulator's labels (privileged back-end, as the
+        # design allows for simulated scans); segmentation and geometry are still perception's own
+        model = load_or_build(scan_dir, PerceptionConfig(labels="oracle"))
+        _stage(f"    {len(model.objects)} objects in {time.perf_counter() - t0:.1f} s: "
+               + ", ".join(o.name for o in model.objects))
+        _stage(f"3/5 parsing {instruction!r} ...")
+        objects = [ObjectInfo(o.id, o.name, o.description, tuple(float(x) for x in o.centroid),
+                              tuple(float(x) for x in o.size)) for o in model.objects]
+        task = parse_instruction(instruction, objects, parser="rules")
+        t0 = time.perf_counter()
+        _stage("4/5 imagining rearrangements and scoring them ...")
+        result = imagine(model, task, ImagineConfig())
+        write_run(result, run_dir)
+        _stage(f"    goal pose in {time.perf_counter() - t0:.1f} s")
+        t0 = time.perf_counter()
+        _stage("5/5 executing with the simulated Panda (grasp, IK, RRT-Connect, place) ...")
+        rec = execute_run(scan_dir, run_dir, ExecutionConfig(), gif=not args.no_gif)
+        _stage(f"    executed in {time.perf_counter() - t0:.1f} s")
+        from dream2real.cli.commands.execute import add_execution_summary
+
+        summary = [f"instruction: {instruction}", f"scene: {scene.name}, {views} views",
+                   add_execution_summary(rec), f"total time {time.perf_counter() - t_all:.0f} s"]
+        _index_html(run_dir, summary)
+    print("\n".join(summary))
+    print(f"report: {out / 'run' / 'report.html'}")
+    sys.stdout.flush()
+    return 0 if rec["outcome"] == "success" else 1

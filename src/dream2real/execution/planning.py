@@ -1,0 +1,212 @@
+"""Joint-space motion planning for the Panda: RRT-Connect (OMPL) with path shortcutting.
+
+Collision checking uses the simulator's own collision geometry of the world the
+robot acts in (the arm, the scene's bodies and, while carrying, the held object
+rigidly attached to the tool).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from dream2real.errors import UserError
+
+if TYPE_CHECKING:
+    from dream2real.sim.robot import Panda
+    from dream2real.sim.world import SimWorld
+
+# links of the hand that the suction cup's object may touch without it counting as a collision
+HAND_LINKS = (7, 8, 9, 10, 11)
+
+
+class PlannerUnavailableError(UserError):
+    """OMPL (the `ompl` Python wheel) is not installed."""
+
+
+def _ompl():
+    try:
+        from ompl import base as ob
+        from ompl import geometric as og
+        from ompl import util as ou
+    except ImportError as exc:
+        raise PlannerUnavailableError(
+            f"motion planning needs OMPL's Python bindings ({exc}); install them with `pip install ompl` "
+            "(or `pip install dream2real[plan]`)") from None
+    ou.setLogLevel(ou.LogLevel.LOG_WARN)  # OMPL's Info lines would drown the CLI's progress output
+    return ob, og
+
+
+@dataclass
+class Held:
+    """An object carried by the suction cup: its pose is ``tool_pose @ tool_to_object``."""
+
+    body: int
+    tool_to_object: np.ndarray  # (4, 4)
+
+
+@dataclass
+class PlanResult:
+    path: list[np.ndarray] | None  # joint configurations, start to goal; None: no plan found
+    time_s: float
+    status: str
+    checks: int = 0
+    waypoints_raw: int = 0
+
+
+@dataclass
+class CollisionChecker:
+    """Is a joint configuration free of collisions? (arm vs scene, arm vs itself, held object vs scene)."""
+
+    world: SimWorld
+    held: Held | None = None
+    ignore_bodies: set[int] = field(default_factory=set)  # e.g. the object about to be grasped
+    margin: float = 0.0  # penetration (m) tolerated: contact at exactly 0 is fine
+    checks: int = 0
+
+    def __post_init__(self) -> None:
+        robot = self.world.robot
+        assert robot is not None
+        self.robot: Panda = robot
+        self.p = self.world.p
+        self.cid = self.world.client
+
+    def _held_pose(self) -> None:
+        from scipy.spatial.transform import Rotation
+
+        assert self.held is not None
+        T = self.robot.tool_pose() @ self.held.tool_to_object
+        self.p.resetBasePositionAndOrientation(self.held.body, T[:3, 3].tolist(),
+                                               Rotation.from_matrix(T[:3, :3]).as_quat().tolist(),
+                                               physicsClientId=self.cid)
+
+    def set_config(self, q: np.ndarray) -> None:
+        self.robot.set_joints(q)
+        if self.held is not None:
+            self._held_pose()
+
+    def valid(self, q: np.ndarray) -> bool:
+        self.checks += 1
+        lo, hi = np.array(self.robot.lower), np.array(self.robot.upper)
+        if np.any(q < lo - 1e-6) or np.any(q > hi + 1e-6):
+            return False
+        self.set_config(q)
+        p, rb = self.p, self.robot.body
+        p.performCollisionDetection(physicsClientId=self.cid)
+        held = self.held.body if self.held is not None else None
+        for c in p.getContactPoints(bodyA=rb, physicsClientId=self.cid):
+            if c[8] >= -self.margin:
+                continue
+            other, la, lb = c[2], c[3], c[4]
+            if other == rb:
+                # self-collision: adjacent links and the hand cluster touch by design
+                if abs(la - lb) > 2 and not (la in HAND_LINKS and lb in HAND_LINKS):
+                    return False
+                continue
+            if other in self.ignore_bodies:
+                continue
+            if other == held and la in HAND_LINKS:
+                continue
+            return False
+        if held is not None:
+            for c in p.getContactPoints(bodyA=held, physicsClientId=self.cid):
+                if c[8] >= -self.margin or c[2] in self.ignore_bodies:
+                    continue
+                if c[2] == rb and c[4] in HAND_LINKS:
+                    continue
+                return False
+        return True
+
+
+def plan_rrt_connect(checker: CollisionChecker, q_start: np.ndarray, q_goal: np.ndarray, time_limit: float = 2.0,
+                     simplify_time: float = 0.3, resolution: float = 0.025) -> PlanResult:
+    """Plan a collision-free joint path with RRT-Connect, then shortcut and smooth it.
+
+    ``resolution`` (rad) is the largest joint step between collision checks along motions
+    (2.5 cm at the tool for a 1 m lever; the arm links are checked with zero margin).
+
+    Returns a :class:`PlanResult` with ``path=None`` when the start or goal is in
+    collision or no exact solution is found within ``time_limit`` seconds.
+    """
+    ob, og = _ompl()
+    robot = checker.robot
+    t0 = time.perf_counter()
+    q_start = np.asarray(q_start, float)
+    q_goal = np.asarray(q_goal, float)
+    saved = robot.joints()
+    try:
+        if not checker.valid(q_start):
+            return PlanResult(None, time.perf_counter() - t0, "start_in_collision", checker.checks)
+        if not checker.valid(q_goal):
+            return PlanResult(None, time.perf_counter() - t0, "goal_in_collision", checker.checks)
+        # a straight joint-space segment is the best plan when it is free
+        if _segment_free(checker, q_start, q_goal, resolution):
+            return PlanResult([q_start, q_goal], time.perf_counter() - t0, "direct", checker.checks, 2)
+        space = ob.RealVectorStateSpace(7)
+        bounds = ob.RealVectorBounds(7)
+        for i, (lo, hi) in enumerate(zip(robot.lower, robot.upper, strict=True)):
+            bounds.setLow(i, float(lo))
+            bounds.setHigh(i, float(hi))
+        space.setBounds(bounds)
+        ss = og.SimpleSetup(space)
+        ss.setStateValidityChecker(lambda s: checker.valid(np.array([s[i] for i in range(7)])))
+        si = ss.getSpaceInformation()
+        # resolution is a fraction of the space's extent; ~0.01 rad steps between checks
+        si.setStateValidityCheckingResolution(resolution / space.getMaximumExtent())
+        start, goal = space.allocState(), space.allocState()
+        for i in range(7):
+            start[i] = float(q_start[i])
+            goal[i] = float(q_goal[i])
+        ss.setStartAndGoalStates(start, goal)
+        ss.setPlanner(og.RRTConnect(si))
+        status = ss.solve(float(time_limit))
+        name = status.asString().lower().replace(" ", "_")
+        if not bool(status) or "exact" not in name:
+            return PlanResult(None, time.perf_counter() - t0, "timeout" if "approx" in name or "timeout" in name
+                              else name, checker.checks)
+        raw = ss.getSolutionPath().getStateCount()
+        ss.simplifySolution(float(simplify_time))
+        sol = ss.getSolutionPath()
+        path = [np.array([sol.getState(k)[i] for i in range(7)]) for k in range(sol.getStateCount())]
+        del ss, sol, si, space
+        path = shortcut(checker, path, resolution)
+        return PlanResult(path, time.perf_counter() - t0, "exact", checker.checks, raw)
+    finally:
+        checker.set_config(saved)
+
+
+def _segment_free(checker: CollisionChecker, a: np.ndarray, b: np.ndarray, resolution: float) -> bool:
+    n = max(2, int(np.ceil(np.abs(b - a).max() / resolution)) + 1)
+    return all(checker.valid(a + (b - a) * t) for t in np.linspace(0, 1, n)[1:-1])
+
+
+def shortcut(checker: CollisionChecker, path: list[np.ndarray], resolution: float = 0.01,
+             passes: int = 2) -> list[np.ndarray]:
+    """Greedy shortcutting: from each waypoint jump to the farthest one reachable in a straight line."""
+    for _ in range(passes):
+        if len(path) <= 2:
+            break
+        out = [path[0]]
+        i = 0
+        while i < len(path) - 1:
+            j = len(path) - 1
+            while j > i + 1 and not _segment_free(checker, path[i], path[j], resolution):
+                j -= 1
+            out.append(path[j])
+            i = j
+        if len(out) == len(path):
+            break
+        path = out
+    return path
+
+
+def interpolate(path: list[np.ndarray], max_step: float) -> list[np.ndarray]:
+    """Densify a joint path so no joint moves more than ``max_step`` rad between points."""
+    out = [np.asarray(path[0], float)]
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        n = max(1, int(np.ceil(np.abs(b - a).max() / max_step)))
+        out.extend(a + (b - a) * t for t in np.linspace(0, 1, n + 1)[1:])
+    return out

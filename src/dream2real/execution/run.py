@@ -1,0 +1,270 @@
+"""Execute the result of ``imagine`` (RUN/result.json) in the simulated world of its scan."""
+
+from __future__ import annotations
+
+import html
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dream2real.errors import UserError
+from dream2real.execution.pick_place import ExecutionConfig, ExecutionResult, PickPlace, overview_camera
+from dream2real.utils.io import read_json
+
+
+@dataclass
+class RunInput:
+    goals: list[np.ndarray]  # goal transforms, best first (the chosen goal first)
+    movable_id: int
+    movable_name: str
+    instruction: str | None
+    task_name: str | None
+
+
+def _matrix(value: Any, where: str) -> np.ndarray:
+    if isinstance(value, dict):
+        value = value.get("transform")
+    try:
+        T = np.asarray(value, float)
+    except (TypeError, ValueError):
+        raise UserError(f"{where} is not a 4x4 matrix") from None
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise UserError(f"{where} must be a finite 4x4 matrix, got shape {T.shape}")
+    R = T[:3, :3]
+    if np.abs(R.T @ R - np.eye(3)).max() > 1e-3 or np.linalg.det(R) < 0 or not np.allclose(T[3], [0, 0, 0, 1]):
+        raise UserError(f"{where} is not a rigid transform")
+    return T
+
+
+def _pose(entry: Any, where: str) -> np.ndarray:
+    """A 4x4 from a matrix, ``{transform: 4x4}`` or ``{position, quaternion}``."""
+    if isinstance(entry, dict) and "transform" not in entry and "position" in entry and "quaternion" in entry:
+        from scipy.spatial.transform import Rotation
+
+        try:
+            T = np.eye(4)
+            T[:3, :3] = Rotation.from_quat(np.asarray(entry["quaternion"], float)).as_matrix()
+            T[:3, 3] = np.asarray(entry["position"], float)
+        except (TypeError, ValueError) as exc:
+            raise UserError(f"{where} has a bad position/quaternion ({exc})") from None
+        return T
+    return _matrix(entry, where)
+
+
+def read_result(run_dir: Path) -> RunInput:
+    """Parse RUN/result.json written by ``imagine``; one-line UserError when it is unusable.
+
+    The executed quantity is the rigid *motion* of the object (scanned -> goal). ``imagine``
+    writes ``goal.motion`` and, as ``goal.transform`` / ``top[*]``, the goal *pose* of the object
+    frame (world axes at ``goal.scanned_centroid``); motion = pose @ inv(scanned frame). Without a
+    scanned centroid, ``transform`` and ``topk`` entries are taken as motions.
+    """
+    res = read_json(Path(run_dir) / "result.json", "imagine result (run `dream2real imagine` first)")
+    where = f"{Path(run_dir) / 'result.json'}"
+    if not isinstance(res, dict) or not isinstance(res.get("goal"), dict) or \
+            not ({"transform", "motion"} & set(res["goal"])):
+        raise UserError(f"{where} has no goal.transform; re-run `dream2real imagine`")
+    mov = res.get("movable")
+    if not isinstance(mov, dict) or "id" not in mov:
+        raise UserError(f"{where} has no movable {{id, name}}; re-run `dream2real imagine`")
+    goal = res["goal"]
+    scan_frame = None
+    if goal.get("scanned_centroid") is not None:
+        scan_frame = np.eye(4)
+        try:
+            scan_frame[:3, 3] = np.asarray(goal["scanned_centroid"], float).reshape(3)
+        except (TypeError, ValueError):
+            raise UserError(f"{where}: goal.scanned_centroid must be 3 numbers") from None
+
+    def motion(pose: np.ndarray) -> np.ndarray:
+        return pose @ np.linalg.inv(scan_frame) if scan_frame is not None else pose
+
+    if "motion" in goal:
+        goals = [_matrix(goal["motion"], f"{where}: goal.motion")]
+        if "transform" in goal:
+            _matrix(goal["transform"], f"{where}: goal.transform")
+    else:
+        goals = [motion(_matrix(goal["transform"], f"{where}: goal.transform"))]
+    key = "topk" if "topk" in res else "top"
+    for i, t in enumerate(res.get(key) or []):
+        T = motion(_pose(t, f"{where}: {key}[{i}]"))
+        if not any(np.allclose(T, G, atol=1e-5) for G in goals):
+            goals.append(T)
+    task = res.get("task") if isinstance(res.get("task"), dict) else {}
+    instruction = res.get("instruction") or task.get("instruction")
+    task_name = res.get("task_name") or task.get("name") or instruction
+    return RunInput(goals, int(mov["id"]), str(mov.get("name", "")), instruction, task_name)
+
+
+def load_movable_surface(scan_root: Path, movable_id: int, movable_name: str) -> tuple[np.ndarray, np.ndarray]:
+    """The perceived object's fused surface points and normals (the robot's view, not ground truth)."""
+    from dream2real.perception.model import SceneModel
+
+    folder = Path(scan_root) / "scene_model"
+    if (folder / "model.json").is_file():
+        # the model imagine used, as cached: rebuilding with other settings could renumber the objects
+        model = SceneModel.load(folder, scan_root)
+    else:
+        try:
+            from dream2real.perception import load_or_build
+        except ImportError:
+            raise UserError(f"no scene model in {folder}; run `dream2real perceive {scan_root}` first") from None
+        model = load_or_build(scan_root)
+    try:
+        obj = model.object(movable_id)
+    except KeyError:
+        try:
+            obj = model.find(movable_name)
+        except KeyError:
+            raise UserError(f"the scene model of {scan_root} has no object {movable_id} ({movable_name!r}); "
+                            "was the run imagined on another scan?") from None
+    if len(obj.points) == 0:
+        raise UserError(f"object {obj.id} ({obj.name}) has no fused surface points; rebuild the scene model")
+    return np.asarray(obj.points), np.asarray(obj.normals)
+
+
+def _replace_file(path: Path, data: bytes) -> None:
+    """Write a file atomically (temp file + rename), so a failure never leaves half of it."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600; outputs are ordinary files like the rest of the run
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _png(rgb: np.ndarray) -> bytes:
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(rgb).save(buf, format="PNG")
+    return buf.getvalue()
+
+
+def _gif(frames: list[np.ndarray], fps: int = 12) -> bytes:
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    ims = [Image.fromarray(f) for f in frames]
+    ims[0].save(buf, format="GIF", save_all=True, append_images=ims[1:], duration=int(1000 / fps), loop=0)
+    return buf.getvalue()
+
+
+def execute_run(scan_root: Path, run_dir: Path, cfg: ExecutionConfig | None = None,
+                gif: bool = True) -> dict[str, Any]:
+    """Run pick-and-place for RUN's goal in the world of SCAN; write the outputs into RUN."""
+    from dream2real.execution.evaluate import evaluate_region
+    from dream2real.scan.format import load_scan
+    from dream2real.sim.scene import scene_from_ground_truth
+    from dream2real.sim.world import SimWorld
+
+    cfg = cfg or ExecutionConfig()
+    scan_root, run_dir = Path(scan_root), Path(run_dir)
+    if not run_dir.is_dir():
+        raise UserError(f"run folder {run_dir} does not exist; create it with `dream2real imagine`")
+    if not os.access(run_dir, os.W_OK):
+        raise UserError(f"cannot write in run folder {run_dir}")
+    scan = load_scan(scan_root, check_images=False)
+    if not scan.has_ground_truth:
+        raise UserError(f"{scan_root} has no scene.json: execution runs in the simulator, so it needs a "
+                        "simulated scan (`dream2real scan`)")
+    inp = read_result(run_dir)
+    points, normals = load_movable_surface(scan_root, inp.movable_id, inp.movable_name)
+    gt = scan.ground_truth()
+    if gif and not cfg.gif_every:
+        from dataclasses import replace
+
+        cfg = replace(cfg, gif_every=32)
+    with SimWorld(scene_from_ground_truth(gt)) as world:
+        intr, cam = overview_camera()
+        before = world.render(intr, cam)[0]
+        result = PickPlace(world, cfg).run(points, normals, inp.goals)
+        after = world.render(intr, cam)[0]
+        # EVALUATION (privileged ground truth): the success region of the task, if one is defined
+        region = evaluate_region(world, result.object_body, inp.task_name, gt) \
+            if result.object_body is not None else None
+    record = build_record(result, inp, region)
+    _replace_file(run_dir / "before.png", _png(before))
+    _replace_file(run_dir / "after.png", _png(after))
+    if result.frames and gif:
+        _replace_file(run_dir / "motion.gif", _gif(result.frames))
+        record["files"]["motion"] = "motion.gif"
+    _replace_file(run_dir / "execution.json", (json.dumps(record, indent=2) + "\n").encode())
+    write_report_section(run_dir, record)
+    return record
+
+
+def build_record(result: ExecutionResult, inp: RunInput, region: dict[str, Any] | None) -> dict[str, Any]:
+    d = result.to_dict()
+    d.pop("object_body", None)
+    d["movable"] = {"id": inp.movable_id, "name": inp.movable_name}
+    d["instruction"] = inp.instruction
+    d["success_region"] = region
+    d["in_success_region"] = None if region is None else bool(region["inside"])
+    d["files"] = {"before": "before.png", "after": "after.png"}
+    return d
+
+
+def _fmt(v: Any, scale: float = 1.0, unit: str = "", nd: int = 1) -> str:
+    return "n/a" if v is None else f"{v * scale:.{nd}f}{unit}"
+
+
+def report_lines(rec: dict[str, Any]) -> list[tuple[str, str]]:
+    plan = ", ".join(f"{p['segment']} {p['status']} {p['time_s'] * 1000:.0f} ms" for p in rec["planning"]) or "n/a"
+    rows = [("outcome", f"{rec['outcome']}: {rec['message']}"),
+            ("goal candidates", f"{rec['goals_considered']} considered, {rec['goals_unreachable']} unreachable with "
+                                f"the chosen grasp removed; executed #{rec['goal_index']}"),
+            ("grasp", "none" if not rec["grasp"] else
+             f"quality {rec['grasp']['quality']:.2f} at {rec['grasp']['position']}, "
+             f"approach {rec['grasp']['approach']}"),
+            ("motion planning (RRT-Connect)", plan),
+            ("position error", _fmt(rec["position_error_m"], 100, " cm", 2)),
+            ("orientation error", _fmt(rec["orientation_error_deg"], 1, " deg", 1)),
+            ("arm at the end", rec["final_arm"])]
+    if rec["success_region"] is not None:
+        rows.append(("ground-truth success region (evaluation)",
+                     f"{rec['success_region']['region']}: {'inside' if rec['in_success_region'] else 'outside'}"))
+    return rows
+
+
+def write_report_section(run_dir: Path, rec: dict[str, Any]) -> None:
+    """Write execution.md / execution.html and add an execution section to report.html / report.md if present."""
+    rows = report_lines(rec)
+    imgs = [("before", rec["files"]["before"]), ("after", rec["files"]["after"])]
+    if "motion" in rec["files"]:
+        imgs.append(("motion", rec["files"]["motion"]))
+    md = ["## Execution", ""] + [f"- **{k}**: {v}" for k, v in rows] + [""] + [f"![{n}]({f})" for n, f in imgs] + [""]
+    sec = ['<section id="execution"><h2>Execution</h2><table>']
+    sec += [f"<tr><th>{html.escape(k)}</th><td>{html.escape(str(v))}</td></tr>" for k, v in rows]
+    sec += ["</table><p>"] + [f'<figure style="display:inline-block"><img src="{f}" alt="{n}"><figcaption>{n}'
+                               f"</figcaption></figure>" for n, f in imgs] + ["</p></section>"]
+    section = "\n".join(sec)
+    _replace_file(run_dir / "execution.md", ("# Execution\n\n" + "\n".join(md[2:])).encode())
+    _replace_file(run_dir / "execution.html", f"<!doctype html><html><body>{section}</body></html>\n".encode())
+    for name, text, marker in (("report.html", section, "<section id=\"execution\">"),
+                               ("report.md", "\n".join(md), "## Execution")):
+        path = run_dir / name
+        if not path.is_file():
+            continue
+        old = path.read_text()
+        if marker in old:  # re-running execute replaces its own section
+            cut = old.index(marker)
+            end = old.find("</section>", cut) + len("</section>") if name.endswith("html") else len(old)
+            old = old[:cut] + old[end:]
+        if name.endswith("html") and "</body>" in old:
+            new = old.replace("</body>", section + "\n</body>", 1)
+        else:
+            new = old.rstrip("\n") + "\n\n" + text + "\n"
+        _replace_file(path, new.encode())

@@ -1,0 +1,109 @@
+"""Suction grasp candidates on synthetic observed surfaces."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dream2real.errors import UserError
+from dream2real.execution.grasp import GRASP_PLANNERS, GraspCandidate, SuctionConfig, SuctionGraspPlanner
+
+
+def box_surface(extents=(0.1, 0.06, 0.04), n_per_m2: float = 4e5, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Points and outward normals on a box's top and four sides (its bottom is on the table, unseen)."""
+    rng = np.random.default_rng(seed)
+    ex = np.asarray(extents) / 2
+    pts, nrm = [], []
+    for axis in range(3):
+        for sign in (1.0, -1.0):
+            if axis == 2 and sign < 0:
+                continue
+            others = [a for a in range(3) if a != axis]
+            area = 4 * ex[others[0]] * ex[others[1]]
+            k = int(area * n_per_m2)
+            p = np.zeros((k, 3))
+            p[:, axis] = sign * ex[axis]
+            for a in others:
+                p[:, a] = rng.uniform(-ex[a], ex[a], k)
+            n = np.zeros((k, 3))
+            n[:, axis] = sign
+            pts.append(p)
+            nrm.append(n)
+    pts = np.vstack(pts) + np.array([0.0, 0.0, ex[2]])
+    return pts + rng.normal(0, 0.0003, pts.shape), np.vstack(nrm)
+
+
+def test_box_top_preferred_and_approach_along_normal():
+    pts, nrm = box_surface()
+    cands = SuctionGraspPlanner().candidates(pts, nrm)
+    assert cands, "a box's flat top must give suction grasps"
+    best = cands[0]
+    assert best.position[2] == pytest.approx(0.04, abs=2e-3)  # on the top face
+    assert np.allclose(best.approach, [0, 0, -1], atol=0.05)  # straight down, along the inward normal
+    assert np.linalg.norm(best.position[:2]) < 0.02  # near the centre of mass
+    qualities = [c.quality for c in cands]
+    assert qualities == sorted(qualities, reverse=True)
+    # non-maximum suppression spreads the candidates out
+    P = np.array([c.position for c in cands])
+    d = np.linalg.norm(P[:, None] - P[None], axis=-1) + np.eye(len(P))
+    assert d.min() >= SuctionConfig().nms_radius - 1e-9
+
+
+def test_sphere_approach_follows_the_normal():
+    rng = np.random.default_rng(1)
+    n = rng.normal(size=(6000, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    centre = np.array([0.1, -0.1, 0.04])
+    pts = centre + 0.04 * n
+    cands = SuctionGraspPlanner(SuctionConfig(flat_tol=0.004)).candidates(pts, n)
+    assert cands
+    for c in cands:
+        radial = (c.position - centre) / np.linalg.norm(c.position - centre)
+        assert np.dot(-c.approach, radial) > 0.97
+        assert c.approach[2] < -np.cos(np.deg2rad(60)) + 1e-6  # never from below
+    assert cands[0].approach[2] < -0.95  # the top is nearest to the centre of mass line
+
+
+def test_tool_pose_is_rigid_and_points_along_approach():
+    c = GraspCandidate(np.array([0.1, 0.2, 0.3]), np.array([0.3, 0.0, -0.95]) / np.linalg.norm([0.3, 0, -0.95]), 1.0)
+    for yaw in (0.0, 1.0, -2.0):
+        T = c.tool_pose(yaw)
+        R = T[:3, :3]
+        assert np.allclose(R.T @ R, np.eye(3), atol=1e-9) and np.linalg.det(R) == pytest.approx(1.0)
+        assert np.allclose(R[:, 2], c.approach)
+        assert np.allclose(T[:3, 3], c.position)
+
+
+def test_no_candidates_without_upward_surface():
+    pts, nrm = box_surface()
+    assert SuctionGraspPlanner().candidates(pts, -np.abs(nrm) - [0, 0, 1]) == []  # all facing down
+    assert SuctionGraspPlanner().candidates(np.zeros((3, 3)), np.tile([0, 0, 1.0], (3, 1))) == []
+
+
+def test_planner_registry_is_pluggable():
+    assert "suction" in GRASP_PLANNERS.names()
+    with pytest.raises(UserError, match="unknown grasp planner"):
+        GRASP_PLANNERS.get("no-such-planner")
+
+    class TopCentre:
+        def candidates(self, points, normals):
+            return [GraspCandidate(points.mean(0), np.array([0, 0, -1.0]), 1.0)]
+
+    if "test-top-centre" not in GRASP_PLANNERS:
+        GRASP_PLANNERS.register("test-top-centre")(TopCentre)
+    pts, nrm = box_surface()
+    assert len(GRASP_PLANNERS.create("test-top-centre").candidates(pts, nrm)) == 1
+
+
+def test_dimple_is_avoided():
+    """A pit in the middle of the top (like an apple's stem cavity): the cup's pads would hit its rim."""
+    pts, nrm = box_surface(extents=(0.08, 0.08, 0.04))
+    r = np.linalg.norm(pts[:, :2], axis=1)
+    top = np.isclose(pts[:, 2], 0.04, atol=2e-3)
+    pit = top & (r < 0.015)
+    pts[pit, 2] -= 0.008 * (1 - r[pit] / 0.015)  # a cone-shaped dimple, 8 mm deep at the centre
+    cands = SuctionGraspPlanner().candidates(pts, nrm)
+    assert cands
+    for c in cands:
+        assert np.linalg.norm(c.position[:2]) > 0.015 or c.position[2] < 0.035  # never in or at the pit's edge
+    assert np.linalg.norm(cands[0].position[:2]) > 0.02

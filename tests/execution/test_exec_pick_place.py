@@ -1,0 +1,104 @@
+"""Full pick-and-place runs in small simulated worlds, good and bad cases."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dream2real.execution.evaluate import evaluate_region, success_region
+from dream2real.execution.pick_place import ExecutionConfig, PickPlace
+from dream2real.sim.world import PANDA_HOME, SimWorld
+from tests.execution._exec_helpers import BOX, WALL, observed_surface, small_scene, translation
+
+pytest.importorskip("ompl")
+
+
+def run(world: SimWorld, goals, **cfg):
+    pts, nrm = observed_surface(world, "box")
+    return PickPlace(world, ExecutionConfig(**cfg)).run(pts, nrm, goals)
+
+
+def at_home(world: SimWorld) -> bool:
+    return bool(np.abs(world.robot.joints() - np.array(PANDA_HOME)).max() < 0.02)
+
+
+def test_pick_and_place_on_table_reaches_goal():
+    with SimWorld(small_scene()) as world:
+        p0, _ = world.object_pose("box")
+        res = run(world, [translation([-0.1, 0.3, 0.0])], gif_every=48, gif_size=(48, 36))
+        assert res.outcome == "success", res.message
+        assert res.position_error_m < 0.02
+        assert res.orientation_error_deg < 10
+        p1, _ = world.object_pose("box")
+        assert np.allclose(p1[:2], p0[:2] + [-0.1, 0.3], atol=0.02)
+        assert res.final_arm == "home" and at_home(world)
+        assert res.object_body == world.objects["box"].body  # matched by contact at the cup
+        assert res.grasp["approach"][2] < -0.95  # the box's flat top, from above
+        assert len(res.frames) > 3 and res.frames[0].shape == (36, 48, 3)
+        assert {p["segment"] for p in res.planning} == {"home_to_pregrasp", "lift_to_preplace"}
+
+
+def test_place_inside_bowl_is_in_success_region():
+    with SimWorld(small_scene()) as world:
+        bowl = world.objects["bowl"]
+        lo, _ = world.object_aabb("bowl")
+        p0, _ = world.object_pose("box")
+        # the bowl's inner floor is a few mm above its base: aim the box's bottom 1.5 cm above the table
+        goal = np.array([0.12, 0.12, p0[2] + 0.015])
+        res = run(world, [translation(goal - p0)])
+        assert res.outcome == "success", res.message
+        region = evaluate_region(world, res.object_body, "put the box inside the blue and white bowl",
+                                 {"objects": [{"name": "bowl", "description": bowl.spec.description},
+                                              {"name": "box", "description": "a small box"}]})
+        assert region is not None and region["inside"], region
+        assert lo[2] < 0.01
+
+
+def test_unreachable_goal_candidates_are_removed():
+    with SimWorld(small_scene()) as world:
+        far = translation([1.2, 0.0, 0.0])  # beyond the arm's reach
+        ok = translation([-0.1, 0.3, 0.0])
+        res = run(world, [far, far @ translation([0, 0.1, 0]), ok])
+        assert res.goals_considered == 3 and res.goals_unreachable == 2
+        assert res.goal_index == 2 and res.outcome == "success"
+
+
+def test_no_reachable_grasp_leaves_arm_home():
+    far_box = {**BOX, "position": [0.75, 0.0]}  # 1.25 m from the base
+    with SimWorld(small_scene(box=far_box)) as world:
+        res = run(world, [translation([-0.5, 0.0, 0.0])])
+        assert res.outcome == "no_reachable_grasp" and "reachable" in res.message
+        assert at_home(world)
+
+
+def test_no_plan_within_time_limit():
+    box = {**BOX, "position": [0.0, -0.2]}
+    with SimWorld(small_scene(WALL, box=box)) as world:
+        res = run(world, [translation([0.0, 0.35, 0.0])], plan_time_s=1e-5)
+        assert res.outcome == "no_plan" and "within" in res.message
+        assert at_home(world)
+
+
+def test_heavy_object_slips_off_the_cup():
+    heavy = {**BOX, "mass": 20.0}  # 196 N against a 60 N suction cup
+    with SimWorld(small_scene(box=heavy)) as world:
+        res = run(world, [translation([-0.1, 0.3, 0.0])])
+        assert res.outcome == "slipped"
+        assert res.final_arm == "home" and at_home(world)
+
+
+def test_no_grasp_candidates():
+    with SimWorld(small_scene()) as world:
+        pts, nrm = observed_surface(world, "box")
+        down = np.tile([0.0, 0.0, -1.0], (len(pts), 1))
+        res = PickPlace(world, ExecutionConfig()).run(pts, down, [translation([0, 0.3, 0])])
+        assert res.outcome == "no_grasp_candidates"
+
+
+def test_success_region_hook():
+    gt = {"objects": [{"name": "bowl", "description": "a blue and white bowl"},
+                      {"name": "apple", "description": "a red apple"}]}
+    assert success_region("put the apple inside the blue and white bowl", gt) is not None
+    assert success_region("put the apple beside that bowl", gt) is not None
+    assert success_region("dance", gt) is None
+    assert success_region("anything") is None
