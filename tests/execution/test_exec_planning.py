@@ -41,9 +41,10 @@ def test_direct_path_in_free_space():
 def test_rrt_connect_around_an_obstacle(wall_world):
     checker = CollisionChecker(wall_world)
     assert checker.valid(Q_A) and checker.valid(Q_B)
-    res = plan_rrt_connect(checker, Q_A, Q_B, time_limit=5.0)
+    # generous limit: a loaded CI machine can be several times slower than the ~0.1 s typical
+    res = plan_rrt_connect(checker, Q_A, Q_B, time_limit=20.0)
     assert res.status == "exact", res.status
-    assert res.time_s < 5.0
+    assert res.time_s < 20.0
     assert np.allclose(res.path[0], Q_A) and np.allclose(res.path[-1], Q_B)
     assert len(res.path) >= 3  # the straight segment goes through the wall
     dense = interpolate(res.path, 0.01)

@@ -8,7 +8,7 @@ from typing import Any
 
 from dream2real.errors import UserError
 
-ORIENTATIONS = ("none", "axis24")
+ORIENTATIONS = ("none", "yaw4", "yaw8", "axis24")
 VISUAL_MODELS = ("points", "one_view")
 
 
@@ -22,8 +22,8 @@ class GridPreset:
 # The paper's grids. Shelf: 60 positions along the shelf's length (world y in our shelf scene),
 # 16 along its depth (world x), 36 heights, times the 24 axis-aligned orientations = 829,440 poses.
 GRID_PRESETS: dict[str, GridPreset] = {
-    "default": GridPreset((60, 60, 5), "none", "a quick tabletop grid"),
-    "shopping": GridPreset((100, 100, 7), "none", "paper: 100x100x7 = 70,000 poses"),
+    "default": GridPreset((60, 60, 5), "yaw8", "a quick tabletop grid, 8 yaws"),
+    "shopping": GridPreset((100, 100, 7), "yaw8", "paper: 100x100x7 = 70,000 positions x 8 yaws"),
     "pool": GridPreset((150, 150, 5), "none", "paper: 150x150x5 = 112,500 poses"),
     "shelf": GridPreset((16, 60, 36), "axis24", "paper: 60x16x36 positions x 24 orientations = 829,440"),
 }
@@ -54,7 +54,9 @@ class ImagineConfig:
     """
 
     grid: tuple[int, int, int] = (60, 60, 5)  # positions along x, y and heights
-    orientations: str = "none"  # "none" (tabletop, keep the scanned orientation) | "axis24" (6-DoF)
+    # "none" (keep the scanned orientation) | "yaw4" / "yaw8" (tabletop: turns about the world z) |
+    # "axis24" (6-DoF: the 24 ways of aligning the object's principal axes with the world's)
+    orientations: str = "none"
     # x-y rectangle [xmin, ymin, xmax, ymax] (optionally + [zmin, zmax] of the object's lowest point);
     # None: model.config["workspace"] if present, else the support surfaces' bounds around the objects
     workspace: tuple[float, ...] | None = None

@@ -26,10 +26,23 @@ from dream2real.imagination.config import ImagineConfig
 from dream2real.perception.model import ObjectModel, SceneModel
 
 
+def yaw_rotations(n: int) -> np.ndarray:
+    """(n, 3, 3) rotations about the world z axis by multiples of 360/n degrees (identity first)."""
+    a = 2 * np.pi * np.arange(n) / n
+    c, s = np.cos(a), np.sin(a)
+    R = np.zeros((n, 3, 3))
+    R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = c, -s, s, c, 1.0
+    R[0] = np.eye(3)
+    return R
+
+
 def axis_rotations(kind: str) -> np.ndarray:
-    """(O, 3, 3) rotations: identity only, or the 24 proper axis-aligned rotations (identity first)."""
+    """(O, 3, 3) rotations: identity only, yaws about world z (``yaw4``, ``yaw8``), or the 24 proper
+    axis-aligned rotations (``axis24``, identity first)."""
     if kind == "none":
         return np.eye(3)[None]
+    if kind.startswith("yaw"):
+        return yaw_rotations(int(kind[3:]))
     mats = []
     for perm in itertools.permutations(range(3)):
         for signs in itertools.product((1, -1), repeat=3):
@@ -107,6 +120,7 @@ class CandidateGrid:
     ext_hi: np.ndarray  # (O, 3) rotated object-frame bbox max
     centroid: np.ndarray  # (3,) original centroid = object-frame origin
     workspace: Workspace
+    axes: np.ndarray | None = None  # (3, 3) the object's principal axes (columns, longest first), scanned pose
 
     @property
     def shape(self) -> tuple[int, int, int, int]:
@@ -142,6 +156,27 @@ class CandidateGrid:
         return T
 
 
+def principal_axes(q: np.ndarray) -> np.ndarray:
+    """Proper rotation A (columns = the point cloud's principal axes, longest extent first).
+
+    ``q`` are points relative to their centroid. Each axis's sign is chosen so the points' third
+    moment along it is positive (deterministic); the last axis is flipped if needed so det A = +1.
+    """
+    q = np.asarray(q, np.float64)
+    if len(q) < 3:
+        return np.eye(3)
+    _, vecs = np.linalg.eigh(np.cov(q.T) + 1e-12 * np.eye(3))
+    proj = q @ vecs
+    ext = proj.max(0) - proj.min(0)
+    order = np.argsort(-ext, kind="stable")
+    A = vecs[:, order]
+    sk = ((q @ A) ** 3).sum(0)
+    A = A * np.where(sk < 0, -1.0, 1.0)
+    if np.linalg.det(A) < 0:
+        A[:, 2] *= -1
+    return A
+
+
 def _axis(lo: float, hi: float, n: int) -> np.ndarray:
     return np.array([0.5 * (lo + hi)]) if n == 1 else np.linspace(lo, hi, n)
 
@@ -153,6 +188,10 @@ def build_grid(model: SceneModel, movable: ObjectModel, cfg: ImagineConfig) -> C
     c = movable.centroid.astype(np.float64)
     q = movable.points.astype(np.float64) - c
     rots = axis_rotations(cfg.orientations)
+    axes = principal_axes(q)
+    if cfg.orientations == "axis24":
+        # 6-DoF: align the object's own principal axes with the world's in each of the 24 ways
+        rots = np.einsum("oij,kj->oik", rots, axes)
     rq = np.einsum("oij,nj->oni", rots, q)
     ext_lo, ext_hi = rq.min(1), rq.max(1)
     foot = ext_hi[:, :2] - ext_lo[:, :2]
@@ -164,7 +203,7 @@ def build_grid(model: SceneModel, movable: ObjectModel, cfg: ImagineConfig) -> C
     nx, ny, nz = cfg.grid
     return CandidateGrid(_axis(ws.lo[0], ws.hi[0], nx), _axis(ws.lo[1], ws.hi[1], ny),
                          np.array([ws.lo[2]]) if nz == 1 else np.linspace(ws.lo[2], ws.hi[2], nz),
-                         rots, ext_lo[:, 2].copy(), ext_lo, ext_hi, c, ws)
+                         rots, ext_lo[:, 2].copy(), ext_lo, ext_hi, c, ws, axes)
 
 
 def quaternion_xyzw(R: np.ndarray) -> np.ndarray:

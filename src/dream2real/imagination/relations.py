@@ -40,6 +40,23 @@ def _sig(x, s):
     return 1.0 / (1.0 + np.exp(-np.clip(np.asarray(x) / s, -50, 50)))
 
 
+def upright_preference(rotations: np.ndarray, axes: np.ndarray | None, ext_lo: np.ndarray, ext_hi: np.ndarray,
+                       floor: float = 0.2) -> np.ndarray:
+    """(O,) graded preference for standing the object up, in [floor, 1].
+
+    Upright: the object's longest principal axis (``axes[:, 0]``, scanned pose) is vertical after the
+    rotation; stable side up: its centroid is low above its lowest point (a bottle's wide body holds
+    more surface points than its neck, so cap-up has the lower centroid). Multiplies the relation score.
+    """
+    a0 = (np.eye(3) if axes is None else np.asarray(axes, np.float64))[:, 0]
+    vert = np.abs(np.einsum("oij,j->oi", rotations, a0)[:, 2]).clip(0.0, 1.0)
+    tilt = np.arccos(vert)
+    height = ext_hi[:, 2] - ext_lo[:, 2]
+    rel_c = -ext_lo[:, 2] / np.maximum(height, 1e-6)  # centroid height above the lowest point / height
+    pref = _g(tilt, np.deg2rad(15)) * _sig(0.5 - rel_c, 0.02)
+    return floor + (1.0 - floor) * pref
+
+
 class RelationGeometry:
     """Precomputed references and camera directions for one task."""
 
@@ -63,6 +80,13 @@ class RelationGeometry:
         down = self._horizontal(cam[:3, 1], np.array([-1.0, 0.0]))
         self.eye = eye
         self.image_down = down
+
+    def references_stand(self) -> bool:
+        """A row of references that are taller than wide (bottles standing): the movable should stand too."""
+        if self.type != "row" or not self.refs:
+            return False
+        ext = np.mean([r.hi - r.lo for r in self.refs], axis=0)
+        return bool(ext[2] > 1.2 * ext[:2].max())
 
     @staticmethod
     def _horizontal(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
@@ -215,8 +239,96 @@ class RelationGeometry:
             out[s:s + 4096] = dist.mean(1)
         return np.exp(-out / (0.15 * d)) * _g(c[:, 2] - zref, 0.02)
 
+    def _lattice_gaps(self, k: int) -> tuple[np.ndarray, float] | None:
+        """Empty site(s) of the pattern fitted on a lattice to the references, and the spacing.
+
+        ``k`` = 3: hollow triangle on a triangular lattice (sides at 60 degrees); ``k`` = 4: an X of two
+        perpendicular diagonals on a square lattice. Spacing = the median nearest-neighbour distance;
+        orientation = the circular mean of the nearest-neighbour directions (mod 60 / 90 degrees);
+        the lattice origin is the reference with the most others on the lattice through it. Then every
+        size and placement of the template on the lattice is tried: the best covers the most on-lattice
+        references with one site left empty (references off the lattice or off the template, such as
+        stray balls, are ignored). None when fewer than 3 references fit.
+        """
+        P = np.array([r.centroid[:2] for r in self.refs])
+        if len(P) < 3:
+            return None
+        d = self._spacing()
+        D = P[:, None] - P[None]
+        dist = np.linalg.norm(D, axis=-1)
+        np.fill_diagonal(dist, np.inf)
+        near = dist <= 1.25 * d
+        vecs = D.transpose(1, 0, 2)[near]  # neighbour vectors (j - i)
+        sym = 6 if k == 3 else 4
+        ang = np.arctan2(vecs[:, 1], vecs[:, 0]) * sym
+        theta = float(np.arctan2(np.sin(ang).sum(), np.cos(ang).sum())) / sym
+        step = np.pi / 3 if k == 3 else np.pi / 2
+        B = d * np.array([[np.cos(theta), np.cos(theta + step)], [np.sin(theta), np.sin(theta + step)]])
+        Binv = np.linalg.inv(B)
+        tol = 0.3  # lattice units
+        best_o, best_n = 0, -1
+        for i in range(len(P)):
+            f = (P - P[i]) @ Binv.T
+            n = int((np.linalg.norm((f - np.round(f)) @ B.T, axis=1) <= tol * d).sum())
+            if n > best_n:
+                best_o, best_n = i, n
+        f = (P - P[best_o]) @ Binv.T
+        on = np.linalg.norm((f - np.round(f)) @ B.T, axis=1) <= tol * d
+        if on.sum() < 3:
+            return None
+        origin = P[best_o] + ((f[on] - np.round(f[on])) @ B.T).mean(0)  # refine with all inliers
+        idx = np.round((P[on] - origin) @ Binv.T).astype(int)
+        occupied = {tuple(v) for v in idx.tolist()}
+        templates = []
+        if k == 3:
+            for m in range(2, 12):
+                tri = [(i, j) for i in range(m) for j in range(m - i) if i == 0 or j == 0 or i + j == m - 1]
+                templates += [tri, [(-i, -j) for i, j in tri]]
+        else:
+            for a in range(1, 8):
+                templates.append(sorted({(t, 0) for t in range(-a, a + 1)} | {(0, t) for t in range(-a, a + 1)}))
+        lo_i, hi_i = idx.min(0), idx.max(0)
+        best_key, gaps = None, None
+        for tpl in templates:
+            T = np.array(tpl)
+            for ox in range(int(lo_i[0] - T[:, 0].max()), int(hi_i[0] - T[:, 0].min()) + 1):
+                for oy in range(int(lo_i[1] - T[:, 1].max()), int(hi_i[1] - T[:, 1].min()) + 1):
+                    sites = [(x + ox, y + oy) for x, y in tpl]
+                    empty = [st for st in sites if st not in occupied]
+                    if not empty:
+                        continue
+                    covered = len(sites) - len(empty)
+                    key = (covered - max(len(empty) - 1, 0), -len(empty))
+                    if best_key is None or key > best_key:
+                        best_key, gaps, members = key, empty, set(sites) - set(empty)
+        if gaps is None or best_key[0] < 2:
+            return None
+        # refine: a similarity transform (rotation, scale, shift) of the ideal lattice onto the members
+        sel = np.array([tuple(v) in members for v in idx.tolist()])
+        Q = idx[sel] @ B.T
+        X = P[on][sel]
+        qm, xm = Q.mean(0), X.mean(0)
+        u, sv, vt = np.linalg.svd((X - xm).T @ (Q - qm))
+        Rr = u @ np.diag([1.0, np.sign(np.linalg.det(u @ vt))]) @ vt
+        scale = float(sv.sum() / max(((Q - qm) ** 2).sum(), 1e-12)) if len(Q) > 1 else 1.0
+        G = np.array(gaps, float) @ B.T
+        return xm + scale * (G - qm) @ Rr.T, d
+
+    def _pattern(self, c, k: int):
+        if not hasattr(self, "_gaps_cache"):
+            self._gaps_cache = {}
+        if k not in self._gaps_cache:
+            self._gaps_cache[k] = self._lattice_gaps(k)
+        fit = self._gaps_cache[k]
+        if fit is None:
+            return self._symmetric(c, k)
+        gaps, d = fit
+        zref = np.mean([r.centroid[2] for r in self.refs])
+        dist = np.linalg.norm(c[:, None, :2] - gaps[None], axis=-1).min(1)
+        return _g(dist, 0.25 * d) * _g(c[:, 2] - zref, 0.02)
+
     def _triangle(self, c, lo, hi):
-        return self._symmetric(c, 3)
+        return self._pattern(c, 3)
 
     def _x_shape(self, c, lo, hi):
-        return self._symmetric(c, 4)
+        return self._pattern(c, 4)

@@ -69,14 +69,23 @@ class RelationsScorer:
             raise UserError("the instruction has no spatial relation the offline relations scorer understands "
                             "(inside, on, beside, near, in front of, behind, left/right of, under, between, row, "
                             "triangle, X); rephrase it or use --scorer clip")
+        from dream2real.imagination.relations import upright_preference
+
         self.geom = RelationGeometry(ctx.model, rel.type, list(rel.references))
         self.geom.score(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)))  # fail early on unknown types
+        # orientation cue: the instruction asks for upright / standing, or the row's references stand
+        self.upright = bool(getattr(ctx.task, "upright", False)) or self.geom.references_stand()
+        g = ctx.grid
+        self.orient = None
+        if self.upright and len(g.rotations) > 1:
+            self.orient = upright_preference(g.rotations, g.axes, g.ext_lo, g.ext_hi)
 
     def score(self, ctx: ScoringContext, flat: np.ndarray, images: Any | None = None) -> np.ndarray:
         g = ctx.grid
         t = g.translations(flat)
         o = g.unravel(flat)[3]
-        return self.geom.score(t, t + g.ext_lo[o], t + g.ext_hi[o])
+        out = self.geom.score(t, t + g.ext_lo[o], t + g.ext_hi[o])
+        return out if self.orient is None else out * self.orient[o]
 
 
 @SCORERS.register("relations")

@@ -17,6 +17,7 @@ Two sentence shapes cover what rearrangement users type:
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -577,4 +578,17 @@ def build_taskspec(instruction: str, objects: list[ObjectInfo], movable: int, re
         relation=Relation(relation, list(rel_refs)) if relation else None,
         names={o.id: o.name for o in objects}, parser=parser,
         confidence=max(0.0, min(1.0, confidence)), warnings=list(warnings or []),
+        upright=wants_upright(instruction),
     )
+
+
+_UPRIGHT_CUES = frozenset({"upright", "vertical", "vertically", "erect", "stand", "stood"})
+
+
+def wants_upright(instruction: str) -> bool:
+    """Whether the instruction asks for the object to end up standing ("stand the bottle ...", "upright").
+
+    "standing" alone is left out: it usually describes a reference ("next to the standing bottles").
+    """
+    words = re.findall(r"[a-z]+", instruction.lower())
+    return any(w in _UPRIGHT_CUES for w in words)

@@ -40,6 +40,7 @@ class TaskSpec:
     parser: str
     confidence: float = 1.0  # 0..1; below ~0.8 some phrase matched only weakly
     warnings: list[str] = field(default_factory=list)
+    upright: bool = False  # the instruction asks for the object to stand upright ("stand ...", "upright")
 
     def name(self, obj_id: int) -> str:
         return self.names.get(obj_id, str(obj_id))
@@ -64,6 +65,7 @@ class TaskSpec:
             "parser": self.parser,
             "confidence": round(float(self.confidence), 4),
             "warnings": list(self.warnings),
+            "upright": bool(self.upright),
             "names": {str(k): v for k, v in sorted(self.names.items())},
         }
 
@@ -93,6 +95,7 @@ class TaskSpec:
                 normalising_caption=str(data["normalising_caption"]), relation=relation, names=names,
                 parser=str(data.get("parser", "")), confidence=float(data.get("confidence", 1.0)),
                 warnings=[str(w) for w in data.get("warnings", [])],
+                upright=bool(data.get("upright", False)),
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise UserError(f"not a valid TaskSpec: missing or bad field {exc}") from None

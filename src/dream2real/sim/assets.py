@@ -519,6 +519,29 @@ def generate(shape: dict[str, Any]) -> Asset:
 # ------------------------------------------------------------ OBJ export
 
 
+CACHE_VERSION = b"2"  # bump when the written files change for the same asset
+MAX_HULL_VERTICES = 96
+
+
+def _simple_hull(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A convex hull with at most MAX_HULL_VERTICES vertices (1-based faces) for dynamic bodies.
+
+    PyBullet hulls a dynamic body's mesh itself, but keeps every hull vertex; hulls of
+    dense procedural meshes have thousands, which makes contact (and so pick-and-place
+    physics) slow. Farthest-point sampling keeps the shape to within a millimetre or two.
+    """
+    hull = trimesh.convex.convex_hull(v)
+    hv = hull.vertices
+    if len(hv) > MAX_HULL_VERTICES:
+        chosen = [int(np.argmax(np.linalg.norm(hv - hv.mean(0), axis=1)))]
+        d = np.linalg.norm(hv - hv[chosen[0]], axis=1)
+        for _ in range(MAX_HULL_VERTICES - 1):
+            chosen.append(int(np.argmax(d)))
+            d = np.minimum(d, np.linalg.norm(hv - hv[chosen[-1]], axis=1))
+        hull = trimesh.convex.convex_hull(hv[chosen])
+    return hull.vertices, hull.faces + 1
+
+
 def write_obj(asset: Asset, folder: Path, scale: float = 1.0) -> tuple[Path, Path]:
     """Write a textured visual OBJ (+ MTL + palette PNG) and a plain collision OBJ.
 
@@ -530,7 +553,7 @@ def write_obj(asset: Asset, folder: Path, scale: float = 1.0) -> tuple[Path, Pat
     q = np.clip(np.round(asset.face_colors * 255), 0, 255).astype(np.uint8)
     palette, idx = np.unique(q, axis=0, return_inverse=True)
     idx = idx.reshape(-1)
-    key = hashlib.sha1(v.tobytes() + mesh.faces.tobytes() + q.tobytes()).hexdigest()[:16]
+    key = hashlib.sha1(CACHE_VERSION + v.tobytes() + mesh.faces.tobytes() + q.tobytes()).hexdigest()[:16]
     folder.mkdir(parents=True, exist_ok=True)
     vis, col, mtl, png = (folder / f"{key}{s}" for s in ("_vis.obj", "_col.obj", ".mtl", ".png"))
     if vis.exists() and col.exists():
@@ -565,7 +588,8 @@ def write_obj(asset: Asset, folder: Path, scale: float = 1.0) -> tuple[Path, Pat
               for i in range(len(f))]
     Path(f"{tmp}.vis").write_text("\n".join(lines) + "\n")
     Path(f"{tmp}.mtl").write_text(f"newmtl palette\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nmap_Kd {png.name}\n")
-    clines = [f"v {a:.6f} {b:.6f} {c:.6f}" for a, b, c in v] + [f"f {a} {b} {c}" for a, b, c in f]
+    cv, cf = (v, f) if asset.concave else _simple_hull(v)
+    clines = [f"v {a:.6f} {b:.6f} {c:.6f}" for a, b, c in cv] + [f"f {a} {b} {c}" for a, b, c in cf]
     Path(f"{tmp}.col").write_text("\n".join(clines) + "\n")
     for suffix, final in ((".png", png), (".mtl", mtl), (".col", col), (".vis", vis)):
         os.replace(f"{tmp}{suffix}", final)
