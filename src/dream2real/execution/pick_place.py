@@ -41,6 +41,7 @@ class ExecutionConfig:
     # where the rigid fingertips stop relative to the surface (+ = into it); the compliant cup bridges
     # the gap (attach_dist). Pressing in would push round objects away before they are held.
     contact_offset: float = -0.002
+    cup_compliance: float = 0.008  # how far the cup may be pressed into the object at the grasp (m)
     place_clearance: float = 0.003  # release this far above the goal rather than pressing into the support
     lift_height: float = 0.12
     preplace_height: float = 0.10
@@ -190,6 +191,7 @@ class PickPlace:
 
     def _grasp_plan(self, g: GraspCandidate, yaw: float, q_home: np.ndarray) -> _GraspPlan | None:
         cfg = self.cfg
+        self.robot.set_joints(q_home)  # the ray test below must not hit the arm left over the object
         found = self._body_at(g)
         if found is None or found[1] > 0.01:
             return None  # the perceived surface point has no simulated surface under it
@@ -214,7 +216,11 @@ class PickPlace:
         if not free.valid(q_pre):
             return None
         # at the stand-off the fingertips are just short of the surface: nothing, the object included, may be hit
-        if not CollisionChecker(self.world, margin=0.001).valid(q_grasp):
+        if not CollisionChecker(self.world, ignore_bodies={body}, margin=0.001).valid(q_grasp):
+            return None
+        # the compliant cup may press a few millimetres into the object (perceived surfaces are
+        # a few mm off and the closed fingertips are wider than a point); the rigid hand may not
+        if not CollisionChecker(self.world, margin=cfg.cup_compliance).valid(q_grasp):
             return None
         carry = CollisionChecker(self.world, held=Held(body, tool_to_object))
         ok = carry.valid(q_lift)

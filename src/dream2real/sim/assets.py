@@ -519,7 +519,7 @@ def generate(shape: dict[str, Any]) -> Asset:
 # ------------------------------------------------------------ OBJ export
 
 
-CACHE_VERSION = b"2"  # bump when the written files change for the same asset
+CACHE_VERSION = b"3"  # bump when the written files change for the same asset
 MAX_HULL_VERTICES = 96
 
 
