@@ -13,7 +13,12 @@ DESCRIPTION = (HELP + ". Writes OUT/scan (the RGB-D scan and scene model) and OU
                "before/after images, motion.gif, report.html).")
 ORDER = 5
 
-DEFAULT_INSTRUCTION = {"shopping": "put the apple inside the blue and white bowl"}
+DEFAULT_INSTRUCTION = {
+    "shopping": "put the apple inside the blue and white bowl",
+    "pool": "complete the triangle with the black ball",
+    "pool-x": "put the black ball so the balls form an X",
+    "shelf": "stand the lying bottle upright to make a row with the other bottles",
+}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
