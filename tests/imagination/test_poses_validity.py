@@ -21,10 +21,10 @@ def test_axis24_rotations_are_the_proper_signed_permutations():
     assert axis_rotations("none").shape == (1, 3, 3)
 
 
-@pytest.mark.parametrize("name,total", [("shopping", 70_000), ("pool", 112_500), ("shelf", 829_440)])
+@pytest.mark.parametrize("name,total", [("shopping", 560_000), ("pool", 112_500), ("shelf", 829_440)])
 def test_paper_grid_presets(name, total):
     shape, ori = parse_grid(name)
-    n_ori = 24 if ori == "axis24" else 1
+    n_ori = len(axis_rotations(ori))
     assert int(np.prod(shape)) * n_ori == total
     assert name in GRID_PRESETS
 

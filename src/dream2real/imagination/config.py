@@ -87,6 +87,7 @@ class ImagineConfig:
     support_band: float = 0.01  # the object's points within this height of its lowest point
     stability_shift: float = 0.01  # still supported when shifted this far in +-x and +-y
     height_clearance: float = 0.003  # lowest height of the grid above the support plane
+    settle: bool = True  # lower the chosen pose (within one height step) while it stays valid
     max_voxels: int = 4_000_000  # cap on the background lattice (memory); the voxel grows to fit
 
     def __post_init__(self) -> None:

@@ -81,6 +81,49 @@ def _visible(task, cfg: ImagineConfig) -> list[int]:
     return ids
 
 
+def settle(model, movable, grid: CandidateGrid, cfg: ImagineConfig, T: np.ndarray, k: int,
+           step: float = 0.001) -> float:
+    """How far the chosen pose (at height index ``k``) can be lowered, at most to the next lower grid height,
+    and stay physically valid.
+
+    Only for an object turned onto another side (its new underside was seen by the scan). The height grid
+    is coarse (about 1 cm on the shelf), so the lowest valid height of a column can hover
+    up to a step above its support; this checks poses ``step`` apart below it with the per-point check
+    (:func:`check_poses`, the same definitions) and returns the largest drop reached without an invalid pose
+    or a contact (points of the object inside the background's surface).
+    """
+    from dream2real.imagination.validity import check_poses
+
+    if len(grid.zs) < 2 or k < 1:  # never below the grid's lowest height (just above the support plane)
+        return 0.0
+    if T[2, 2] > 0.9:
+        # still resting on the side it was scanned on (a yaw at most): that underside was never seen, so its
+        # points stop short of the object's true bottom and a contact test would sink it into the support
+        return 0.0
+    dz = float(grid.zs[k] - grid.zs[k - 1])
+    n = int(np.floor(dz / step + 1e-9))
+    if n < 1:
+        return 0.0
+    drops = step * np.arange(1, n + 1)
+    trans = np.repeat(T[None, :3, 3], n, axis=0)
+    trans[:, 2] -= drops
+    rots = np.repeat(T[None, :3, :3], n, axis=0)
+    ok = check_poses(model, movable, rots, trans, cfg)["valid"]
+    # stop at the first contact: the object's points reach the background (it rests there)
+    from dream2real.imagination.validity import background_fields
+    from dream2real.perception.model import union_fields
+
+    fld = union_fields(background_fields(model, movable.id))
+    q = (movable.points - movable.centroid).astype(np.float32) @ T[:3, :3].T.astype(np.float32)
+    for i, tr in enumerate(trans):
+        if fld.query((q + tr.astype(np.float32)).reshape(-1, 3)).min() < 0:
+            ok[i:] = False
+            break
+    bad = np.nonzero(~ok)[0]
+    last = (bad[0] if len(bad) else n) - 1
+    return float(drops[last]) if last >= 0 else 0.0
+
+
 def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool | None = None) -> ImagineResult:
     """Find the best goal pose of ``task.movable`` in ``model`` (deterministic for a given seed)."""
     cfg = cfg or ImagineConfig()
@@ -107,7 +150,7 @@ def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool |
                                f"{vres.why_none()}")
 
     t = time.perf_counter()
-    ctx = ScoringContext(model, task, grid, cfg)
+    ctx = ScoringContext(model, task, grid, cfg, vres.valid)
     scorer = SCORERS.create(cfg.scorer, ctx)
     timings["scorer_load"] = time.perf_counter() - t
     size = cfg.render_size or getattr(scorer, "input_size", 0) or 224
@@ -144,6 +187,15 @@ def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool |
     best = res.best
     T = grid.poses(np.array([best]))[0]
     M = grid.motions(np.array([best]))[0]
+    notes: list[str] = []
+    if cfg.settle:
+        t = time.perf_counter()
+        drop = settle(model, movable, grid, cfg, T, int(grid.unravel(np.array([best]))[2][0]))
+        timings["settle"] = time.perf_counter() - t
+        if drop > 0:
+            T[2, 3] -= drop
+            M[2, 3] -= drop
+            notes.append(f"settled {drop * 1000:.0f} mm down onto its support")
     counts["scored"] = res.n_scored
     counts["rendered"] = res.n_scored if scorer.needs_images else 0
     top = []
@@ -169,4 +221,4 @@ def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool |
         tuple(int(x[0]) for x in grid.unravel(np.array([best]))), top, images, res.levels,
         {"voxel": [round(float(v), 6) for v in vres.voxel], "lattice": list(vres.lattice_shape),
          "seconds": {k: round(v, 4) for k, v in vres.seconds.items()}},
-        task, cfg, [])
+        task, cfg, notes)

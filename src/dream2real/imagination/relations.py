@@ -40,6 +40,61 @@ def _sig(x, s):
     return 1.0 / (1.0 + np.exp(-np.clip(np.asarray(x) / s, -50, 50)))
 
 
+def amodal_offset(points: np.ndarray, cameras: np.ndarray) -> np.ndarray:
+    """Offset from the points' centroid to the centre of the whole object, for an elongated object.
+
+    A scan sees an object from the cameras' side only, so its centroid (and box) lie toward the
+    cameras. For an elongated object (longest extent > 1.8 x the next) with a round cross-section
+    (a bottle, a can), the cross-section's short extent is the cut-off one: it is extended to the
+    long one on the side away from the cameras. Returns (3,) in the world frame (zero otherwise).
+    """
+    pts = np.asarray(points, np.float64)
+    if len(pts) < 10:
+        return np.zeros(3)
+    c = pts.mean(0)
+    q = pts - c
+    A = _principal_axes(q)
+    pr = q @ A
+    lo, hi = pr.min(0), pr.max(0)
+    ext = hi - lo
+    if ext[0] < 1.8 * ext[1]:
+        return np.zeros(3)
+    view = cameras - c
+    view /= np.maximum(np.linalg.norm(view, axis=1, keepdims=True), 1e-9)
+    toward = view.mean(0) @ A  # mean direction to the cameras, principal frame
+    new_lo, new_hi = lo.copy(), hi.copy()
+    for ax in (1, 2):
+        other = 3 - ax
+        if ext[ax] < ext[other]:
+            if toward[ax] >= 0:
+                new_lo[ax] = hi[ax] - ext[other]
+            else:
+                new_hi[ax] = lo[ax] + ext[other]
+    centre = 0.5 * (new_lo + new_hi)
+    centre[0] = 0.0  # along the axis the centroid is kept (the ends are seen)
+    return A @ centre
+
+
+def _footprint(points: np.ndarray) -> np.ndarray | None:
+    """Counter-clockwise convex hull (M, 2) of the points' x-y, or None when degenerate."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    xy = np.asarray(points, np.float64)[:, :2]
+    if len(xy) < 3:
+        return None
+    try:
+        h = ConvexHull(xy)
+    except (QhullError, ValueError):
+        return None
+    return xy[h.vertices]  # scipy gives 2-D hull vertices counter-clockwise
+
+
+def _principal_axes(q: np.ndarray) -> np.ndarray:
+    from dream2real.imagination.poses import principal_axes
+
+    return principal_axes(q)
+
+
 def upright_preference(rotations: np.ndarray, axes: np.ndarray | None, ext_lo: np.ndarray, ext_hi: np.ndarray,
                        floor: float = 0.2) -> np.ndarray:
     """(O,) graded preference for standing the object up, in [floor, 1].
@@ -69,7 +124,12 @@ class RelationGeometry:
         if not objs and relation_type not in ("row", "triangle", "x_shape"):
             raise UserError(f"relation {relation_type!r} needs a reference object")
         self.refs = [RefBox(o.centroid.astype(np.float64), *(b.astype(np.float64) for b in o.bbox)) for o in objs]
+        self.cameras = np.array([p[:3, 3] for p in model.poses], np.float64).reshape(-1, 3)
+        if relation_type == "row":  # line up whole objects, not their seen sides
+            for r, o in zip(self.refs, objs, strict=True):
+                r.centroid = r.centroid + amodal_offset(o.points, self.cameras)
         self.all_refs = list(self.refs)
+        self.hulls = [_footprint(o.points) for o in objs[:1]] + [None] * max(0, len(objs) - 1)
         if relation_type in ("row", "triangle", "x_shape") and len(self.refs) > 2:
             self.refs = self._pattern_members(self.refs)
         cam = model.poses[0]
@@ -107,8 +167,8 @@ class RelationGeometry:
             raise UserError(f"the offline relations scorer does not handle relation {self.type!r}; use --scorer clip")
         return np.clip(np.asarray(fn(c, lo, hi), np.float64), 0.0, 1.0)
 
-    def _level(self, lo, ref: RefBox, s=0.03):
-        """Resting at the reference's level (same support)."""
+    def _level(self, lo, ref: RefBox, s=0.012):
+        """Resting at the reference's level (same support; a goal floating a grid step above it scores less)."""
         return _g(lo[:, 2] - ref.lo[2], s)
 
     def _gap(self, lo, hi, ref: RefBox):
@@ -136,9 +196,32 @@ class RelationGeometry:
         d = np.linalg.norm(c[:, :2] - r.center[:2], axis=1)
         return _g(d, max(0.4 * float(r.half[:2].min()), 0.01)) * _sig(r.lo[2] - hi[:, 2], 0.01)
 
+    def _rim_distance(self, xy: np.ndarray, k: int = 0) -> np.ndarray:
+        """Signed horizontal distance of points (N, 2) to reference k's footprint (the convex hull of its
+        points in x-y; negative inside). Falls back to its box when it has too few points."""
+        hull = self.hulls[k]
+        if hull is None:
+            r = self.refs[k]
+            lo, hi = r.lo[:2], r.hi[:2]
+            gx = np.maximum(lo[0] - xy[:, 0], xy[:, 0] - hi[0])
+            gy = np.maximum(lo[1] - xy[:, 1], xy[:, 1] - hi[1])
+            pos = np.sqrt(np.maximum(gx, 0) ** 2 + np.maximum(gy, 0) ** 2)
+            return np.where((gx < 0) & (gy < 0), np.maximum(gx, gy), pos)
+        a, b = hull, np.roll(hull, -1, axis=0)  # counter-clockwise edges
+        ab = b - a
+        ap = xy[:, None, :] - a[None]
+        t = np.clip((ap * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12), 0.0, 1.0)
+        d = np.linalg.norm(ap - t[..., None] * ab, axis=-1).min(1)
+        inside = np.all(ab[None, :, 0] * ap[..., 1] - ab[None, :, 1] * ap[..., 0] >= 0, axis=1)
+        return np.where(inside, -d, d)
+
     def _beside(self, c, lo, hi):
         r = self.refs[0]
-        return _g(self._gap(lo, hi, r) - 0.02, 0.02) * self._level(lo, r)
+        # the moved object's centre 2 cm plus its own half-size from the reference's rim (its footprint, so
+        # a round bowl is not treated as its box: diagonal goals would be too far from the rim)
+        centre = 0.5 * (lo + hi)[:, :2]
+        half = 0.25 * ((hi - lo)[:, 0] + (hi - lo)[:, 1])
+        return _g(self._rim_distance(centre) - half - 0.02, 0.02) * self._level(lo, r)
 
     def _near(self, c, lo, hi):
         r = self.refs[0]
@@ -146,12 +229,13 @@ class RelationGeometry:
         return np.exp(-np.maximum(g, 0) / 0.06) * _sig(g + 0.005, 0.004) * self._level(lo, r)
 
     def _directional(self, c, lo, hi, direction: np.ndarray, r: RefBox):
-        rel = c[:, :2] - r.centroid[:2]
+        # box centres on both sides: the half extents below are the boxes' (a centroid lies toward the cameras)
+        rel = 0.5 * (lo + hi)[:, :2] - r.center[:2]
         a = rel @ direction
         lat = rel @ np.array([-direction[1], direction[0]])
         half_sum = np.abs(direction) @ r.half[:2] + np.abs((hi - lo)[:, :2] * 0.5) @ np.abs(direction)
         width = max(float(np.abs(np.array([-direction[1], direction[0]])) @ r.half[:2]), 0.02)
-        return _g(a - half_sum - 0.03, 0.03) * _g(lat, width) * self._level(lo, r)
+        return _g(a - half_sum - 0.015, 0.02) * _g(lat, width) * self._level(lo, r)
 
     def _in_front_of(self, c, lo, hi):
         r = self.refs[0]
@@ -215,11 +299,12 @@ class RelationGeometry:
         step = steps.mean(0)
         d = max(float(np.linalg.norm(step[:2])), 1e-3)
         ends = np.stack([P[0] - step, P[-1] + step])
-        dist = np.linalg.norm(c[:, None, :] - ends[None], axis=-1).min(1)
+        dist = np.linalg.norm(c[:, None, :2] - ends[None, :, :2], axis=-1).min(1)
         ext_ref = np.mean([r.hi - r.lo for r in self.refs], axis=0)
         ext = hi - lo
         shape = _g(np.linalg.norm(ext - ext_ref, axis=1), 0.2 * float(np.linalg.norm(ext_ref)) + 1e-3)
-        return _g(dist, 0.3 * d) * shape
+        level = RefBox(m, np.array([0, 0, np.mean([r.lo[2] for r in self.refs])]), m)
+        return _g(dist, 0.3 * d) * shape * self._level(lo, level)
 
     def _symmetric(self, c, k: int):
         """Completes a k-fold rotationally symmetric pattern with the references (in x-y)."""

@@ -34,6 +34,7 @@ class ScoringContext:
     task: Any  # TaskSpec
     grid: Any  # CandidateGrid
     cfg: Any  # ImagineConfig
+    valid: Any = None  # (X, Y, Z, O) physically valid candidates, when known
 
 
 class Scorer(Protocol):
@@ -77,6 +78,22 @@ class RelationsScorer:
         self.upright = bool(getattr(ctx.task, "upright", False)) or self.geom.references_stand()
         g = ctx.grid
         self.orient = None
+        self.offset = None  # per orientation: moved centroid -> whole-object centre (rows)
+        if rel.type == "row":
+            from dream2real.imagination.relations import amodal_offset
+
+            mov = ctx.model.object(ctx.task.movable)
+            d = amodal_offset(mov.points, self.geom.cameras)
+            if np.any(d):
+                self.offset = np.einsum("oij,j->oi", g.rotations, d)
+        # centre of mass over the support: the background is right below the moved centroid's column
+        # (an object hanging over a shelf's edge with its centre in the air scores less)
+        from dream2real.imagination.validity import background_fields
+        from dream2real.perception.model import union_fields
+
+        fields = background_fields(ctx.model, ctx.task.movable)
+        self.bg = union_fields(fields) if fields else None
+        self.probe = np.linspace(0.0, float(ctx.cfg.support_gap), 6)
         if self.upright and len(g.rotations) > 1:
             self.orient = upright_preference(g.rotations, g.axes, g.ext_lo, g.ext_hi)
 
@@ -84,8 +101,19 @@ class RelationsScorer:
         g = ctx.grid
         t = g.translations(flat)
         o = g.unravel(flat)[3]
-        out = self.geom.score(t, t + g.ext_lo[o], t + g.ext_hi[o])
-        return out if self.orient is None else out * self.orient[o]
+        c = t if self.offset is None else t + self.offset[o]
+        out = self.geom.score(c, t + g.ext_lo[o], t + g.ext_hi[o])
+        if self.orient is not None:
+            out = out * self.orient[o]
+        if self.bg is not None and len(t):
+            low = t[:, 2] + g.ext_lo[o, 2]
+            cols = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]], float) * 0.01  # the column +- 1 cm
+            pts = np.repeat(np.repeat(t[:, None, None, :], len(cols), 1), len(self.probe), 2)
+            pts[..., :2] += cols[None, :, None]
+            pts[..., 2] = low[:, None, None] - self.probe[None, None]
+            d = self.bg.query(pts.reshape(-1, 3).astype(np.float32)).reshape(len(t), len(cols), -1)
+            out = np.where((d < 0.0).any(2).all(1), out, 0.3 * out)
+        return out
 
 
 @SCORERS.register("relations")

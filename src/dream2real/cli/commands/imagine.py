@@ -38,8 +38,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scorer", default="auto", help="auto (default) | clip | relations | random")
     parser.add_argument("--grid", default="default",
                         help="preset shopping | pool | shelf | default, or NXxNYxNZ (e.g. 60x60x5)")
-    parser.add_argument("--orientations", choices=["none", "axis24"], default=None,
-                        help="none (tabletop) or the 24 axis-aligned rotations (6-DoF); default from --grid")
+    from dream2real.imagination.config import ORIENTATIONS
+
+    parser.add_argument("--orientations", choices=list(ORIENTATIONS), default=None,
+                        help="none | yaw4 | yaw8 (turns about the vertical) | axis24 (the 24 rotations about the "
+                        "object's principal axes, 6-DoF); default from --grid")
     parser.add_argument("--workspace", type=_floats, default=None, metavar="XMIN,YMIN,XMAX,YMAX[,ZMIN,ZMAX]",
                         help="candidate region (default: the support surfaces around the objects)")
     parser.add_argument("--clip-model", default=None,
