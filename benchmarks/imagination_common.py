@@ -13,7 +13,7 @@ import numpy as np
 os.environ.setdefault("DREAM2REAL_QUIET", "1")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-from dream2real.perception.model import ObjectModel, SceneModel, VoxelField, union_fields  # noqa: E402
+from dream2real.perception.model import ObjectModel, SceneModel, mesh_parts_field  # noqa: E402
 from dream2real.scan.camera import Intrinsics  # noqa: E402
 
 TASKS = [  # (scene, instruction, grid preset)
@@ -31,15 +31,6 @@ TASKS = [  # (scene, instruction, grid preset)
 TABLETOP = ("shopping", "pool", "pool-x")
 
 
-def mesh_sdf(mesh, voxel: float) -> VoxelField:
-    """Signed distance of a mesh made of overlapping closed parts: the union (min) of the parts' fields
-    (ray-parity signs are wrong where parts overlap, so each part is sampled alone)."""
-    parts = mesh.split(only_watertight=False) if len(mesh.faces) else [mesh]
-    fields = [VoxelField.from_mesh(np.asarray(p.vertices), np.asarray(p.faces), voxel_size=voxel, margin=0.02)
-              for p in parts]
-    return fields[0] if len(fields) == 1 else union_fields(fields)
-
-
 def _object(obj_id: int, name: str, desc: str, verts: np.ndarray, faces: np.ndarray, face_colors: np.ndarray,
             density: float = 2.0e5, voxel: float = 0.004, seed: int = 0) -> ObjectModel:
     import trimesh
@@ -48,7 +39,7 @@ def _object(obj_id: int, name: str, desc: str, verts: np.ndarray, faces: np.ndar
     n = int(np.clip(mesh.area * density, 1500, 12000))
     pts, face = trimesh.sample.sample_surface(mesh, n, seed=seed)
     cols = np.asarray(face_colors, np.float32)[face]
-    sdf = mesh_sdf(mesh, voxel)
+    sdf = mesh_parts_field(mesh, voxel)
     vc = np.zeros((len(verts), 3), np.float32)
     vc[faces.reshape(-1)] = np.repeat(np.asarray(face_colors, np.float32), 3, axis=0)
     return ObjectModel(obj_id, name, desc, pts.astype(np.float32), cols, mesh.face_normals[face].astype(np.float32),

@@ -10,17 +10,8 @@ import pytest
 import trimesh
 
 from dream2real.language.taskspec import Relation, TaskSpec
-from dream2real.perception.model import ObjectModel, SceneModel, VoxelField, union_fields
+from dream2real.perception.model import ObjectModel, SceneModel, mesh_parts_field
 from dream2real.scan.camera import Intrinsics, look_at
-
-
-def mesh_sdf(mesh, voxel: float) -> VoxelField:
-    """Signed distance of a mesh made of overlapping closed parts: the union (min) of the parts' fields
-    (ray-parity signs are wrong where parts overlap, so each part is sampled alone)."""
-    parts = mesh.split(only_watertight=False) if len(mesh.faces) else [mesh]
-    fields = [VoxelField.from_mesh(np.asarray(p.vertices), np.asarray(p.faces), voxel_size=voxel, margin=0.02)
-              for p in parts]
-    return fields[0] if len(fields) == 1 else union_fields(fields)
 
 
 def make_object(obj_id: int, name: str, mesh: trimesh.Trimesh, color, n: int = 3000, seed: int = 0,
@@ -28,7 +19,7 @@ def make_object(obj_id: int, name: str, mesh: trimesh.Trimesh, color, n: int = 3
     pts, face = trimesh.sample.sample_surface(mesh, n, seed=seed)
     normals = mesh.face_normals[face]
     col = np.tile(np.asarray(color, np.float32), (n, 1))
-    sdf = mesh_sdf(mesh, voxel)
+    sdf = mesh_parts_field(mesh, voxel)
     return ObjectModel(obj_id, name, name, pts.astype(np.float32), col, normals.astype(np.float32),
                        np.asarray(mesh.vertices, np.float32), np.asarray(mesh.faces, np.int32),
                        np.tile(np.asarray(color, np.float32), (len(mesh.vertices), 1)), sdf,

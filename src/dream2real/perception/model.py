@@ -122,6 +122,17 @@ def union_fields(fields: list[VoxelField], voxel_size: float | None = None) -> V
     return VoxelField(lo, float(vs), values)
 
 
+def mesh_parts_field(mesh, voxel_size: float = 0.004, margin: float = 0.02) -> VoxelField:
+    """Signed distance of a trimesh made of overlapping closed parts: the union (min) of the parts' fields.
+
+    Ray-parity signs are wrong where parts overlap, so each connected part is sampled alone.
+    """
+    parts = mesh.split(only_watertight=False) if len(mesh.faces) else [mesh]
+    fields = [VoxelField.from_mesh(np.asarray(p.vertices), np.asarray(p.faces), voxel_size=voxel_size, margin=margin)
+              for p in parts]
+    return fields[0] if len(fields) == 1 else union_fields(fields)
+
+
 @dataclass
 class ObjectModel:
     """One object (or the support surfaces, id 0) as perception sees it."""
