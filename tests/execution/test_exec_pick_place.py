@@ -54,6 +54,18 @@ def test_place_inside_bowl_is_in_success_region():
         assert lo[2] < 0.01
 
 
+def test_goal_sunk_into_the_table_is_released_above_it():
+    # a perceived object lacks its unseen underside, so an imagined goal can sink it into the support
+    with SimWorld(small_scene()) as world:
+        res = run(world, [translation([-0.1, 0.3, -0.012])])
+        assert res.outcome == "success", res.message
+        assert 0.012 - 0.006 <= res.place_raise_m <= 0.012 + 0.003  # just clear, within the tolerated contact
+        p1, _ = world.object_pose("box")
+        assert abs(p1[2] - 0.02) < 0.004  # resting on the table, not inside it
+        strict = run(world, [translation([0.0, 0.0, -0.012])], max_place_raise=0.0)
+        assert strict.outcome == "no_reachable_grasp"
+
+
 def test_unreachable_goal_candidates_are_removed():
     with SimWorld(small_scene()) as world:
         far = translation([1.2, 0.0, 0.0])  # beyond the arm's reach

@@ -52,3 +52,16 @@ def test_no_smooth_picks_raw_argmax():
     valid = np.ones(shape, bool)
     r = search(valid, lambda flat: f.reshape(-1)[flat], coarse_to_fine=False, smoothing=False)
     assert r.best == int(np.argmax(f))
+
+
+def test_goal_candidates_best_first_and_distinct():
+    shape = (30, 30, 2, 1)
+    f = _field(shape, (12, 17), 3)
+    valid = np.random.default_rng(1).random(shape) > 0.1
+    r = search(valid, lambda flat: f.reshape(-1)[flat], coarse_to_fine=False, candidates=16)
+    assert r.candidates[0] == r.best
+    assert len(r.candidates) == 16 and len(set(r.candidates)) == 16
+    assert valid.reshape(-1)[r.candidates].all()
+    sm = r.smoothed.reshape(-1)[r.candidates[1:]]
+    assert np.all(np.diff(sm) <= 1e-6)  # after the chosen goal, best smoothed score first
+    assert search(valid, lambda flat: f.reshape(-1)[flat], coarse_to_fine=False).candidates == []

@@ -48,6 +48,10 @@ class ExecutionConfig:
     ik_tol_m: float = 0.004
     ik_tol_deg: float = 3.0
     place_margin: float = 0.006  # penetration of the held object at the place pose tolerated (resting contact)
+    # a perceived object lacks its unseen underside, so an imagined goal can sink it into the support by about
+    # that much; the place pose is raised in place_raise_step steps, up to this, until the held object is clear
+    max_place_raise: float = 0.025
+    place_raise_step: float = 0.003
     plan_time_s: float = 3.0  # RRT-Connect time limit per query
     attach_dist: float = 0.005  # suction engages when the tip is this close to a surface
     suction_force: float = 60.0  # N; a heavier or badly held object sags / slips off
@@ -70,6 +74,7 @@ class ExecutionResult:
     goals_considered: int = 0
     goals_unreachable: int = 0
     grasps_considered: int = 0
+    place_raise_m: float = 0.0  # how far the place pose was raised above the goal to clear the scene
     planning: list[dict[str, Any]] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
     goal_pose: dict[str, Any] | None = None
@@ -133,7 +138,8 @@ class _GraspPlan:
     q_grasp: np.ndarray
     q_lift: np.ndarray
     tool_to_object: np.ndarray
-    reachable: list[tuple[int, np.ndarray, np.ndarray]] = field(default_factory=list)  # (goal idx, q_pre, q_place)
+    # (goal idx, q_preplace, q_place, raise of the place pose above the goal in m)
+    reachable: list[tuple[int, np.ndarray, np.ndarray, float]] = field(default_factory=list)
 
 
 class PickPlace:
@@ -234,25 +240,34 @@ class PickPlace:
     def _pos_quat(T: np.ndarray) -> tuple[list[float], list[float]]:
         return T[:3, 3].tolist(), Rotation.from_matrix(T[:3, :3]).as_quat().tolist()
 
-    def _place_configs(self, gp: _GraspPlan, G: np.ndarray, q_seed: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    def _place_configs(self, gp: _GraspPlan, G: np.ndarray,
+                       q_seed: np.ndarray) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """Pre-place and place joint configurations for goal ``G`` with grasp ``gp``, and how far the place
+        pose had to be raised above the goal for the held object to clear the scene (None: unreachable)."""
         cfg = self.cfg
         T_place = G @ gp.T_grasp  # the object moves by G, and the cup with it
         q_pp = self._ik(_shift(T_place, np.array([0, 0, cfg.preplace_height])), q_seed)
         if q_pp is None:
             return None
-        q_place = self._ik(T_place, q_pp)
-        if q_place is None:
-            return None
         held = Held(gp.body, gp.tool_to_object)
         try:
             if not CollisionChecker(self.world, held=held).valid(q_pp):
                 return None
-            if not CollisionChecker(self.world, held=held, margin=cfg.place_margin).valid(q_place):
-                return None
+            checker = CollisionChecker(self.world, held=held, margin=cfg.place_margin)
+            n_raise = int(np.floor(cfg.max_place_raise / cfg.place_raise_step + 1e-9)) if cfg.place_raise_step else 0
+            q_prev = q_pp
+            for i in range(n_raise + 1):
+                dz = i * cfg.place_raise_step
+                q_place = self._ik(_shift(T_place, np.array([0, 0, dz])), q_prev)
+                if q_place is None:
+                    return None
+                if checker.valid(q_place):
+                    return q_pp, q_place, dz
+                q_prev = q_place
+            return None
         finally:
             self.p.resetBasePositionAndOrientation(gp.body, *self._pos_quat(self._pose0[gp.body]),
                                                    physicsClientId=self.cid)
-        return q_pp, q_place
 
     # ------------------------------------------------------------------ physics
     def _record(self) -> None:
@@ -400,7 +415,8 @@ class PickPlace:
         self.robot.set_joints(q_home)
         res.goals_unreachable = len(goals) - len(gp.reachable)
         res.goal_index = k_best
-        q_pp, q_place = next((a, b) for k, a, b in gp.reachable if k == k_best)
+        q_pp, q_place, place_raise = next((a, b, dz) for k, a, b, dz in gp.reachable if k == k_best)
+        res.place_raise_m = place_raise
         res.grasp = {**gp.grasp.to_dict(), "yaw_deg": round(float(np.rad2deg(gp.yaw)), 1),
                      "tool_pose": pose_dict(gp.T_grasp)}
         G = goals[k_best]
@@ -445,7 +461,7 @@ class PickPlace:
         # place with the grasp as it actually is (the object may have shifted slightly before contact)
         T_place = T_goal @ np.linalg.inv(self._held.tool_to_object)
         state = self.p.saveState(physicsClientId=self.cid)  # IK moves the joints: keep the physical arm where it is
-        q_real = self._ik(_shift(T_place, np.array([0, 0, cfg.place_clearance])), q_place)
+        q_real = self._ik(_shift(T_place, np.array([0, 0, cfg.place_clearance + place_raise])), q_place)
         self.p.restoreState(state, physicsClientId=self.cid)
         self.p.removeState(state, physicsClientId=self.cid)
         if q_real is not None:

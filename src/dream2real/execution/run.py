@@ -60,7 +60,7 @@ def read_result(run_dir: Path) -> RunInput:
     """Parse RUN/result.json written by ``imagine``; one-line UserError when it is unusable.
 
     The executed quantity is the rigid *motion* of the object (scanned -> goal). ``imagine``
-    writes ``goal.motion`` and, as ``goal.transform`` / ``top[*]``, the goal *pose* of the object
+    writes ``goal.motion`` and, as ``goal.transform`` / ``candidates[*]`` / ``top[*]``, the goal *pose* of the object
     frame (world axes at ``goal.scanned_centroid``); motion = pose @ inv(scanned frame). Without a
     scanned centroid, ``transform`` and ``topk`` entries are taken as motions.
     """
@@ -90,7 +90,8 @@ def read_result(run_dir: Path) -> RunInput:
             _matrix(goal["transform"], f"{where}: goal.transform")
     else:
         goals = [motion(_matrix(goal["transform"], f"{where}: goal.transform"))]
-    key = "topk" if "topk" in res else "top"
+    # the goal candidates imagine lists for execution (best first), else the distinct top-k of older runs
+    key = next((k for k in ("candidates", "topk", "top") if res.get(k)), "top")
     for i, t in enumerate(res.get(key) or []):
         T = motion(_pose(t, f"{where}: {key}[{i}]"))
         if not any(np.allclose(T, G, atol=1e-5) for G in goals):
@@ -225,7 +226,9 @@ def report_lines(rec: dict[str, Any]) -> list[tuple[str, str]]:
     plan = ", ".join(f"{p['segment']} {p['status']} {p['time_s'] * 1000:.0f} ms" for p in rec["planning"]) or "n/a"
     rows = [("outcome", f"{rec['outcome']}: {rec['message']}"),
             ("goal candidates", f"{rec['goals_considered']} considered, {rec['goals_unreachable']} unreachable with "
-                                f"the chosen grasp removed; executed #{rec['goal_index']}"),
+                                f"the chosen grasp removed; executed #{rec['goal_index']}"
+                                + (f", released {rec['place_raise_m'] * 1000:.0f} mm above it"
+                                   if rec.get("place_raise_m") else "")),
             ("grasp", "none" if not rec["grasp"] else
              f"quality {rec['grasp']['quality']:.2f} at {rec['grasp']['position']}, "
              f"approach {rec['grasp']['approach']}"),

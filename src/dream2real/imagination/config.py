@@ -79,6 +79,7 @@ class ImagineConfig:
     device: str = "auto"
     batch_size: int = 32
     top_k: int = 8
+    goal_candidates: int = 32  # best poses listed in result.json for execution to choose a reachable one from
     # physical validity
     voxel_size: float = 0.004  # occupancy lattice for the FFT checks (adapted to divide the grid spacing)
     collision_tolerance: float = 0.002  # allowed penetration (TSDF surfaces are noisy)
@@ -107,8 +108,8 @@ class ImagineConfig:
             raise UserError("smoothing kernel size must be odd and >= 1 and sigma > 0")
         if self.render_size and not 16 <= self.render_size <= 2048:
             raise UserError("render size must be between 16 and 2048 pixels")
-        if self.batch_size < 1 or self.top_k < 1:
-            raise UserError("batch size and top-k must be >= 1")
+        if self.batch_size < 1 or self.top_k < 1 or self.goal_candidates < 1:
+            raise UserError("batch size, top-k and the number of goal candidates must be >= 1")
 
     @classmethod
     def preset(cls, name: str, **overrides: Any) -> ImagineConfig:

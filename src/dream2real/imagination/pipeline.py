@@ -46,6 +46,7 @@ class ImagineResult:
     task: Any = None
     config: ImagineConfig | None = None
     notes: list[str] = field(default_factory=list)
+    candidates: list[dict[str, Any]] = field(default_factory=list)  # goal candidates for execution, best first
 
     def to_dict(self) -> dict[str, Any]:
         r = lambda a, n=6: np.round(np.asarray(a, float), n).tolist()  # noqa: E731
@@ -68,6 +69,7 @@ class ImagineResult:
                      "orientations": len(self.grid.rotations)},
             "search": self.search_levels, "validity": self.validity,
             "top": self.top,
+            "candidates": self.candidates,
             "task": self.task.to_dict() if hasattr(self.task, "to_dict") else None,
             "config": self.config.to_dict() if self.config else None,
             "notes": self.notes,
@@ -178,7 +180,8 @@ def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool |
     batch = cfg.batch_size if scorer.needs_images else 65536
     res = search(vres.valid, score_fn, coarse_to_fine=cfg.coarse_to_fine, smoothing=cfg.smoothing,
                  sigma=cfg.smooth_sigma, size=cfg.smooth_size, stride=cfg.c2f_stride, modes=cfg.c2f_modes,
-                 fraction=cfg.c2f_fraction, batch=batch, top_k=cfg.top_k, show_progress=show_progress)
+                 fraction=cfg.c2f_fraction, batch=batch, top_k=cfg.top_k, candidates=cfg.goal_candidates,
+                 show_progress=show_progress)
     total = time.perf_counter() - t
     timings["render"] = acc["render"]
     timings["score"] = acc["score"]
@@ -198,13 +201,15 @@ def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool |
             notes.append(f"settled {drop * 1000:.0f} mm down onto its support")
     counts["scored"] = res.n_scored
     counts["rendered"] = res.n_scored if scorer.needs_images else 0
-    top = []
-    for f in res.top:
-        P = grid.poses(np.array([f]))[0]
-        top.append({"position": np.round(P[:3, 3], 6).tolist(),
-                    "quaternion": np.round(quaternion_xyzw(P[:3, :3]), 8).tolist(),
-                    "score": float(res.smoothed.reshape(-1)[f]), "raw_score": float(res.scores.reshape(-1)[f]),
-                    "grid_index": [int(x[0]) for x in grid.unravel(np.array([f]))]})
+    def entry(f: int) -> dict[str, Any]:
+        P = T if f == best else grid.poses(np.array([f]))[0]  # the chosen goal as settled
+        return {"position": np.round(P[:3, 3], 6).tolist(),
+                "quaternion": np.round(quaternion_xyzw(P[:3, :3]), 8).tolist(),
+                "score": float(res.smoothed.reshape(-1)[f]), "raw_score": float(res.scores.reshape(-1)[f]),
+                "grid_index": [int(x[0]) for x in grid.unravel(np.array([f]))]}
+
+    top = [entry(f) for f in res.top]
+    candidates = [entry(f) for f in res.candidates]
 
     t = time.perf_counter()
     from dream2real.imagination.output import heatmap_image
@@ -221,4 +226,4 @@ def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool |
         tuple(int(x[0]) for x in grid.unravel(np.array([best]))), top, images, res.levels,
         {"voxel": [round(float(v), 6) for v in vres.voxel], "lattice": list(vres.lattice_shape),
          "seconds": {k: round(v, 4) for k, v in vres.seconds.items()}},
-        task, cfg, notes)
+        task, cfg, notes, candidates)

@@ -46,8 +46,11 @@ class SearchResult:
     smoothed: np.ndarray  # same, after smoothing (== scores when smoothing is off)
     scored: np.ndarray  # bool
     best: int  # flat index
-    top: list[int]
+    top: list[int]  # distinct alternatives (neighbours suppressed), for the figures
     levels: list[dict] = field(default_factory=list)
+    # goal candidates for execution, best smoothed score first (only adjacent cells suppressed), so that
+    # unreachable goals can be dropped before the final choice
+    candidates: list[int] = field(default_factory=list)
 
     @property
     def n_scored(self) -> int:
@@ -125,8 +128,8 @@ def _window(shape, centre, stride: int, half: int = 2) -> np.ndarray:
                                  np.full(ii.size, centre[3])), shape)
 
 
-def _finalise(ev: _Evaluator, do_smooth: bool, sigma: float, size: int, top_k: int, levels: list[dict]
-              ) -> SearchResult:
+def _finalise(ev: _Evaluator, do_smooth: bool, sigma: float, size: int, top_k: int, levels: list[dict],
+              n_candidates: int = 0) -> SearchResult:
     sm = smooth(ev.scores, ev.scored, sigma, size) if do_smooth else ev.scores.copy()
     nb = np.ones((3, 3, 1, 1), np.float32)
     complete = ev.scored & (correlate(ev.valid.astype(np.float32), nb, mode="constant")
@@ -140,20 +143,23 @@ def _finalise(ev: _Evaluator, do_smooth: bool, sigma: float, size: int, top_k: i
     top = [int(np.ravel_multi_index(c, sm.shape)) for c in _modes(pick, top_k, radius=radius)]
     if best not in top:
         top = [best, *top][:top_k]
-    return SearchResult(ev.scores, sm, ev.scored, best, top, levels)
+    cands = [int(np.ravel_multi_index(c, sm.shape))
+             for c in _modes(pick, n_candidates, radius=1, pool=8 * n_candidates)]
+    cands = [best, *[c for c in cands if c != best]][:max(1, n_candidates)] if n_candidates else []
+    return SearchResult(ev.scores, sm, ev.scored, best, top, levels, cands)
 
 
 def search(valid: np.ndarray, score_fn: Callable[[np.ndarray], np.ndarray], *, coarse_to_fine: bool = True,
            smoothing: bool = True, sigma: float = 0.7, size: int = 3, stride: int = 0, modes: int = 6,
-           fraction: float = 0.04, batch: int = 256, top_k: int = 8, show_progress: bool | None = None
-           ) -> SearchResult:
+           fraction: float = 0.04, batch: int = 256, top_k: int = 8, candidates: int = 0,
+           show_progress: bool | None = None) -> SearchResult:
     """Score valid cells of ``valid`` (X, Y, Z, O) with ``score_fn(flat_indices)`` and pick the best."""
     ev = _Evaluator(valid, score_fn, batch, show_progress)
     n_valid = int(valid.sum())
     levels: list[dict] = []
     if not coarse_to_fine or n_valid <= 64:
         levels.append({"stride": 1, "scored": ev(np.nonzero(valid.reshape(-1))[0], "scoring (dense)")})
-        return _finalise(ev, smoothing, sigma, size, top_k, levels)
+        return _finalise(ev, smoothing, sigma, size, top_k, levels, candidates)
     if stride <= 0:
         budget = 0.5 * fraction * valid.size
         stride = 2
@@ -177,4 +183,4 @@ def search(valid: np.ndarray, score_fn: Callable[[np.ndarray], np.ndarray], *, c
     cur = smooth(ev.scores, ev.scored, sigma, size) if smoothing else ev.scores
     cells = [_window(valid.shape, m, 1) for m in _modes(cur, max(2, modes // 2), radius=2)]
     levels.append({"stride": 1, "scored": ev(np.concatenate(cells), "scoring (polish)") if cells else 0})
-    return _finalise(ev, smoothing, sigma, size, top_k, levels)
+    return _finalise(ev, smoothing, sigma, size, top_k, levels, candidates)
