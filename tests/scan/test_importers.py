@@ -45,10 +45,27 @@ def eye_at(az_deg: float) -> np.ndarray:
 POSES = [look_at(eye_at(a), np.array([0.0, 0.0, 0.03])) for a in AZIMUTHS]
 
 
-def render(T: np.ndarray, intr: Intrinsics = INTR) -> tuple[np.ndarray, np.ndarray]:
-    """Ray-cast the plane z = 0 and the box; returns (rgb uint8, z-depth in metres, 0 = no hit)."""
+def undistort_normalised(xd: np.ndarray, yd: np.ndarray, dist) -> tuple[np.ndarray, np.ndarray]:
+    """Invert OpenCV's k1 k2 p1 p2 k3 model by fixed-point iteration (test-side, independent of the importer)."""
+    k1, k2, p1, p2, k3 = dist
+    x, y = xd.copy(), yd.copy()
+    for _ in range(50):
+        r2 = x * x + y * y
+        radial = 1 + k1 * r2 + k2 * r2 ** 2 + k3 * r2 ** 3
+        x = (xd - (2 * p1 * x * y + p2 * (r2 + 2 * x * x))) / radial
+        y = (yd - (p1 * (r2 + 2 * y * y) + 2 * p2 * x * y)) / radial
+    return x, y
+
+
+def render(T: np.ndarray, intr: Intrinsics = INTR, dist=None) -> tuple[np.ndarray, np.ndarray]:
+    """Ray-cast the plane z = 0 and the box; returns (rgb uint8, z-depth in metres, 0 = no hit).
+
+    With ``dist`` (OpenCV k1 k2 p1 p2 k3) the image is what a camera with that lens distortion records."""
     vs, us = np.mgrid[0:intr.height, 0:intr.width].astype(np.float64)
-    d_cam = np.stack([(us - intr.cx) / intr.fx, (vs - intr.cy) / intr.fy, np.ones_like(us)], axis=-1)
+    xn, yn = (us - intr.cx) / intr.fx, (vs - intr.cy) / intr.fy
+    if dist is not None:
+        xn, yn = undistort_normalised(xn, yn, dist)
+    d_cam = np.stack([xn, yn, np.ones_like(us)], axis=-1)
     d = d_cam @ T[:3, :3].T  # ray direction whose camera z is 1, so the hit distance t is the z-depth
     o = T[:3, 3]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -204,14 +221,16 @@ def write_7scenes(root: Path, color_ext: str = ".color.jpg", color_size: tuple[i
 
 
 def write_nerfstudio(root: Path, per_frame: bool = False, unit: float = 0.001,
-                     drop_depth: bool = False) -> Path:
+                     drop_depth: bool = False, dist=None) -> Path:
     # nerfstudio's pixel centres are at +0.5, OpenCV's at 0
     cam = {"fl_x": INTR.fx, "fl_y": INTR.fy, "cx": INTR.cx + 0.5, "cy": INTR.cy + 0.5, "w": W, "h": H}
+    if dist is not None:
+        cam.update(zip(("k1", "k2", "p1", "p2", "k3"), dist, strict=True))
     meta: dict = {"camera_model": "OPENCV", "depth_unit_scale_factor": unit, "frames": []}
     if not per_frame:
         meta.update(cam)
     for i, T in enumerate(POSES):
-        rgb, depth = render(T)
+        rgb, depth = render(T, dist=dist)
         save_rgb(root / "images" / f"frame_{i + 1:05d}.png", rgb)
         save_png16(root / "depth" / f"frame_{i + 1:05d}.png", raw_depth(depth, 1000 if unit == 1.0 else 1 / unit))
         fr = {"file_path": f"images/frame_{i + 1:05d}.png", "transform_matrix": (T @ CV_TO_GL).tolist()}
@@ -359,6 +378,39 @@ def test_nerfstudio(tmp_path, per_frame):
     out = import_scan("nerfstudio", src / "transforms.json", tmp_path / "scan")
     scan = check_geometry(out, 3, scale=1000.0)
     np.testing.assert_allclose(scan.poses, np.stack(POSES), atol=1e-9)  # OpenGL axes converted back
+
+
+LENS = (-0.12, 0.03, 0.002, -0.001, 0.0)  # barrel distortion: every undistorted pixel maps inside the image
+
+
+def test_nerfstudio_lens_distortion_is_removed(tmp_path):
+    src = write_nerfstudio(tmp_path / "ns", dist=LENS)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        out = import_scan("nerfstudio", src / "transforms.json", tmp_path / "scan")
+    assert any("lens distortion" in str(w.message) and "removed" in str(w.message) for w in caught)
+    check_geometry(out, len(POSES))
+    # the same images taken as pinhole ones put the points measurably off the scene: the check can fail
+    meta = json.loads((src / "transforms.json").read_text())
+    for k in ("k1", "k2", "p1", "p2", "k3"):
+        meta.pop(k)
+    (src / "transforms.json").write_text(json.dumps(meta))
+    bad = import_scan("nerfstudio", src / "transforms.json", tmp_path / "pinhole")
+    err = surface_distance(world_cloud(load_scan(bad), 0))
+    assert np.percentile(err, 95) > 5e-3
+
+
+def test_intrinsics_file_distortion(tmp_path):
+    from dream2real.scan.importers.common import read_intrinsics
+
+    f = tmp_path / "cam.json"
+    f.write_text(json.dumps({"fx": 60, "fy": 62, "cx": 31.7, "cy": 23.4, "dist_coeffs": [-0.1, 0.01, 0, 0]}))
+    assert read_intrinsics(f).distortion == (-0.1, 0.01, 0.0, 0.0, 0.0)
+    f.write_text(json.dumps({"fx": 60, "fy": 62, "cx": 31.7, "cy": 23.4, "k1": 0.0}))
+    assert read_intrinsics(f).distortion is None  # all zero: a pinhole camera
+    f.write_text(json.dumps({"fx": 60, "fy": 62, "cx": 31.7, "cy": 23.4, "D": [0.1, 0, 0, 0, 0, 0.2, 0, 0]}))
+    with pytest.raises(Exception, match="rational"):
+        read_intrinsics(f)
 
 
 def test_nerfstudio_depth_unit(tmp_path):

@@ -128,6 +128,8 @@ class CameraSpec:
     height: int | None = None
     where: str = "intrinsics"
     extra: dict[str, Any] = field(default_factory=dict)
+    # OpenCV radial-tangential lens distortion (k1, k2, p1, p2, k3); None or all zero: none
+    distortion: tuple[float, float, float, float, float] | None = None
 
 
 # ----------------------------------------------------------------------------- small helpers
@@ -286,13 +288,35 @@ def _spec_from_matrix(K: np.ndarray, where: str, width: Any = None, height: Any 
     return spec
 
 
+def _read_intrinsics_json(d: dict[str, Any], path: Path, where: str) -> CameraSpec:
+    try:
+        if "intrinsic_matrix" in d:  # Open3D PinholeCameraIntrinsic, column-major
+            K = np.asarray(d["intrinsic_matrix"], dtype=np.float64).reshape(3, 3).T
+            return _spec_from_matrix(K, where, _pick(d, "width"), _pick(d, "height"))
+        for key in ("K", "camera_matrix", "intrinsic"):
+            if key in d:
+                K = np.asarray(d[key], dtype=np.float64).reshape(3, 3)
+                return _spec_from_matrix(K, where, _pick(d, "width"), _pick(d, "height"))
+        vals = {k: _pick(d, k) for k in _KEYS}
+        missing = [k for k in ("fx", "fy", "cx", "cy") if vals[k] is None]
+        if missing:
+            raise ScanError(f"intrinsics file {path} lacks {', '.join(missing)} "
+                            "(expected fx, fy, cx|x_offset, cy|y_offset)")
+        return CameraSpec(float(vals["fx"]), float(vals["fy"]), float(vals["cx"]), float(vals["cy"]),
+                          None if vals["width"] is None else int(vals["width"]),
+                          None if vals["height"] is None else int(vals["height"]), where)
+    except (TypeError, ValueError) as exc:
+        raise ScanError(f"intrinsics file {path} has a value that is not a number ({exc})") from None
+
+
 def read_intrinsics(path: Path) -> CameraSpec:
     """Read intrinsics from a JSON file or a text file of numbers.
 
     JSON: fx, fy, cx|x_offset|ppx, cy|y_offset|ppy (+ optional width|img_width,
     height|img_height), or Open3D's ``intrinsic_matrix`` (column-major), or a
-    ``K`` / ``camera_matrix`` 3x3 list. Text: a 3x3 (or 4x4) matrix,
-    ``fx fy cx cy`` or ``width height fx fy cx cy``.
+    ``K`` / ``camera_matrix`` 3x3 list, with optional OpenCV lens distortion (``distortion`` /
+    ``dist_coeffs`` / ``coeffs`` / ``D`` = k1 k2 p1 p2 [k3], or named k1, k2, p1, p2, k3), which the
+    importers undo. Text: a 3x3 (or 4x4) matrix, ``fx fy cx cy`` or ``width height fx fy cx cy``.
     """
     path = Path(path)
     where = str(path)
@@ -306,24 +330,9 @@ def read_intrinsics(path: Path) -> CameraSpec:
             d = {**d, **d["intrinsics"]}
         if not isinstance(d, dict):
             raise ScanError(f"intrinsics file {path} must hold a JSON object")
-        try:
-            if "intrinsic_matrix" in d:  # Open3D PinholeCameraIntrinsic, column-major
-                K = np.asarray(d["intrinsic_matrix"], dtype=np.float64).reshape(3, 3).T
-                return _spec_from_matrix(K, where, _pick(d, "width"), _pick(d, "height"))
-            for key in ("K", "camera_matrix", "intrinsic"):
-                if key in d:
-                    K = np.asarray(d[key], dtype=np.float64).reshape(3, 3)
-                    return _spec_from_matrix(K, where, _pick(d, "width"), _pick(d, "height"))
-            vals = {k: _pick(d, k) for k in _KEYS}
-            missing = [k for k in ("fx", "fy", "cx", "cy") if vals[k] is None]
-            if missing:
-                raise ScanError(f"intrinsics file {path} lacks {', '.join(missing)} "
-                                "(expected fx, fy, cx|x_offset, cy|y_offset)")
-            return CameraSpec(float(vals["fx"]), float(vals["fy"]), float(vals["cx"]), float(vals["cy"]),
-                              None if vals["width"] is None else int(vals["width"]),
-                              None if vals["height"] is None else int(vals["height"]), where)
-        except (TypeError, ValueError) as exc:
-            raise ScanError(f"intrinsics file {path} has a value that is not a number ({exc})") from None
+        spec = _read_intrinsics_json(d, path, where)
+        spec.distortion = parse_distortion(d, where)
+        return spec
     nums = read_numbers(path, "intrinsics file")
     if nums.size == 9:
         return _spec_from_matrix(nums.reshape(3, 3), where)
@@ -336,6 +345,78 @@ def read_intrinsics(path: Path) -> CameraSpec:
         return CameraSpec(float(fx), float(fy), float(cx), float(cy), int(w), int(h), where)
     raise ScanError(f"intrinsics file {path} has {nums.size} numbers; expected a 3x3 matrix, "
                     "'fx fy cx cy' or 'width height fx fy cx cy'")
+
+
+_DIST_LIST_KEYS = ("distortion", "dist_coeffs", "distortion_coefficients", "coeffs", "D")
+_DIST_NAMED = ("k1", "k2", "p1", "p2", "k3")
+
+
+def parse_distortion(d: dict[str, Any], where: str) -> tuple[float, float, float, float, float] | None:
+    """OpenCV (k1, k2, p1, p2[, k3]) from a list under a usual key or from named k1..k3/p1/p2 entries."""
+    try:
+        key = next((k for k in _DIST_LIST_KEYS if k in d), None)
+        if key is not None:
+            c = [float(v) for v in np.asarray(d[key], dtype=np.float64).reshape(-1)]
+            if len(c) not in (4, 5, 8, 12, 14) or any(abs(v) > 1e-12 for v in c[5:]):
+                raise ScanError(f"{where}: {key} must be OpenCV's k1 k2 p1 p2 [k3] (the rational and thin-prism "
+                                f"terms are not supported); got {len(c)} numbers")
+        elif any(k in d for k in _DIST_NAMED):
+            c = [float(d.get(k, 0.0) or 0.0) for k in _DIST_NAMED]
+        else:
+            return None
+    except (TypeError, ValueError) as exc:
+        raise ScanError(f"{where}: a lens distortion coefficient is not a number ({exc})") from None
+    c = (c + [0.0] * 5)[:5]
+    if not all(math.isfinite(v) for v in c):
+        raise ScanError(f"{where}: lens distortion coefficients must be finite (got {c})")
+    return None if all(abs(v) < 1e-12 for v in c) else (c[0], c[1], c[2], c[3], c[4])
+
+
+def undistort_maps(intr: Intrinsics, dist: tuple[float, ...]) -> np.ndarray:
+    """For every pixel of the undistorted image (same intrinsics), where to sample the distorted one: (2, H, W).
+
+    The forward OpenCV model is explicit (undistorted -> distorted), so undistortion is a remap. OpenCV itself
+    is not a dependency; scipy's map_coordinates does the sampling.
+    """
+    k1, k2, p1, p2, k3 = dist
+    v, u = np.mgrid[0:intr.height, 0:intr.width].astype(np.float64)
+    x, y = (u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+    return np.stack([yd * intr.fy + intr.cy, xd * intr.fx + intr.cx])
+
+
+def remap(image: np.ndarray, maps: np.ndarray, depth: bool) -> np.ndarray:
+    """Sample ``image`` at ``maps`` (rows, cols); outside the image: 0.
+
+    Colour: bilinear. Depth: inverse depth is bilinear (exact for a plane) where the four neighbours are valid,
+    within 15 % of each other and coplanar in inverse depth (one surface), else the nearest reading, so no
+    depth is invented between an object and what is behind it.
+    """
+    from scipy.ndimage import map_coordinates
+
+    if not depth:
+        chans = [map_coordinates(image[..., c].astype(np.float32), maps, order=1, mode="constant", cval=0.0)
+                 for c in range(image.shape[2])]
+        return np.clip(np.round(np.stack(chans, axis=-1)), 0, 255).astype(image.dtype)
+    near = map_coordinates(image, maps, order=0, mode="constant", cval=0.0)
+    h, w = image.shape
+    r0, c0 = np.floor(maps[0]).astype(int), np.floor(maps[1]).astype(int)
+    fr, fc = maps[0] - r0, maps[1] - c0
+    rr, cc = np.clip(r0, 0, h - 2), np.clip(c0, 0, w - 2)
+    d00, d01, d10, d11 = image[rr, cc], image[rr, cc + 1], image[rr + 1, cc], image[rr + 1, cc + 1]
+    lo = np.minimum(np.minimum(d00, d01), np.minimum(d10, d11))
+    hi = np.maximum(np.maximum(d00, d01), np.maximum(d10, d11))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        i00, i01, i10, i11 = 1 / d00, 1 / d01, 1 / d10, 1 / d11
+        inv = (1 - fr) * ((1 - fc) * i00 + fc * i01) + fr * ((1 - fc) * i10 + fc * i11)
+        planar = np.abs(i00 + i11 - i01 - i10) <= 0.01 * (i00 + i11)
+        lin = 1 / inv
+    inside = (r0 >= 0) & (c0 >= 0) & (r0 + 1 < h) & (c0 + 1 < w)
+    smooth = inside & (lo > 0) & (hi <= 1.15 * lo) & planar
+    return np.where(smooth, lin, near).astype(image.dtype)
 
 
 def resolve_intrinsics(spec: CameraSpec, width: int, height: int, log: ImportLog) -> Intrinsics:
@@ -445,8 +526,10 @@ def _is_float_depth(path: Path) -> bool:
 class _Loader:
     """Decodes one frame at a time for write_scan, keeping only the latest in memory."""
 
-    def __init__(self, sources: list[FrameSource], size: tuple[int, int], scale: float, invalid: int | None):
+    def __init__(self, sources: list[FrameSource], size: tuple[int, int], scale: float, invalid: int | None,
+                 maps: np.ndarray | None = None):
         self.sources, self.size, self.scale, self.invalid = sources, size, scale, invalid
+        self.maps = maps  # undistortion remap (2, H, W), or None
         self._cached: tuple[int, np.ndarray, np.ndarray] | None = None
         self._bar = None
         if os.environ.get("DREAM2REAL_QUIET", "") not in ("1", "true") and len(sources) > 20:
@@ -462,7 +545,10 @@ class _Loader:
             if (raw.shape[1], raw.shape[0]) != self.size:  # the header check ran already; belt and braces
                 raise ScanError(f"depth image {src.depth} is {raw.shape[1]}x{raw.shape[0]}, "
                                 f"expected {self.size[0]}x{self.size[1]}")
-            self._cached = (i, rgb, depth_metres(raw, self.scale, self.invalid))
+            depth = depth_metres(raw, self.scale, self.invalid)
+            if self.maps is not None:
+                rgb, depth = remap(rgb, self.maps, depth=False), remap(depth, self.maps, depth=True)
+            self._cached = (i, rgb, depth)
             if self._bar is not None:
                 self._bar.update(1)
         return self._cached[1], self._cached[2]
@@ -545,6 +631,12 @@ def write_imported(out: Path, sources: list[FrameSource], spec: CameraSpec, cfg:
         raise ScanError(f"{src}: no frames to import")
     size = check_sizes(sources, log)
     intr = resolve_intrinsics(spec, size[0], size[1], log)
+    maps = None
+    if spec.distortion is not None:
+        # the scan format is pinhole: resample every frame as the same camera without its lens distortion
+        maps = undistort_maps(intr, spec.distortion)
+        log.warn(f"{spec.where}: lens distortion (k1 k2 p1 p2 k3 = "
+                 f"{' '.join(f'{c:g}' for c in spec.distortion)}) removed from every frame")
     float_depth = _is_float_depth(sources[0].depth)
     scale = cfg.depth_scale or (float_scale if float_depth else default_scale)
     # Keep integer depth in the source's own units (lossless); store float depth as millimetres.
@@ -554,6 +646,8 @@ def write_imported(out: Path, sources: list[FrameSource], spec: CameraSpec, cfg:
     depths = {}
     for i in picks:
         depths[i] = depth_metres(read_depth_raw(sources[i].depth), scale, invalid_depth)
+        if maps is not None and depths[i].shape == maps.shape[1:]:
+            depths[i] = remap(depths[i], maps, depth=True)
     medians = [check_depth_scale(depths[i], str(sources[i].depth), scale) for i in picks]
     if all(m is None for m in medians):
         raise ScanError(f"depth images {sources[0].depth} (and the other sampled frames) have no valid "
@@ -567,7 +661,7 @@ def write_imported(out: Path, sources: list[FrameSource], spec: CameraSpec, cfg:
                      f"{agree[0]:.0%} of their overlapping depth matches; the poses may use another camera "
                      "convention or scale than the format expects, or --depth-scale is wrong")
     log.flush_pose_notes()
-    loader = _Loader(sources, size, scale, invalid_depth)
+    loader = _Loader(sources, size, scale, invalid_depth, maps)
     frames = [_LazyFrame(loader, i, s.pose) for i, s in enumerate(sources)]
     # The warnings list is shared, so camera.json (written last) also records any raised while writing.
     meta = {"import": {"format": fmt, "source": str(Path(src).resolve()), "source_depth_scale": scale,

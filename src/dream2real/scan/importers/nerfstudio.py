@@ -28,6 +28,7 @@ from dream2real.scan.importers.common import (
     ImportLog,
     begin,
     image_size,
+    parse_distortion,
     read_intrinsics,
     rigid_pose,
     select,
@@ -90,7 +91,7 @@ def import_nerfstudio(src: Path, out: Path, cfg: ImportConfig) -> Path:
 
     sources: list[FrameSource] = []
     cams: list[tuple[float, ...]] = []
-    distorted = False
+    dists: list[tuple[float, ...] | None] = []
     depth_keys = ("depth_file_path", "depth_path")
     for k, fr in enumerate(meta["frames"]):
         where = f"{path} frame {k}"
@@ -105,7 +106,10 @@ def import_nerfstudio(src: Path, out: Path, cfg: ImportConfig) -> Path:
         T_gl = rigid_pose(fr["transform_matrix"], where, log)
         sources.append(FrameSource(color, depth, T_gl @ CV_TO_GL))  # OpenGL -> OpenCV camera axes
         merged = {**meta, **fr}
-        distorted |= any(abs(float(merged.get(key, 0.0) or 0.0)) > 1e-9 for key in DISTORTION_KEYS)
+        if abs(float(merged.get("k4", 0.0) or 0.0)) > 1e-12:
+            raise ScanError(f"{where}: k4 is a fisheye / rational coefficient; a pinhole camera_model uses "
+                            "k1 k2 k3 p1 p2 only: undistort the images first")
+        dists.append(parse_distortion({k: merged[k] for k in DISTORTION_KEYS if k in merged}, where))
         needs_size = "w" not in merged or "h" not in merged
         size = image_size(color, "colour image") if needs_size else (0, 0)
         cams.append(_intrinsics(merged, size, where))
@@ -114,13 +118,14 @@ def import_nerfstudio(src: Path, out: Path, cfg: ImportConfig) -> Path:
         if not np.allclose(c, ref, rtol=1e-6, atol=1e-6):
             raise ScanError(f"{path}: frame {k} has intrinsics {c[2:]} but frame 0 has {ref[2:]}; "
                             "a dream2real scan has one camera")
-    if distorted:
-        log.warn(f"{path}: lens distortion coefficients are ignored; undistort the images for exact geometry")
+    if any(dc != dists[0] for dc in dists):
+        raise ScanError(f"{path}: frames have different lens distortion coefficients; a dream2real scan has "
+                        "one camera")
     if cfg.intrinsics is not None:
         spec = read_intrinsics(cfg.intrinsics)
     else:
         w, h, fx, fy, cx, cy = ref
-        spec = CameraSpec(fx, fy, cx, cy, int(round(w)), int(round(h)), where=str(path))
+        spec = CameraSpec(fx, fy, cx, cy, int(round(w)), int(round(h)), where=str(path), distortion=dists[0])
     sources = select(sources, cfg, str(path))
     for s in sources:
         for p, what in ((s.color, "colour image"), (s.depth, "depth image")):
