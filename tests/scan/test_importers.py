@@ -358,6 +358,39 @@ def test_7scenes_default_intrinsics_and_resized_colour(tmp_path):
     assert (intr.fx, intr.width) == pytest.approx((585.0 * W / 640, W))
 
 
+def test_unregistered_colour_is_registered_to_depth(tmp_path, capsys):
+    # a colour camera 4 cm to the side of the depth camera, turned 3 degrees, with its own lens and resolution
+    depth_to_color = np.eye(4)
+    depth_to_color[:3, :3] = Rotation.from_euler("y", 3, degrees=True).as_matrix()
+    depth_to_color[:3, 3] = [-0.04, 0.002, 0.0]
+    intr_c = Intrinsics(256, 192, 234.0, 232.0, 126.2, 95.9)  # finer than depth: few pixels blend checker edges
+    src = write_7scenes(tmp_path / "rig")
+    for i, T in enumerate(POSES):
+        rgb_c, _ = render(T @ np.linalg.inv(depth_to_color), intr_c, dist=LENS)
+        save_rgb(src / "seq-01" / f"frame-{i:06d}.color.jpg", rgb_c)
+    (tmp_path / "color.json").write_text(json.dumps(
+        {"width": 256, "height": 192, "K": intr_c.K.tolist(), "distortion": list(LENS)}))
+    np.savetxt(tmp_path / "d2c.txt", depth_to_color)
+    out = tmp_path / "scan"
+    rc, _, err = run_cli(capsys, "7scenes", src, "--out", out, "--color-intrinsics", tmp_path / "color.json",
+                         "--depth-to-color", tmp_path / "d2c.txt")
+    assert rc == 0, err
+    scan = check_geometry(out, 3)
+    assert scan.meta["import"]["color_registered"]
+    ideal = [render(T)[0] for T in POSES]  # the colour a registered sensor would give each depth pixel
+
+    def match(sc) -> float:
+        return float(np.mean([np.abs(sc.rgb(i).astype(int) - ideal[i]).max(-1) < 40 for i in range(3)]))
+
+    assert match(scan) > 0.85  # the rest: bilinear blends at checker edges, parallax occlusion by the box
+    # without registration (colour only resized onto the depth image) far fewer pixels get their colour
+    run_cli(capsys, "7scenes", src, "--out", tmp_path / "plain")
+    assert match(load_scan(tmp_path / "plain")) < 0.6
+    rc, _, err = run_cli(capsys, "7scenes", src, "--out", tmp_path / "half", "--color-intrinsics",
+                         tmp_path / "color.json")
+    assert rc != 0 and "go together" in err and len(err.strip().splitlines()) == 1
+
+
 def test_7scenes_slightly_off_rotation_is_reorthonormalised(tmp_path):
     rng = np.random.default_rng(0)
     noisy = [T.copy() for T in POSES]

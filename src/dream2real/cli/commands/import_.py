@@ -42,6 +42,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="source depth units per metre (default: the format's own, e.g. TUM 5000, others 1000)")
     p.add_argument("--intrinsics", type=Path, default=None, metavar="FILE",
                    help="intrinsics file (JSON with fx, fy, cx, cy, or a 3x3 matrix) overriding the source's")
+    p.add_argument("--color-intrinsics", type=Path, default=None, metavar="FILE",
+                   help="unregistered RGB-D: the colour camera's intrinsics file; colour is then resampled onto "
+                        "the depth pixels (needs --depth-to-color)")
+    p.add_argument("--depth-to-color", type=Path, default=None, metavar="FILE",
+                   help="4x4 rigid transform (text or JSON) from depth-camera to colour-camera coordinates, metres")
     p.add_argument("--poses", type=Path, default=None, metavar="FILE",
                    help="trajectory overriding the source's (tum: TUM trajectory file; redwood: .log)")
     p.add_argument("--start", type=int, default=0, help="first frame to import (default 0)")
@@ -65,7 +70,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"SRC is required for the {fmt} importer")
     cfg = ImportConfig(overwrite=args.overwrite, depth_scale=args.depth_scale, intrinsics=args.intrinsics,
                        poses=args.poses, start=args.start, stride=args.stride, max_frames=args.max_frames,
-                       max_time_diff=args.max_time_diff, capture_size=args.size, capture_fps=args.fps)
+                       max_time_diff=args.max_time_diff, capture_size=args.size, capture_fps=args.fps,
+                       color_intrinsics=args.color_intrinsics, depth_to_color=args.depth_to_color)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ScanImportWarning)
         try:

@@ -62,6 +62,10 @@ class ImportConfig:
     capture_size: tuple[int, int] = (640, 480)  # realsense: width, height
     capture_fps: int = 30  # realsense
     warmup_frames: int = 30  # realsense: frames dropped while auto-exposure settles
+    # colour from a separate camera (unregistered RGB-D): its intrinsics file and the 4x4 rigid transform
+    # taking depth-camera coordinates to colour-camera coordinates; both or neither
+    color_intrinsics: Path | None = None
+    depth_to_color: Path | None = None
 
     def __post_init__(self) -> None:
         if self.stride < 1:
@@ -79,6 +83,11 @@ class ImportConfig:
             self.intrinsics = Path(self.intrinsics)
         if self.poses is not None:
             self.poses = Path(self.poses)
+        if (self.color_intrinsics is None) != (self.depth_to_color is None):
+            raise UserError("--color-intrinsics and --depth-to-color go together: registering colour to depth "
+                            "needs the colour camera's intrinsics and its pose relative to the depth camera")
+        if self.color_intrinsics is not None:
+            self.color_intrinsics, self.depth_to_color = Path(self.color_intrinsics), Path(self.depth_to_color)
 
 
 class ImportLog:
@@ -419,6 +428,66 @@ def remap(image: np.ndarray, maps: np.ndarray, depth: bool) -> np.ndarray:
     return np.where(smooth, lin, near).astype(image.dtype)
 
 
+@dataclass
+class ColorRegistration:
+    """Colour from a second camera, resampled onto the depth pixels (what RealSense's ``align`` does).
+
+    Every depth pixel is back-projected, moved into the colour camera by ``depth_to_color``, projected with
+    the colour camera's intrinsics (and lens distortion, whose forward model is explicit) and its colour
+    sampled bilinearly. Surfaces the colour camera cannot see from its offset (parallax occlusion) keep the
+    colour of whatever occludes them, as with the sensor SDKs; pixels without depth or outside the colour
+    image are black.
+    """
+
+    intr: Intrinsics  # colour camera at the colour images' own size
+    dist: tuple[float, ...] | None
+    depth_to_color: np.ndarray  # (4, 4)
+
+    def __call__(self, rgb: np.ndarray, depth: np.ndarray, intr_d: Intrinsics) -> np.ndarray:
+        from scipy.ndimage import map_coordinates
+
+        v, u = np.mgrid[0:depth.shape[0], 0:depth.shape[1]].astype(np.float64)
+        z = depth.astype(np.float64)
+        p = np.stack([(u - intr_d.cx) / intr_d.fx * z, (v - intr_d.cy) / intr_d.fy * z, z], axis=-1)
+        q = p @ self.depth_to_color[:3, :3].T + self.depth_to_color[:3, 3]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x, y = q[..., 0] / q[..., 2], q[..., 1] / q[..., 2]
+        if self.dist is not None:
+            k1, k2, p1, p2, k3 = self.dist
+            with np.errstate(invalid="ignore"):  # NaN where there is no depth
+                r2 = x * x + y * y
+                radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+                x, y = (x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
+                        y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y)
+        maps = np.stack([y * self.intr.fy + self.intr.cy, x * self.intr.fx + self.intr.cx])
+        ok = (z > 0) & (q[..., 2] > 0) & np.all(np.isfinite(maps), axis=0)
+        maps = np.where(ok[None], maps, -10.0)  # sampled outside the image: black
+        chans = [map_coordinates(rgb[..., c].astype(np.float32), maps, order=1, mode="constant", cval=0.0)
+                 for c in range(rgb.shape[2])]
+        return np.clip(np.round(np.stack(chans, axis=-1)), 0, 255).astype(np.uint8)
+
+
+def read_rigid(path: Path, what: str) -> np.ndarray:
+    """A 4x4 (or 3x4) rigid transform from a text file of numbers or a JSON matrix; one-line errors."""
+    path = Path(path)
+    require_file(path, what)
+    if path.suffix.lower() == ".json":
+        try:
+            d = json.loads(read_text(path, what))
+            if isinstance(d, dict):
+                d = next((d[k] for k in ("transform", "matrix", "T", "extrinsics") if k in d), d)
+            nums = np.asarray(d, dtype=np.float64).reshape(-1)
+        except (json.JSONDecodeError, TypeError, ValueError) as exc:
+            raise ScanError(f"{what} {path} is not a JSON 4x4 matrix ({exc})") from None
+    else:
+        nums = read_numbers(path, what)
+    if nums.size not in (12, 16):
+        raise ScanError(f"{what} {path} has {nums.size} numbers; expected a 4x4 (or 3x4) matrix")
+    T = np.eye(4)
+    T[:3] = nums.reshape(-1, 4)[:3]
+    return rigid_pose(T, f"{what} {path}", ImportLog())
+
+
 def resolve_intrinsics(spec: CameraSpec, width: int, height: int, log: ImportLog) -> Intrinsics:
     """Intrinsics for ``width`` x ``height`` depth images, scaling ``spec`` when it was for another size."""
     where = spec.where
@@ -527,9 +596,11 @@ class _Loader:
     """Decodes one frame at a time for write_scan, keeping only the latest in memory."""
 
     def __init__(self, sources: list[FrameSource], size: tuple[int, int], scale: float, invalid: int | None,
-                 maps: np.ndarray | None = None):
+                 maps: np.ndarray | None = None, registration: ColorRegistration | None = None,
+                 intr: Intrinsics | None = None):
         self.sources, self.size, self.scale, self.invalid = sources, size, scale, invalid
         self.maps = maps  # undistortion remap (2, H, W), or None
+        self.registration, self.intr = registration, intr
         self._cached: tuple[int, np.ndarray, np.ndarray] | None = None
         self._bar = None
         if os.environ.get("DREAM2REAL_QUIET", "") not in ("1", "true") and len(sources) > 20:
@@ -540,14 +611,19 @@ class _Loader:
     def get(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         if self._cached is None or self._cached[0] != i:
             src = self.sources[i]
-            rgb = read_color(src.color, self.size)
+            reg = self.registration
+            rgb = read_color(src.color, (reg.intr.width, reg.intr.height) if reg else self.size)
             raw = read_depth_raw(src.depth)
             if (raw.shape[1], raw.shape[0]) != self.size:  # the header check ran already; belt and braces
                 raise ScanError(f"depth image {src.depth} is {raw.shape[1]}x{raw.shape[0]}, "
                                 f"expected {self.size[0]}x{self.size[1]}")
             depth = depth_metres(raw, self.scale, self.invalid)
             if self.maps is not None:
-                rgb, depth = remap(rgb, self.maps, depth=False), remap(depth, self.maps, depth=True)
+                depth = remap(depth, self.maps, depth=True)
+                if reg is None:
+                    rgb = remap(rgb, self.maps, depth=False)
+            if reg is not None:
+                rgb = reg(rgb, depth, self.intr)
             self._cached = (i, rgb, depth)
             if self._bar is not None:
                 self._bar.update(1)
@@ -576,8 +652,21 @@ class _LazyFrame(Frame):
         return self._loader.get(self._index)[1]
 
 
-def check_sizes(sources: list[FrameSource], log: ImportLog) -> tuple[int, int]:
-    """All depth images one size; colour the same size or the same aspect ratio (then resized)."""
+def _registration(cfg: ImportConfig, sources: list[FrameSource]) -> ColorRegistration:
+    spec = read_intrinsics(cfg.color_intrinsics)
+    w, h = image_size(sources[0].color, "colour image")
+    intr = resolve_intrinsics(spec, w, h, ImportLog())
+    for s in sources:
+        if image_size(s.color, "colour image") != (w, h):
+            raise ScanError(f"colour image {s.color} is not {w}x{h} like {sources[0].color}; all frames must come "
+                            "from one colour camera at one resolution")
+    return ColorRegistration(intr, spec.distortion, read_rigid(cfg.depth_to_color, "depth-to-colour transform"))
+
+
+def check_sizes(sources: list[FrameSource], log: ImportLog, registered: bool = False) -> tuple[int, int]:
+    """All depth images one size; colour the same size or the same aspect ratio (then resized).
+
+    With ``registered`` colour comes from its own camera (any size) and is resampled onto the depth pixels."""
     size = image_size(sources[0].depth, "depth image")
     resized = 0
     for s in sources:
@@ -586,10 +675,11 @@ def check_sizes(sources: list[FrameSource], log: ImportLog) -> tuple[int, int]:
             raise ScanError(f"depth image {s.depth} is {dsize[0]}x{dsize[1]} but {sources[0].depth} is "
                             f"{size[0]}x{size[1]}; all frames must come from one camera at one resolution")
         csize = image_size(s.color, "colour image")
-        if csize != size:
+        if csize != size and not registered:
             if csize[0] * size[1] != size[0] * csize[1]:
                 raise ScanError(f"colour image {s.color} is {csize[0]}x{csize[1]} but its depth image {s.depth} "
-                                f"is {size[0]}x{size[1]} (a different aspect ratio); register colour to depth first")
+                                f"is {size[0]}x{size[1]} (a different aspect ratio); register colour to depth first or "
+                                "pass --color-intrinsics and --depth-to-color")
             resized += 1
     if resized:
         log.warn(f"{resized} colour image(s) resized to the {size[0]}x{size[1]} depth resolution "
@@ -629,7 +719,10 @@ def write_imported(out: Path, sources: list[FrameSource], spec: CameraSpec, cfg:
     """
     if not sources:
         raise ScanError(f"{src}: no frames to import")
-    size = check_sizes(sources, log)
+    registration = None
+    if cfg.color_intrinsics is not None:
+        registration = _registration(cfg, sources)
+    size = check_sizes(sources, log, registered=registration is not None)
     intr = resolve_intrinsics(spec, size[0], size[1], log)
     maps = None
     if spec.distortion is not None:
@@ -661,11 +754,12 @@ def write_imported(out: Path, sources: list[FrameSource], spec: CameraSpec, cfg:
                      f"{agree[0]:.0%} of their overlapping depth matches; the poses may use another camera "
                      "convention or scale than the format expects, or --depth-scale is wrong")
     log.flush_pose_notes()
-    loader = _Loader(sources, size, scale, invalid_depth, maps)
+    loader = _Loader(sources, size, scale, invalid_depth, maps, registration, intr)
     frames = [_LazyFrame(loader, i, s.pose) for i, s in enumerate(sources)]
     # The warnings list is shared, so camera.json (written last) also records any raised while writing.
     meta = {"import": {"format": fmt, "source": str(Path(src).resolve()), "source_depth_scale": scale,
-                       "frames": len(sources), "warnings": log.messages}}
+                       "frames": len(sources), "warnings": log.messages,
+                       "color_registered": registration is not None, "undistorted": maps is not None}}
     try:
         write_scan(out, frames, intr, overwrite=cfg.overwrite, depth_scale=out_scale, extra_meta=meta)
     finally:

@@ -90,7 +90,9 @@ def import_7scenes(src: Path, out: Path, cfg: ImportConfig) -> Path:
         spec = read_intrinsics(path)
     else:
         spec = SEVEN_SCENES_DEPTH
-        log.warn("no camera-intrinsics.txt: using 7-Scenes' depth intrinsics (585, 585, 320, 240); its colour "
-                 "is not registered to depth, so colours sit a few pixels off the geometry")
+        if cfg.color_intrinsics is None:
+            log.warn("no camera-intrinsics.txt: using 7-Scenes' depth intrinsics (585, 585, 320, 240); its colour "
+                     "is not registered to depth, so colours sit a few pixels off the geometry (pass "
+                     "--color-intrinsics and --depth-to-color to register it)")
     return write_imported(out, sources, spec, cfg, log, fmt="7scenes", src=src, default_scale=1000.0,
                           invalid_depth=INVALID_DEPTH)
