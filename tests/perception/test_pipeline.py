@@ -164,3 +164,30 @@ def test_object_missing_from_the_first_view_is_found_in_later_views(shop_scan):
     apple1 = scan.mask(1) == apple_id
     best = max(((lab1 == o) & apple1).sum() / max(((lab1 == o) | apple1).sum(), 1) for o in later)
     assert best > 0.7
+
+
+def test_shuffled_shopping_scan_gives_one_object_per_item(tmp_path):
+    """The execution benchmark's scan (8 arm views at 320x240, no shadows) of shuffle seed 0 used to split the
+    metal box (its outer walls, seen edge-on from above, fell apart into one-pixel bands) and to fold the apple
+    and the orange, standing a few centimetres from the basket, into it."""
+    from dream2real.sim.scanner import ScanConfig, scan_scene
+    from dream2real.sim.scene import load_scene
+    from dream2real.sim.shuffle import shuffle_scene
+    from dream2real.sim.world import RenderConfig
+
+    scene = shuffle_scene(load_scene("shopping"), seed=0)
+    scan_scene(scene, tmp_path / "s", ScanConfig(views=8, width=320, height=240, render=RenderConfig(shadows=False)))
+    model = build_scene_model(load_scan(tmp_path / "s"), PerceptionConfig(labels="oracle"))
+    names = sorted(o.name for o in model.objects)
+    assert names == sorted(o.name for o in scene.objects), names
+
+
+def test_blurred_depth_edges_are_told_from_exact_ones():
+    from scipy import ndimage
+
+    from dream2real.perception.geometry import edges_blurred
+
+    depth = np.full((120, 160), 0.9, np.float32)
+    depth[30:90, 40:120] = 0.8  # a box 10 cm in front of a wall: exact (rendered) edges
+    assert not edges_blurred(depth)
+    assert edges_blurred(ndimage.uniform_filter(depth, 7))  # a stereo camera's edges ramp over a few pixels

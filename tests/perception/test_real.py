@@ -13,29 +13,43 @@ import numpy as np
 import pytest
 
 from dream2real.perception import PerceptionConfig, build_scene_model
-from dream2real.perception.geometry import find_support, make_view
-from dream2real.perception.pipeline import draw_overview, save_overview
-from dream2real.perception.segment import split_components
+from dream2real.perception.geometry import edges_blurred, find_support, make_view
+from dream2real.perception.pipeline import save_overview
 from dream2real.scan.format import load_scan
 from tests.perception.conftest import real_frame_scan
 
-
-@pytest.mark.parametrize("index", [0, 1, 2, 3])
-def test_real_frame_segments_objects_not_table_or_floor(real_tabletop_dir, tmp_path, index):
-    scan = load_scan(real_frame_scan(real_tabletop_dir, index, tmp_path / "s"))
-    view = make_view(0, scan.rgb(0), scan.depth(0), scan.poses[0], scan.intrinsics)
-    sup = find_support(view, 0.004)
-    assert sup.plane[3] > 0  # normal toward the camera at the origin
-    assert sup.plane[1] < -0.5  # y is down in camera axes: the table's up is -y-ish
-    seg = split_components(view, sup, scan.intrinsics, PerceptionConfig())
-    n = int(seg.objects.max())
-    assert 5 <= n <= 16, n
-    # the table is not an object: no segment covers a large part of the image
-    sizes = np.bincount(seg.objects.ravel())[1:]
-    assert sizes.max() < 0.15 * seg.objects.size
-    out = _overview_dir(tmp_path)
-    draw_overview(view.rgb, seg.objects, [(k, f"segment {k}") for k in range(1, n + 1)]).save(
-        out / f"real-tabletop-{index:06d}-segments.png")
+# What a person sees in each frame: for every object resting on the table, one or more pixels (u, v) on it,
+# read off the colour images (several for objects made of differently coloured parts: a drill's body and
+# battery, a mug and its handle). Each object must be found, and no perceived object may cover pixels of two
+# of them. The frames differ in the objects present and in how they touch:
+#   0: ten objects standing apart (mustard bottle, drill, blue mug, pepper can, white mug, cracker box,
+#      meat tin, teal bowl, white bowl, tomato can);
+#   1: the same objects, the tomato can right behind the blue mug;
+#   2: the drill lying against the cracker box, a pepper can standing inside the teal bowl, the tomato can
+#      standing on the meat tin (nine objects);
+#   3: frame 2's layout plus a translucent water bottle, the blue mug turned.
+OBJECTS: dict[int, dict[str, list[tuple[int, int]]]] = {
+    0: {"mustard": [(285, 110)], "drill": [(365, 135), (345, 175)], "blue mug": [(205, 190)],
+        "pepper can": [(175, 265)], "white mug": [(300, 250), (338, 240)], "cracker box": [(500, 240)],
+        "meat tin": [(75, 305)], "teal bowl": [(230, 420)], "white bowl": [(400, 340)], "tomato can": [(540, 365)]},
+    1: {"tomato can": [(170, 185)], "blue mug": [(222, 225)], "pepper can": [(155, 240)], "mustard": [(280, 180)],
+        "drill": [(385, 170)], "white mug": [(325, 275), (365, 262)], "cracker box": [(480, 320)],
+        "meat tin": [(70, 315)], "teal bowl": [(150, 330)], "white bowl": [(300, 420)]},
+    2: {"cracker box": [(260, 70)], "mustard": [(190, 150)], "tomato can": [(145, 180)], "meat tin": [(155, 260)],
+        "drill": [(380, 125)], "blue mug": [(480, 135)], "teal bowl": [(275, 220)], "pepper can": [(310, 210)],
+        "white bowl": [(420, 250)]},
+    3: {"cracker box": [(260, 70)], "mustard": [(190, 150)], "tomato can": [(145, 180)], "meat tin": [(155, 260)],
+        "drill": [(380, 125)], "blue mug": [(485, 120)], "water bottle": [(530, 200), (565, 45)],
+        "teal bowl": [(275, 220)], "pepper can": [(310, 210)], "white bowl": [(420, 260)]},
+}
+# Known limitation, not asserted: the tomato can standing on the meat tin (frames 2 and 3). Where the can's
+# metal bottom rim rests on the tin's gold lid the sensor shows neither a depth step nor a crease (its depth is
+# smoothed over the few pixels of lid in front of the can) nor a colour change, so the two stay one object.
+ALLOWED_MERGES: dict[int, set[frozenset[str]]] = {2: {frozenset({"tomato can", "meat tin"})},
+                                                  3: {frozenset({"tomato can", "meat tin"})}}
+# Objects found (the named ones above, plus fragments: a bottle's cap, a bowl's rim, a sliver at a can's
+# edge, pieces of the drill), per frame.
+COUNTS = {0: (10, 16), 1: (10, 13), 2: (8, 13), 3: (9, 16)}
 
 
 def _overview_dir(tmp_path: Path) -> Path:
@@ -44,12 +58,41 @@ def _overview_dir(tmp_path: Path) -> Path:
     return out
 
 
-def test_real_frame_full_model(real_tabletop_dir, tmp_path):
-    scan = load_scan(real_frame_scan(real_tabletop_dir, 2, tmp_path / "s"))
+def _label_at(lab: np.ndarray, u: int, v: int) -> int:
+    """The object most of the 5x5 window around (u, v) belongs to (0: none)."""
+    win = lab[v - 2:v + 3, u - 2:u + 3].ravel()
+    win = win[win > 0]
+    return int(np.bincount(win).argmax()) if len(win) else 0
+
+
+@pytest.mark.parametrize("index", [0, 1, 2, 3])
+def test_real_frame_separates_the_objects_on_the_table(real_tabletop_dir, tmp_path, index):
+    scan = load_scan(real_frame_scan(real_tabletop_dir, index, tmp_path / "s"))
+    view = make_view(0, scan.rgb(0), scan.depth(0), scan.poses[0], scan.intrinsics)
+    sup = find_support(view, 0.004)
+    assert sup.plane[3] > 0  # normal toward the camera at the origin
+    assert sup.plane[1] < -0.5  # y is down in camera axes: the table's up is -y-ish
+    assert edges_blurred(scan.depth(0))  # a real sensor: the blurred-edge cues are on
+
     model = build_scene_model(scan, PerceptionConfig(labels="basic", voxel_size=0.006))
-    assert 4 <= len(model.objects) <= 12
+    out = _overview_dir(tmp_path)
+    assert save_overview(model, scan, out / f"real-tabletop-{index:06d}-overview.png").is_file()
+    lab = model.labels[0].astype(np.int32)
+
+    owner: dict[int, set[str]] = {}
+    for name, pixels in OBJECTS[index].items():
+        ids = {_label_at(lab, u, v) for u, v in pixels}
+        assert 0 not in ids, f"frame {index}: {name} not found"
+        for i in ids:
+            owner.setdefault(i, set()).add(name)
+    merged = [names for names in owner.values() if len(names) > 1
+              and frozenset(names) not in ALLOWED_MERGES.get(index, set())]
+    assert not merged, f"frame {index}: one object covers {merged}"
+    lo, hi = COUNTS[index]
+    assert lo <= len(model.objects) <= hi, len(model.objects)
+    # the table and the floor are not objects
+    sizes = np.bincount(lab.ravel(), minlength=len(model.objects) + 1)[1:]
+    assert sizes.max() < 0.15 * lab.size
     for o in model.objects:
         assert o.sdf is not None and len(o.points) > 0
-        assert float(np.max(o.size)) < 0.5  # objects, not the table
-    out = _overview_dir(tmp_path)
-    assert save_overview(model, scan, out / "real-tabletop-000002-overview.png").is_file()
+        assert float(np.max(o.size)) < 0.5

@@ -92,6 +92,30 @@ def fill_small_holes(depth: np.ndarray, k: int = 2) -> np.ndarray:
     return out
 
 
+def shift(x: np.ndarray, o: int, axis: int) -> np.ndarray:
+    """``x`` moved by ``o`` pixels along ``axis`` (out[i] = x[i - o]), edges repeated rather than wrapped."""
+    i = np.clip(np.arange(x.shape[axis]) - o, 0, x.shape[axis] - 1)
+    return np.take(x, i, axis=axis)
+
+
+def edges_blurred(depth: np.ndarray, r: int = 2, big: float = 0.03) -> bool:
+    """Whether the sensor smears depth edges: most depth changes of ``big`` over ``2r`` pixels are spread over
+    several pixels rather than made in one step. Spread: 65-80% on the shared RealSense frames, 20-35% in
+    rendered (exact) depth."""
+    z = depth.astype(np.float32)
+    v = z > 0
+    sharp, total = 0, 0
+    for axis in (0, 1):
+        zs = [shift(z, -i, axis) for i in range(-r, r + 1)]
+        ok = np.all([shift(v, -i, axis) for i in range(-r, r + 1)], 0)
+        span = np.abs(zs[-1] - zs[0])
+        step = np.max([np.abs(zs[i + 1] - zs[i]) for i in range(2 * r)], 0)
+        sel = ok & (span > big)
+        sharp += int(np.sum(step[sel] > 0.8 * span[sel]))
+        total += int(sel.sum())
+    return total > 200 and sharp < 0.5 * total
+
+
 def make_view(index: int, rgb: np.ndarray, depth: np.ndarray, pose: np.ndarray, intr: Intrinsics) -> View:
     depth = np.nan_to_num(depth.astype(np.float32), nan=0.0, posinf=0.0, neginf=0.0)
     depth[depth < 0] = 0

@@ -19,7 +19,7 @@ from scipy.sparse.csgraph import connected_components
 
 from dream2real.errors import ScanError, WeightsNotFoundError
 from dream2real.perception.config import PerceptionConfig
-from dream2real.perception.geometry import Support, View, points_in_hull
+from dream2real.perception.geometry import Support, View, edges_blurred, points_in_hull, shift
 from dream2real.registry import Registry
 from dream2real.scan.camera import Intrinsics
 from dream2real.scan.format import Scan
@@ -47,20 +47,23 @@ def foreground(view: View, support: Support) -> np.ndarray:
     return view.valid & ~support.background_mask(view)
 
 
-def cluster(view: View, fg: np.ndarray, intr: Intrinsics, colour_split: float) -> tuple[np.ndarray, int]:
-    """Connected components of foreground pixels, cut at depth jumps and at creases with a colour change.
+def links(view: View, fg: np.ndarray, intr: Intrinsics, colour_split: float,
+          up: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Which neighbouring foreground pixels belong together: (H-1, W) down links and (H, W-1) right links.
 
-    Two touching objects meet at a crease (their normals differ sharply); cutting
-    there only when the colour changes too keeps striped or textured objects and
-    the inner corners of open boxes in one piece.
+    A link is cut at a depth jump and at a concave crease with a colour change. Two
+    touching objects meet at a crease (their normals differ sharply); cutting there
+    only when the colour changes too keeps striped or textured objects and the inner
+    corners of open boxes in one piece. Where the sensor blurs depth edges (real
+    cameras), the edges are also looked for beyond the blur (:func:`_blurred_cuts`).
     """
     h, w = fg.shape
     P, N = view.points, view.normals
     k = max(1, int(round(w / 320)))
     col = ndimage.uniform_filter(view.rgb.astype(np.float32) / 255.0, size=(3, 3, 1))
     z = np.where(view.valid, view.depth, 1.0)
-    rows, cols = [], []
-    idx = np.arange(h * w).reshape(h, w)
+    blurred = edges_blurred(view.depth)
+    out = []
     for axis in (0, 1):  # down and right neighbours
         if axis == 1:
             a, b = (slice(None), slice(0, w - 1)), (slice(None), slice(1, w))
@@ -68,9 +71,23 @@ def cluster(view: View, fg: np.ndarray, intr: Intrinsics, colour_split: float) -
             a, b = (slice(0, h - 1), slice(None)), (slice(1, h), slice(None))
         both = fg[a] & fg[b]
         d = np.linalg.norm(P[a] - P[b], axis=-1)
+        foot = z[a] / intr.fx  # one pixel's footprint at that range
         # allowed jump: a few pixel footprints (grazing surfaces stretch them), at least 5 mm
-        tau = np.maximum(0.005, 4.0 * z[a] / intr.fx)
+        tau = np.maximum(0.005, 4.0 * foot)
         keep = both & (d < tau)
+        if blurred:
+            keep &= ~_blurred_cuts(view.depth, col, d, tau, foot, axis, a, b, k, colour_split)
+        # a wall seen nearly edge-on from above (a box's outer face) has its pixels further apart than tau, which
+        # would slice it into one-pixel bands: such a link stays (up to 3 tau) when it runs up the wall in both
+        # pixels' tangent planes and their normals agree and lie across ``up``
+        e = (P[b] - P[a]) / np.maximum(d, 1e-9)[..., None]
+        na, nb = N[a], N[b]
+        steep = (np.abs(np.sum(na * e, -1)) < 0.25) & (np.abs(np.sum(nb * e, -1)) < 0.25) \
+            & (np.sum(na * nb, -1) > 0.9)
+        if up is not None:
+            upf = up.astype(np.float32)
+            steep &= (np.abs(e @ upf) > 0.8) & (np.abs(na @ upf) < 0.3) & (np.abs(nb @ upf) < 0.3)
+        keep |= both & steep & (d < 3.0 * tau)
         # samples k and 2k pixels to either side of the edge (the normals are smoothed over +-k, which can
         # blur a crease at k): a concave crease (LCCP's criterion: (na - nb) . (pa - pb) < 0) with a colour
         # change is where two objects meet; convex edges (a can's rim) stay joined whatever the colour
@@ -82,10 +99,49 @@ def cluster(view: View, fg: np.ndarray, intr: Intrinsics, colour_split: float) -
             cdiff = np.linalg.norm(np.roll(col, o, axis=axis)[a] - np.roll(col, -o, axis=axis)[b], axis=-1) \
                 > colour_split
             keep &= ~(crease & cdiff)
-        rows.append(idx[a][keep])
-        cols.append(idx[b][keep])
-    r = np.concatenate(rows)
-    c = np.concatenate(cols)
+        out.append(keep)
+    return out[0], out[1]
+
+
+def _blurred_cuts(depth: np.ndarray, col: np.ndarray, d: np.ndarray, tau: np.ndarray, foot: np.ndarray, axis: int,
+                  a: tuple[slice, slice], b: tuple[slice, slice], k: int, colour_split: float) -> np.ndarray:
+    """Links to cut where a real sensor smears an object's edge into what lies behind or under it.
+
+    Stereo and time-of-flight depth ramps over several pixels across an occlusion and
+    rounds the crease where a can stands in a bowl, so every single link is short and
+    the normals agree. The edge shows beyond the blur: one-sided depth slopes taken s
+    and 2s pixels out either miss each other (a step: the two surfaces, extended to
+    the link, are far apart though they run parallel) or turn away from the camera (a
+    concave crease, cut where the colour changes too). A short step with a colour
+    change is cut as well. Planes, convex edges and curved surfaces pass.
+    """
+    z = depth.astype(np.float32)
+    out = np.zeros(d.shape, bool)
+    cq = np.linalg.norm(shift(col, k, axis)[a] - shift(col, -k, axis)[b], axis=-1)
+    out |= (d > 0.5 * tau) & (cq > colour_split)
+    for s, conc in ((2 * k, False), (3 * k, True)):
+        za, zaa = shift(z, s, axis)[a], shift(z, 2 * s, axis)[a]
+        zb, zbb = shift(z, -s, axis)[b], shift(z, -2 * s, axis)[b]
+        ok = (za > 0) & (zaa > 0) & (zb > 0) & (zbb > 0)
+        ga, gb = (za - zaa) / s, (zbb - zb) / s  # depth slopes per pixel on either side
+        if conc:
+            cs = np.linalg.norm(shift(col, s, axis)[a] - shift(col, -s, axis)[b], axis=-1)
+            out |= ok & (gb - ga < -0.5 * foot) & (cs > colour_split)
+        else:
+            f = s + 0.5
+            jump = np.abs((za + ga * f) - (zb - gb * f))
+            out |= ok & (jump > np.maximum(0.008, 6.0 * foot)) & (np.abs(ga - gb) * s < 0.3 * jump)
+    return out
+
+
+def cluster(view: View, fg: np.ndarray, intr: Intrinsics, colour_split: float,
+            up: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+    """Connected components of foreground pixels over :func:`links`."""
+    h, w = fg.shape
+    down, right = links(view, fg, intr, colour_split, up)
+    idx = np.arange(h * w).reshape(h, w)
+    r = np.concatenate([idx[:-1][down], idx[:, :-1][right]])
+    c = np.concatenate([idx[1:][down], idx[:, 1:][right]])
     g = coo_matrix((np.ones(len(r), np.int8), (r, c)), shape=(h * w, h * w))
     n, lab = connected_components(g, directed=False)
     lab = lab.reshape(h, w) + 1
@@ -108,6 +164,7 @@ def merge_parts(view: View, lab: np.ndarray, fx: float, ratio: float = 0.35, gap
     order = np.argsort(counts)  # smallest first, so chains of parts collapse
     sl = ndimage.find_objects(lab)
     h, w = lab.shape
+    kpx = max(1, int(round(w / 320)))  # pixels per 320-px-wide pixel: "one or two pixels" at any resolution
     extent: dict[int, float] = {}
 
     def too_big(t: int) -> bool:  # scene structure (a shelf) takes no parts: a bottle on it is no handle
@@ -124,31 +181,57 @@ def merge_parts(view: View, lab: np.ndarray, fx: float, ratio: float = 0.35, gap
         x0, x1 = max(0, xs.start - 3), min(w, xs.stop + 3)
         sub = lab[y0:y1, x0:x1]
         m = sub == cid
-        ring = ndimage.binary_dilation(m, iterations=3) & ~m & (sub > 0)
+        around = ndimage.binary_dilation(m, iterations=3) & ~m
+        ring = around & (sub > 0)
         if not ring.any():
             continue
         nb = np.bincount(sub[ring], minlength=cid + 1)
         nb[cid] = 0
+        P = view.points[y0:y1, x0:x1]
+        tree = cKDTree(P[m])
+        # a strip one or two pixels wide (a wall's outer face seen edge-on, cut into bands at its steps) is a
+        # sampling artefact, not an object: it joins the nearest neighbour in 3D that is no smaller
+        thin = counts[cid] < 2.5 * kpx * max(ys.stop - ys.start, xs.stop - xs.start) and \
+            ndimage.binary_erosion(m, np.ones((2 * kpx + 1, 2 * kpx + 1), bool)).sum() < 0.2 * counts[cid]
+        if thin:
+            dist = {int(t): float(np.percentile(tree.query(P[ring & (sub == t)], k=1)[0], 10))
+                    for t in np.flatnonzero(nb) if counts[t] >= counts[cid]}  # equal or larger: chains collapse
+            objs = {t: v for t, v in dist.items() if not too_big(t)}
+            # the nearest piece; an object's own side (within 2.5 cm) before scene structure (a shelf
+            # board's edge goes to the shelf, not to a bottle standing near it)
+            best = min(objs, key=objs.get) if objs and min(objs.values()) < 0.025 else \
+                (min(dist, key=dist.get) if dist else 0)
+            if best and dist[best] < 0.05:
+                _absorb(lab, counts, extent, cid, best)
+            continue
         t = int(np.argmax(nb * (counts[: len(nb)] * ratio > counts[cid])))
         if t == 0 or nb[t] == 0 or counts[t] * ratio <= counts[cid] or too_big(t):
             continue
-        P = view.points[y0:y1, x0:x1]
-        d, _ = cKDTree(P[m]).query(P[ring & (sub == t)], k=1)
+        d, _ = tree.query(P[ring & (sub == t)], k=1)
         zf = float(np.median(np.linalg.norm(P[m] - view.centre, axis=1))) / fx
         gap_px = max(gap, 4.0 * zf)  # the ring is up to 3 pixels away
         # joined along much of the shared boundary (a can standing in a bowl is not: depth jumps round its rim)
-        enclosed = nb[t] >= 0.95 * ring.sum()
         joined = np.mean(d < gap_px) >= 0.3
-        # a stem or dimple inside an apple, a handle hanging on a mug: small, enclosed or within ~1.5 cm
-        # (a can standing in a bowl is enclosed by it too, but stands well clear of the bowl's inside)
-        part = (enclosed and np.median(d) < 0.04) or \
-            (not enclosed and counts[cid] < 0.2 * counts[t] and np.percentile(d, 10) < 0.015)
+        # a part: small and either attached (its nearest points within a few pixel footprints: a mug's handle, a
+        # duck's beak) or seen over the larger cluster and close to its surface (a stem in an apple's dimple).
+        # An apple placed a centimetre from a basket is neither (the table around it is not the basket); a can
+        # standing in a bowl is seen over it but rises far above the bowl's surface.
+        part = False
+        if counts[cid] < 0.2 * counts[t]:
+            part = float(np.partition(d, min(2, len(d) - 1))[min(2, len(d) - 1)]) < gap_px
+            if not part and nb[t] >= 0.7 * around.sum():
+                dp, _ = cKDTree(P[sub == t]).query(P[m], k=1)
+                part = float(np.median(dp)) < 0.015 and float(np.percentile(dp, 90)) < 0.03
         if joined or part:
-            lab[lab == cid] = t
-            extent.pop(t, None)
-            counts[t] += counts[cid]
-            counts[cid] = 0
+            _absorb(lab, counts, extent, cid, t)
     return lab
+
+
+def _absorb(lab: np.ndarray, counts: np.ndarray, extent: dict[int, float], cid: int, t: int) -> None:
+    lab[lab == cid] = t
+    extent.pop(t, None)
+    counts[t] += counts[cid]
+    counts[cid] = 0
 
 
 def split_components(view: View, support: Support, intr: Intrinsics, cfg: PerceptionConfig,
@@ -156,7 +239,7 @@ def split_components(view: View, support: Support, intr: Intrinsics, cfg: Percep
     """Cluster a view's foreground and sort the clusters into objects, structure and noise."""
     if fg is None:
         fg = foreground(view, support)
-    lab, _ = cluster(view, fg, intr, cfg.colour_split)
+    lab, _ = cluster(view, fg, intr, cfg.colour_split, support.plane[:3])
     h, w = fg.shape
     # renumber compactly, drop specks, then fold small parts into what they hang on
     flat = lab.ravel()
