@@ -5,7 +5,8 @@ For each movable object of a simulated scene, the object is moved to new poses
 from scan cameras by the simulator (the truth) and by each visual model:
 
 - ``points``: perception's fused coloured points, imagination's point-splat renderer;
-- ``mesh``: perception's TSDF mesh (vertex colours), densely sampled and splatted by the same renderer;
+- ``mesh``: perception's TSDF mesh (vertex colours), densely sampled and splatted by the same renderer
+  (imagination's ``visual_model="mesh"``);
 - ``nerf-baked``: voxel-nerf fields baked into coloured points, same renderer;
 - ``nerf``: voxel-nerf fields rendered directly (background cached, objects composited by depth).
 
@@ -21,7 +22,6 @@ and writes JSON with ``--out``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 import tempfile
@@ -35,21 +35,6 @@ from scipy.spatial.transform import Rotation
 
 def log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
-
-
-def mesh_points(obj, spacing: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Dense samples of a coloured mesh (barycentric vertex colours): the mesh model for a point splatter."""
-    import trimesh
-
-    if len(obj.mesh_triangles) == 0:
-        return obj.points, obj.colors
-    m = trimesh.Trimesh(obj.mesh_vertices, obj.mesh_triangles, process=False)
-    n = int(np.clip(m.area / (spacing ** 2), 1000, 400_000))
-    pts, face = trimesh.sample.sample_surface(m, n, seed=seed)
-    tri = m.triangles[face]
-    bary = trimesh.triangles.points_to_barycentric(tri, pts)
-    cols = (obj.mesh_colors[obj.mesh_triangles[face]] * bary[:, :, None]).sum(1)
-    return pts.astype(np.float32), np.clip(cols, 0, 1).astype(np.float32)
 
 
 def sample_poses(world, name: str, others: list[str], ws, n: int, rng) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -97,12 +82,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--resolution", type=int, default=None)
     ap.add_argument("--bg-steps", type=int, default=None)
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0 = torch's default)")
+    ap.add_argument("--fields", type=Path, help="folder caching the trained fields (reused when present)")
+    ap.add_argument("--bg-splat", type=float, default=None, help="background splat scale (render.py's default)")
+    ap.add_argument("--obj-splat", type=float, default=None, help="object splat scale (render.py's default)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path)
     args = ap.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
 
+    import dream2real.imagination.render as render_mod
     from dream2real.imagination.render import PointRenderer, square_intrinsics
     from dream2real.perception.config import PerceptionConfig
     from dream2real.perception.pipeline import build_scene_model
@@ -112,7 +101,12 @@ def main(argv: list[str] | None = None) -> int:
     from dream2real.visual.composite import render_arrangement, render_background
     from dream2real.visual.metrics import psnr, ssim
     from dream2real.visual.scene import fit_background_nerf, fit_object_nerf
-    from dream2real.visual.voxel_nerf import VoxelNerfConfig, background_config
+    from dream2real.visual.voxel_nerf import VoxelNerfConfig, VoxelRadianceField, background_config
+
+    if args.bg_splat is not None:
+        render_mod.BACKGROUND_SPLAT_SCALE = args.bg_splat
+    if args.obj_splat is not None:
+        render_mod.OBJECT_SPLAT_SCALE = args.obj_splat
 
     tmp = tempfile.TemporaryDirectory(prefix="d2r-fidelity-")
     scan_dir = args.scan
@@ -141,51 +135,50 @@ def main(argv: list[str] | None = None) -> int:
     ocfg = VoxelNerfConfig(**{k: v for k, v in (("steps", args.steps), ("resolution", args.resolution))
                               if v is not None})
     fields, field_stats = {}, {}
+    from dream2real.visual.scene import background_views, object_views
+
+    def cached(key: str, fit):
+        """Train (timing wall and CPU seconds) or load a field from --fields."""
+        path = args.fields / f"{key}.npz" if args.fields else None
+        if path is not None and path.is_file():
+            f = VoxelRadianceField.load(path)
+            f.stats = json.loads(path.with_suffix(".json").read_text())
+            return f
+        c0 = time.process_time()
+        f = fit()
+        f.stats["cpu_s"] = time.process_time() - c0
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            f.save(path)
+            path.with_suffix(".json").write_text(json.dumps(f.stats) + "\n")
+        return f
+
     for n in names:
         o = by_name[n]
-        f = fit_object_nerf(sm, scan, o.id, ocfg, view_ids=train_views)
-        from dream2real.visual.scene import object_views
-
+        f = cached(f"object_{n}", lambda o=o: fit_object_nerf(sm, scan, o.id, ocfg, view_ids=train_views))
         held = object_views(scan, sm.labels, o.id, test_views)
         fields[n] = f
         field_stats[n] = {**f.stats, "dims": list(f.dims), "heldout_psnr": f.psnr_on(held)}
-        log(f"{n}: {f.stats['train_s']:.1f} s, grid {f.dims}, held-out PSNR {field_stats[n]['heldout_psnr']:.2f} dB")
+        log(f"{n}: {f.stats['train_s']:.1f} s ({f.stats['cpu_s']:.1f} CPU s), grid {f.dims}, held-out PSNR "
+            f"{field_stats[n]['heldout_psnr']:.2f} dB")
     bcfg = background_config(**({"steps": args.bg_steps} if args.bg_steps else {}))
-    bg = fit_background_nerf(scan, sm.labels, [by_name[n].id for n in names], bcfg, view_ids=train_views,
-                             z_range=(-0.02, 0.2))
-    from dream2real.visual.scene import background_views
-
-    bg_held = background_views(scan, sm.labels, [by_name[n].id for n in names], test_views)
+    ex = [by_name[n].id for n in names]
+    bg = cached("background", lambda: fit_background_nerf(scan, sm.labels, ex, bcfg, view_ids=train_views,
+                                                          z_range=(-0.02, 0.2)))
+    bg_held = background_views(scan, sm.labels, ex, test_views)
     field_stats["background"] = {**bg.stats, "dims": list(bg.dims), "heldout_psnr": bg.psnr_on(bg_held)}
-    log(f"background: {bg.stats['train_s']:.1f} s, grid {bg.dims}, held-out PSNR "
+    log(f"background: {bg.stats['train_s']:.1f} s ({bg.stats['cpu_s']:.1f} CPU s), grid {bg.dims}, held-out PSNR "
         f"{field_stats['background']['heldout_psnr']:.2f} dB")
 
     # baked points: objects from their fields, the support from the background field
     baked = {n: fields[n].bake_points() for n in names}
     bg_pts, bg_cols = bg.bake_points()
 
-    def with_points(model, pts_of):
-        objs = [dataclasses.replace(o, points=pts_of(o)[0], colors=pts_of(o)[1]) for o in model.objects]
-        sup = dataclasses.replace(model.support, points=pts_of(model.support)[0], colors=pts_of(model.support)[1])
-        return dataclasses.replace(model, objects=objs, support=sup)
-
-    mesh_cache = {}
-
-    def mesh_of(o):
-        if o.id not in mesh_cache:
-            mesh_cache[o.id] = mesh_points(o, 0.0015)
-        return mesh_cache[o.id]
-
-    mesh_model = with_points(sm, mesh_of)
-
-    def baked_of(o):
-        if o.name in baked and o.id != 0:
-            return baked[o.name]
-        if o.id == 0:
-            return bg_pts, bg_cols
-        return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32)  # inside the background field
-
-    baked_model = with_points(sm, baked_of)
+    # the nerf-baked model: evaluated objects from their fields, the support and every other object from
+    # the background field (which holds them)
+    empty = (np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32))
+    baked_sets = {o.id: baked.get(o.name, empty) for o in sm.objects}
+    baked_sets[0] = (bg_pts, bg_cols)
 
     # ---------------------------------------------------------------- held-out arrangements
     rng = np.random.default_rng(args.seed)
@@ -203,9 +196,10 @@ def main(argv: list[str] | None = None) -> int:
             T0 = rigid(gt_by_name[n]["position"], gt_by_name[n]["quaternion"])
             poses = sample_poses(world, n, others, ws, args.poses, rng)
             before = {v: world.render(intr, scan.poses[v])[2] == world.objects[n].instance_id for v in rviews}
-            renderers = {key: PointRenderer(model, o.id, [x.id for x in sm.objects], size=args.size,
-                                            views=tuple(rviews))
-                         for key, model in (("points", sm), ("mesh", mesh_model), ("nerf-baked", baked_model))}
+            renderers = {key: PointRenderer(sm, o.id, [x.id for x in sm.objects], size=args.size,
+                                            views=tuple(rviews), visual=visual, point_sets=sets)
+                         for key, visual, sets in (("points", "points", None), ("mesh", "mesh", None),
+                                                   ("nerf-baked", "points", baked_sets))}
             for pos, q in poses:
                 motion = rigid(pos, q) @ np.linalg.inv(T0)
                 obj_pose = motion.copy()
@@ -246,10 +240,10 @@ def main(argv: list[str] | None = None) -> int:
         summary[m] = {k: float(np.mean([x[k] for x in r])) for k in ("psnr", "ssim", "psnr_object", "render_s")}
         s = summary[m]
         print(f"| {m} | {s['psnr']:.2f} | {s['ssim']:.3f} | {s['psnr_object']:.2f} | {1000 * s['render_s']:.0f} |")
-    print("\n| field | grid | train (s) | steps | held-out PSNR (dB) |")
-    print("|---|---|---|---|---|")
+    print("\n| field | grid | train (s) | train (CPU s) | steps | held-out PSNR (dB) |")
+    print("|---|---|---|---|---|---|")
     for n, st in field_stats.items():
-        print(f"| {n} | {'x'.join(map(str, st['dims']))} | {st['train_s']:.1f} | {st['steps']} | "
+        print(f"| {n} | {'x'.join(map(str, st['dims']))} | {st['train_s']:.1f} | {st['cpu_s']:.1f} | {st['steps']} | "
               f"{st['heldout_psnr']:.2f} |")
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

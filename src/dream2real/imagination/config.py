@@ -9,7 +9,7 @@ from typing import Any
 from dream2real.errors import UserError
 
 ORIENTATIONS = ("none", "yaw4", "yaw8", "axis24")
-VISUAL_MODELS = ("points", "one_view")
+VISUAL_MODELS = ("mesh", "points", "one_view", "nerf")  # see dream2real.visual.points
 
 
 @dataclass(frozen=True)
@@ -73,7 +73,10 @@ class ImagineConfig:
     show_distractors: bool = False
     use_norm: bool = True
     vis_prior: bool = False
-    visual_model: str = "points"  # "points" (fused coloured points) | "one_view" (first view's points only)
+    # what candidates are rendered from: "mesh" (TSDF mesh sampled densely; the most faithful model that
+    # needs no training) | "points" (fused coloured points) | "one_view" (first view's points only) |
+    # "nerf" (voxel-nerf fields baked to points; trained on first use, ~1 min per object, cached in the scan)
+    visual_model: str = "mesh"
     seed: int = 0
     clip_model: str | None = None  # HF name or local folder; None = ViT-L/14-336 on GPU, ViT-B/32 on CPU
     device: str = "auto"

@@ -3,21 +3,27 @@
 The background (support + the relevant objects, the movable removed from its scanned place;
 distractors hidden unless asked) is splatted once per view into a depth + colour buffer. Each
 candidate then only splats the moved object's points (B poses at once, one ``scatter_reduce``
-z-buffer pass) and composites them over the background with a depth test.
+z-buffer pass) and composites them over the background with a depth test. The points come from
+the chosen visual model (``dream2real.visual.points``: mesh, points, one_view or baked nerf fields).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from dream2real.errors import UserError
-from dream2real.perception.model import ObjectModel, SceneModel
+from dream2real.perception.model import SceneModel
 from dream2real.scan.camera import Intrinsics
 
 BG_COLOR = (0.5, 0.5, 0.5)  # where nothing was scanned
+# splat footprint = ceil(scale * point spacing in pixels): the object's is paid per candidate, the
+# background's once per view, so the background's can afford to close every gap between its points
+OBJECT_SPLAT_SCALE = 0.6
+BACKGROUND_SPLAT_SCALE = 1.2
 
 
 def square_intrinsics(intr: Intrinsics, size: int) -> Intrinsics:
@@ -35,20 +41,19 @@ def pack_rgb(colors: np.ndarray) -> np.ndarray:
     return (c[:, 0] | (c[:, 1] << 8) | (c[:, 2] << 16)).view(np.int32)
 
 
-def _points(obj: ObjectModel, visual: str) -> tuple[np.ndarray, np.ndarray]:
-    if visual == "one_view" and obj.first_view_points is not None and len(obj.first_view_points):
-        return obj.first_view_points, obj.first_view_colors
-    return obj.points, obj.colors
+def _spacing(points: np.ndarray, k: int = 8) -> float:
+    """Typical distance between surface points, from the radius holding ``k`` neighbours (k = pi r^2 / s^2).
 
-
-def _spacing(points: np.ndarray) -> float:
+    Not the nearest-neighbour distance: a surface fused twice, slightly apart (misregistered views),
+    has near-duplicate points, whose tiny nearest-neighbour distance would shrink the splats into holes.
+    """
     from scipy.spatial import cKDTree
 
-    if len(points) < 2:
+    if len(points) <= k:
         return 0.005
     sample = points[np.linspace(0, len(points) - 1, min(len(points), 2000)).astype(int)]
-    d, _ = cKDTree(points).query(sample, k=2)
-    return float(np.median(d[:, 1]))
+    d, _ = cKDTree(points).query(sample, k=k + 1)
+    return float(np.median(d[:, k]) * math.sqrt(math.pi / k))
 
 
 @dataclass
@@ -61,9 +66,22 @@ class _View:
 
 
 class PointRenderer:
+    """Renders candidate poses of ``movable`` over a background of ``visible`` objects and the support.
+
+    ``visual`` picks the point model (:data:`dream2real.visual.points.POINT_MODELS`): ``mesh``,
+    ``points``, ``one_view`` or ``nerf`` (voxel-nerf fields, trained on first use and cached in the
+    scan; ``nerf`` overrides their config, ``nerf_cache=False`` neither reads nor writes the cache).
+    ``point_sets`` (object id -> world-frame points and colours, 0 = the support) replaces the visual
+    model's points of those ids, e.g. with fields a caller trained itself.
+    """
+
     def __init__(self, model: SceneModel, movable: int, visible: list[int], size: int = 224,
-                 views: tuple[int, ...] = (0,), visual: str = "points", device: str = "cpu") -> None:
+                 views: tuple[int, ...] = (0,), visual: str = "mesh", device: str = "cpu",
+                 nerf: dict[str, Any] | None = None, nerf_cache: bool = True,
+                 point_sets: dict[int, tuple[np.ndarray, np.ndarray]] | None = None) -> None:
         import torch
+
+        from dream2real.visual.points import scene_points
 
         self.torch = torch
         self.size = int(size)
@@ -71,16 +89,17 @@ class PointRenderer:
         bad = [v for v in views if not 0 <= v < len(model.poses)]
         if bad:
             raise UserError(f"camera view(s) {bad} do not exist: the scan has {len(model.poses)} views (0-based)")
-        mov = model.object(movable)
-        mp, mc = _points(mov, visual)
-        self.centroid = mov.centroid.astype(np.float32)
+        bg_ids = [0] + [i for i in dict.fromkeys(visible) if i != movable]
+        given = dict(point_sets or {})
+        sets = {**scene_points(model, [i for i in [movable, *bg_ids] if i not in given], visual, nerf, nerf_cache),
+                **given}
+        mp, mc = sets[movable]
+        # the object frame is perception's (scanned centroid, world axes) whatever the visual model
+        self.centroid = model.object(movable).centroid.astype(np.float32)
         self.q = torch.as_tensor(np.asarray(mp, np.float32) - self.centroid, device=self.device)
         self.qc = torch.as_tensor(pack_rgb(mc), device=self.device)
-        bg_objs = [model.support] + [model.object(i) for i in visible if i != movable]
-        pts = [np.asarray(_points(o, visual)[0], np.float32) for o in bg_objs]
-        cols = [np.asarray(_points(o, visual)[1], np.float32) for o in bg_objs]
-        bgp = np.concatenate(pts) if pts else np.zeros((0, 3), np.float32)
-        bgc = np.concatenate(cols) if cols else np.zeros((0, 3), np.float32)
+        bgp = np.concatenate([sets[i][0] for i in bg_ids]).astype(np.float32)
+        bgc = np.concatenate([sets[i][1] for i in bg_ids]).astype(np.float32)
         mov_sp = _spacing(np.asarray(mp))
         bg_sp = _spacing(bgp) if len(bgp) else mov_sp
         self.views: list[_View] = []
@@ -89,7 +108,7 @@ class PointRenderer:
             w2c = np.linalg.inv(model.poses[v])
             K = np.array([intr.fx, intr.fy, intr.cx, intr.cy], np.float32)
             zc = float((w2c[:3, :3] @ self.centroid + w2c[:3, 3])[2])
-            radius = int(np.clip(math.ceil(0.6 * mov_sp * intr.fx / max(zc, 1e-3)), 1, 4))
+            radius = int(np.clip(math.ceil(OBJECT_SPLAT_SCALE * mov_sp * intr.fx / max(zc, 1e-3)), 1, 4))
             view = _View(K, w2c.astype(np.float32), None, None, radius)
             depth, color = self._splat_background(view, bgp, bgc, bg_sp)
             view.depth, view.color = depth, color
@@ -145,7 +164,7 @@ class PointRenderer:
         pc = p @ R.T + t
         u, v, z = self._project(view, pc)
         zmed = float(z[z > 0].median()) if bool((z > 0).any()) else 1.0
-        radius = int(np.clip(math.ceil(0.8 * spacing * float(view.K[0]) / max(zmed, 1e-3)), 1, 5))
+        radius = int(np.clip(math.ceil(BACKGROUND_SPLAT_SCALE * spacing * float(view.K[0]) / max(zmed, 1e-3)), 1, 5))
         color = torch.full((S * S,), bgc, dtype=torch.int32, device=self.device)
         depth, color = self._splat(u[None], v[None], z[None], torch.as_tensor(pack_rgb(cols), device=self.device)[None],
                                    radius, 1, None, color)

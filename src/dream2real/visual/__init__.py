@@ -6,10 +6,14 @@ Back-ends, chosen by name from :data:`VISUAL_MODELS`:
   from the scan's geometry, trained with mask-based alpha (see ``views``).
 - ``hash-grid`` (CUDA, torch): Instant-NGP-style multiresolution hash encoding;
   refused with a clear error where CUDA is absent.
+- ``gsplat`` (CUDA, optional extra ``dream2real[gsplat]``): 3D Gaussian splatting with the
+  gsplat rasteriser; refused with a clear error where gsplat or CUDA is absent.
 
 Each factory returns a :class:`VisualModelBackend`; ``fit`` turns :class:`Views`
 into a :class:`RadianceField` with ``render``, ``bake_points`` and ``psnr_on``.
-Torch is imported only when a back-end is used, not when this package is.
+Torch is imported only when a back-end is used, not when this package is, and
+gsplat only when its back-end trains. ``dream2real.visual.points`` turns the
+fields (or the perception models) into the coloured points imagination renders.
 """
 
 from __future__ import annotations
@@ -60,19 +64,24 @@ class _VoxelNerf(VisualModelBackend):
                                 cfg, depths=views.depths, ignore=views.ignore, background=background)
 
 
-def require_cuda(backend: str, package: str | None = None) -> None:
-    """Raise a UserError naming what is missing for a GPU back-end (CUDA, or its package)."""
-    if package is not None:
-        import importlib.util
+def require_cuda(backend: str, package: str | None = None, extra: str | None = None) -> None:
+    """Raise a one-line UserError naming everything a GPU back-end lacks here: its package and/or CUDA.
 
-        if importlib.util.find_spec(package) is None:
-            raise UserError(f"visual model {backend!r} needs the {package!r} package: pip install {package} "
-                            f"(or choose 'voxel-nerf', which runs on the CPU)")
+    The package is looked up without importing it (importing gsplat compiles or loads CUDA code).
+    """
+    import importlib.util
+
+    missing = []
+    if package is not None and importlib.util.find_spec(package) is None:
+        how = f"pip install {package}" + (f", or pip install 'dream2real[{extra}]'" if extra else "")
+        missing.append(f"the {package!r} package ({how})")
     import torch
 
     if not torch.cuda.is_available():
-        raise UserError(f"visual model {backend!r} needs a CUDA GPU and torch built with CUDA, and none is "
-                        f"available here (torch {torch.__version__}); choose 'voxel-nerf', which runs on the CPU")
+        missing.append(f"a CUDA GPU and torch built with CUDA (none here; torch {torch.__version__})")
+    if missing:
+        raise UserError(f"visual model {backend!r} needs {' and '.join(missing)}; "
+                        f"choose 'voxel-nerf', which runs on the CPU")
 
 
 class _HashGrid(VisualModelBackend):
@@ -94,8 +103,28 @@ class _HashGrid(VisualModelBackend):
         return train_hash_grid(views, bbox_min, bbox_max, self.cfg, background)
 
 
+class _Gsplat(VisualModelBackend):
+    name = "gsplat"
+    device = "cuda"
+
+    def __init__(self, **cfg: Any) -> None:
+        require_cuda(self.name, "gsplat", extra="gsplat")
+        from dream2real.visual.gsplat_field import GsplatConfig
+
+        try:
+            self.cfg = GsplatConfig(**cfg)
+        except TypeError as exc:
+            raise UserError(f"gsplat: {exc}") from None
+
+    def fit(self, views, bbox_min, bbox_max, init_sdf=None, background=False):
+        from dream2real.visual.gsplat_field import train_gsplat
+
+        return train_gsplat(views, bbox_min, bbox_max, self.cfg, background)
+
+
 VISUAL_MODELS.register("voxel-nerf")(_VoxelNerf)
 VISUAL_MODELS.register("hash-grid")(_HashGrid)
+VISUAL_MODELS.register("gsplat")(_Gsplat)
 
 
 def __getattr__(name: str):
@@ -105,6 +134,7 @@ def __getattr__(name: str):
         "background_config": "voxel_nerf", "Views": "views", "RadianceField": "field",
         "render_arrangement": "composite", "render_background": "composite", "psnr": "metrics", "ssim": "metrics",
         "fit_object_nerf": "scene", "fit_background_nerf": "scene", "object_views": "scene",
+        "POINT_MODELS": "points", "scene_points": "points", "mesh_points": "points",
     }
     if name in lazy:
         import importlib

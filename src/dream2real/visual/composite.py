@@ -16,7 +16,6 @@ import torch
 
 from dream2real.scan.camera import Intrinsics
 from dream2real.visual.field import RadianceField
-from dream2real.visual.rays import camera_rays
 
 
 @dataclass
@@ -43,11 +42,11 @@ def render_arrangement(bg: BackgroundRender, objects: list[tuple[RadianceField, 
     h, w = bg.intr.height, bg.intr.width
     out = bg.rgb.reshape(-1, 3).clone()
     depth = bg.depth.reshape(-1).clone()
-    o, d = camera_rays(bg.intr, bg.cam_to_world)
     for field, motion in objects:
         far = torch.where(depth > 0, depth, torch.full_like(depth, 1e9))
-        rgb, a, dep = field.render_rays(o, d, far, field_to_world=np.asarray(motion, float))
-        out = rgb.cpu() + (1 - a.cpu())[:, None] * out
-        nearer = (a.cpu() > 0.5) & ((depth == 0) | (dep.cpu() < depth))
-        depth = torch.where(nearer, dep.cpu(), depth)
+        rgb, a, dep = (x.reshape(h * w, -1).squeeze(-1) for x in
+                       field.render(bg.intr, bg.cam_to_world, np.asarray(motion, float), t_far=far))
+        out = rgb + (1 - a)[:, None] * out
+        nearer = (a > 0.5) & ((depth == 0) | (dep < depth))
+        depth = torch.where(nearer, dep, depth)
     return out.clamp(0, 1).view(h, w, 3), depth.view(h, w)

@@ -11,8 +11,6 @@ over anything with ``out = rgb + (1 - alpha) * behind``.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import torch
 
@@ -36,6 +34,10 @@ class RadianceField:
         """(M, 3) points -> (M,) density per voxel length (>= 0) and (M, 3) rgb in [0, 1]."""
         raise NotImplementedError
 
+    def query_density(self, p: torch.Tensor) -> torch.Tensor:
+        """(M, 3) points -> (M,) density only (subclasses may do it more cheaply than :meth:`query`)."""
+        return self.query(p)[0]
+
     def occupied(self, p: torch.Tensor) -> torch.Tensor:
         """(M,) bool: cells that may hold density (others are skipped)."""
         return torch.ones(p.shape[:-1], dtype=torch.bool, device=p.device)
@@ -44,33 +46,60 @@ class RadianceField:
     def march(self, o: torch.Tensor, d: torch.Tensor, tn: torch.Tensor, tf: torch.Tensor,
               jitter: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Render rays. Returns premultiplied rgb (R, 3), alpha (R,), premultiplied depth (R,)."""
-        R = len(o)
-        rgb = torch.zeros(R, 3, device=o.device)
-        acc = torch.zeros(R, device=o.device)
-        dep = torch.zeros(R, device=o.device)
-        span = (tf - tn).clamp_min(0)
-        if R == 0 or float(span.max()) <= 0:
-            return self._finish(rgb, acc, dep)
-        S = int(math.ceil(float(span.max()) / self.step))
-        off = (jitter if jitter is not None else torch.full((R,), 0.5, device=o.device))
-        t = tn[:, None] + (torch.arange(S, device=o.device, dtype=torch.float32)[None] + off[:, None]) * self.step
-        valid = t < tf[:, None]
-        pts = o[:, None] + d[:, None] * t[..., None]
-        valid &= self.occupied(pts)
-        ri, si = valid.nonzero(as_tuple=True)
+        return self.march_depth(o, d, tn, tf, jitter)[:3]
+
+    def march_depth(self, o: torch.Tensor, d: torch.Tensor, tn: torch.Tensor, tf: torch.Tensor,
+                    jitter: torch.Tensor | None = None, depth_target: torch.Tensor | None = None,
+                    spread_cap: float = 16.0) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """:meth:`march`, plus each ray's *spread* about ``depth_target`` (R,) z-depths:
+        ``sum_i w_i min(((t_i - depth) / voxel)^2, spread_cap)``, zero when all its opacity sits on the
+        observed surface. Penalising it (``depth_weight``) keeps colour on the surface instead of in
+        view-specific fog in front of or behind it, which is what generalises to unseen views."""
+        R, dev = len(o), o.device
+        rgb = torch.zeros(R, 3, device=dev)
+        acc = torch.zeros(R, device=dev)
+        dep = torch.zeros(R, device=dev)
+        spread = torch.zeros(R, device=dev)
+        if R == 0:
+            return (*self._finish(rgb, acc, dep), spread)
+        off = jitter if jitter is not None else torch.full((R,), 0.5, device=dev)
+        # ragged samples t = tn + (k + off) step < tf, ray after ray: no (rays x longest ray) padding, whose
+        # dense cumsum / gather and their backward dominated the cost of a training step
+        counts = torch.ceil((tf - tn).clamp_min(0) / self.step - off).clamp_min(0).long()
+        total = int(counts.sum())
+        if total == 0:
+            return (*self._finish(rgb, acc, dep), spread)
+        ri = torch.repeat_interleave(torch.arange(R, device=dev), counts)
+        k = torch.arange(total, device=dev) - (torch.cumsum(counts, 0) - counts)[ri]
+        t = tn[ri] + (k + off[ri]) * self.step
+        pts = o[ri] + d[ri] * t[:, None]
+        keep = self.occupied(pts)
+        ri, t, pts = ri[keep], t[keep], pts[keep]
         if len(ri) == 0:
-            return self._finish(rgb, acc, dep)
-        sigma, col = self.query(pts[ri, si])
-        # optical thickness of each sample's segment: density per voxel x segment length in voxels
-        seg = self.step * d.norm(dim=-1)[ri] / self.voxel_size
-        tau = torch.zeros(R, S, device=o.device).index_put((ri, si), sigma * seg)
-        csum = torch.cumsum(tau, dim=1)
-        trans = torch.exp(-(csum - tau))  # transmittance before each sample
-        w = (trans * (1 - torch.exp(-tau)))[ri, si]
+            return (*self._finish(rgb, acc, dep), spread)
+        seg = (self.step / self.voxel_size) * d.norm(dim=-1)  # segment length in voxels, per ray
+        # early ray termination: a density-only pass without gradients finds the samples still visible
+        # (rays through a solid's occupied interior would otherwise query, and backpropagate, all of them)
+        with torch.no_grad():
+            vis = self._transmittance(self.query_density(pts) * seg[ri], ri) > 1e-4
+        ri, t, pts = ri[vis], t[vis], pts[vis]
+        sigma, col = self.query(pts)
+        tau = sigma * seg[ri]  # optical thickness of each sample's segment
+        w = self._transmittance(tau, ri) * (1 - torch.exp(-tau))
         rgb = rgb.index_add(0, ri, w[:, None] * col)
         acc = acc.index_add(0, ri, w)
-        dep = dep.index_add(0, ri, w * t[ri, si])
-        return self._finish(rgb, acc, dep)
+        dep = dep.index_add(0, ri, w * t)
+        if depth_target is not None:
+            dz = ((t - depth_target[ri]) / self.voxel_size) ** 2
+            spread = spread.index_add(0, ri, w * dz.clamp_max(spread_cap))
+        return (*self._finish(rgb, acc, dep), spread)
+
+    @staticmethod
+    def _transmittance(tau: torch.Tensor, ri: torch.Tensor) -> torch.Tensor:
+        """Transmittance before each sample: an exclusive cumsum of ``tau`` within each ray (``ri`` sorted,
+        samples in order), in float64 as it is a difference of running sums over the whole batch."""
+        cs = torch.cumsum(tau.double(), 0) - tau.double()
+        return torch.exp(-(cs - cs[torch.searchsorted(ri, ri)]).float())
 
     def _finish(self, rgb, acc, dep):
         if self.far_color is not None:  # what lies beyond the box, seen through the field

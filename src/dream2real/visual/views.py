@@ -95,8 +95,7 @@ def supervised_rays(views: Views, lo: np.ndarray, hi: np.ndarray, near: float, s
         if views.ignore is not None:
             keep &= ~torch.from_numpy(views.ignore[i].reshape(-1).astype(bool))
         if cap_empty:
-            capped = torch.where((~m) & (dep > 0), torch.minimum(tf, dep - stop_before), tf)
-            tf = capped
+            tf = torch.where((~m) & (dep > 0), torch.minimum(tf, dep - stop_before), tf)
             keep &= tf > tn  # an empty ray whose surface lies before the box says nothing about it
         rgb = torch.from_numpy(views.images[i].reshape(-1, 3).astype(np.float32) / 255.0)
         parts.append([o[keep], d[keep], tn[keep], tf[keep], rgb[keep], m[keep].float(), dep[keep]])

@@ -59,6 +59,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-norm", action="store_true", help="D2R-No-Norm ablation")
     parser.add_argument("--vis-prior", action="store_true", help="D2R-Vis-Prior ablation")
     parser.add_argument("--one-view", action="store_true", help="D2R-One-View ablation (first view's points)")
+    from dream2real.imagination.config import VISUAL_MODELS, ImagineConfig
+
+    parser.add_argument("--visual-model", choices=list(VISUAL_MODELS), default=None,
+                        help=f"what candidates are rendered from (default {ImagineConfig.visual_model}): mesh | points "
+                        "| one_view | nerf (voxel-nerf fields: trained on first use, about a minute per object, "
+                        "cached in the scan); --one-view overrides it")
     parser.add_argument("--parser", choices=["rules", "llm"], default="rules", help="instruction parser")
     parser.add_argument("--segmenter", default=None, help="perception segmenter back-end (when building)")
     parser.add_argument("--labels", default=None, help="perception labelling back-end (when building)")
@@ -91,7 +97,8 @@ def run(args: argparse.Namespace) -> int:
                         scorer=args.scorer, smoothing=not args.no_smooth, coarse_to_fine=not args.dense,
                         render_size=args.render_size, views=args.views, show_distractors=args.show_distractors,
                         use_norm=not args.no_norm, vis_prior=args.vis_prior,
-                        visual_model="one_view" if args.one_view else "points", seed=args.seed,
+                        visual_model="one_view" if args.one_view else args.visual_model or ImagineConfig.visual_model,
+                        seed=args.seed,
                         clip_model=args.clip_model, device=args.device, batch_size=args.batch_size, top_k=args.top_k)
     try:
         from dream2real.perception import PerceptionConfig, load_or_build
