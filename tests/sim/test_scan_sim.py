@@ -99,3 +99,27 @@ def test_seeded_scans_are_deterministic(tmp_path, capsys):
         outs.append(out)
     assert (outs[0] / "poses.txt").read_text() == (outs[1] / "poses.txt").read_text()
     assert (outs[0] / "scene.json").read_text() == (outs[1] / "scene.json").read_text()
+
+
+def test_rendered_silhouette_lands_where_project_puts_it():
+    """No sub-pixel offset between rendering and the pinhole model: sweep a box by sub-pixel steps and compare
+    its silhouette's centre with the projection of its top face's centre (a half-pixel bias averages to 0.5)."""
+    from dream2real.scan.camera import Intrinsics, look_at
+    from dream2real.sim.scene import parse_scene
+    from dream2real.sim.world import SimWorld
+
+    intr = Intrinsics(64, 48, 60.0, 60.0, 31.5, 23.5)
+    cam = look_at(np.array([0.0001, 0.0, 0.6]), np.array([0.0, 0.0, 0.0]))
+    errs = []
+    for s in np.linspace(0.0, 0.01, 6):  # about one pixel at this range
+        scene = parse_scene({"name": "t", "objects": [{"name": "box", "description": "box", "fixed": True,
+                                                       "shape": {"type": "box", "extents": [0.08, 0.06, 0.04]},
+                                                       "position": [s, s]}]})
+        with SimWorld(scene, with_robot=False) as w:
+            _, _, mask = w.render(intr, cam)
+            pos, _ = w.object_pose("box")
+        pc = np.linalg.inv(cam) @ np.array([pos[0], pos[1], 0.04, 1.0])
+        uv = np.array([intr.fx * pc[0] / pc[2] + intr.cx, intr.fy * pc[1] / pc[2] + intr.cy])
+        vs, us = np.nonzero(mask > 0)
+        errs.append([us.mean() - uv[0], vs.mean() - uv[1]])
+    assert np.all(np.abs(np.mean(errs, axis=0)) < 0.15), np.mean(errs, axis=0)
