@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import time
@@ -33,7 +34,7 @@ from dream2real.imagination.render import PointRenderer  # noqa: E402
 from dream2real.imagination.validity import check_grid  # noqa: E402
 
 
-def bench_validity(samples: int, repeats: int = 3) -> list[dict]:
+def bench_validity(samples: int, repeats: int = 5) -> list[dict]:
     out = []
     for scene, instr, preset in [TASKS[0], TASKS[5], TASKS[7]]:
         model = scene_model(scene)
@@ -47,11 +48,13 @@ def bench_validity(samples: int, repeats: int = 3) -> list[dict]:
         _, peak = tracemalloc.get_traced_memory()
         tracemalloc.stop()
         times = []
+        load = os.getloadavg()[0]
         for _ in range(repeats):  # the machine is shared: report the median and the best of a few runs
             t = time.perf_counter()
             res = check_grid(model, mov, grid, cfg, False)
             times.append(time.perf_counter() - t)
         dt = statistics.median(times)
+        load = round(max(load, os.getloadavg()[0]), 2)  # 1-minute load average around the timed runs
         rng = np.random.default_rng(0)
         idx = rng.choice(grid.size, min(samples, grid.size), replace=False)
         R, T = grid.rotation_of(idx), grid.translations(idx)
@@ -62,6 +65,7 @@ def bench_validity(samples: int, repeats: int = 3) -> list[dict]:
         fft_valid = res.valid.reshape(-1)[idx]
         row = {
             "scene": scene, "grid": list(grid.shape), "poses": grid.size, "seconds": round(dt, 3),
+            "repeats": repeats, "load_average": load,
             "poses_per_s": round(grid.size / dt), "best_poses_per_s": round(grid.size / min(times)),
             "correlation_only_poses_per_s": round(
                 grid.size / res.seconds["correlation"]),
@@ -71,6 +75,8 @@ def bench_validity(samples: int, repeats: int = 3) -> list[dict]:
             "effective": {k: np.round(np.asarray(v, float), 4).tolist() for k, v in res.effective.items()},
             "agreement_valid": round(float((fft_valid == ex["valid"]).mean()), 4),
             "agreement_colliding": round(float((res.colliding.reshape(-1)[idx] == ex["colliding"]).mean()), 4),
+            "agreement_unsupported": round(float((res.unsupported.reshape(-1)[idx] == ex["unsupported"]).mean()), 4),
+            "agreement_unstable": round(float((res.unstable.reshape(-1)[idx] == ex["unstable"]).mean()), 4),
             "exact_check_s_per_pose": round(t_exact / len(idx), 5),
             "pybullet_s_per_pose": round(t_pb / len(idx), 6),
             "pybullet_poses_per_s": round(len(idx) / t_pb),

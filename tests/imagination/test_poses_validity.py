@@ -98,3 +98,80 @@ def test_axis24_validity_runs_and_matches_points(scene):
     idx = np.random.default_rng(2).choice(g.size, 80, replace=False)
     pp = check_poses(scene, mov, g.rotation_of(idx), g.translations(idx), cfg, (g.workspace.lo, g.workspace.hi))
     assert (r.valid.reshape(-1)[idx] == pp["valid"]).mean() >= 0.93
+
+
+def _lattice_reference(scene, mov, g, cfg, res, idx):
+    """The lattice definitions of ``check_grid`` evaluated pose by pose with direct field queries."""
+    from dream2real.imagination.validity import _kernel_box, _object_kernel, background_fields
+
+    v = np.array(res.voxel)
+    a = float(v.mean())
+    fields = background_fields(scene, mov.id)
+
+    def sd(p):
+        return np.min([f.query(p.reshape(-1, 3)) for f in fields], axis=0)
+
+    kb = int(round(res.effective["support_gap"] / v[2]))
+    sx, sy = np.rint(np.array(res.effective["stability_shift"]) / v[:2]).astype(int)
+    out = {k: np.zeros(len(idx), bool) for k in ("colliding", "unsupported", "unstable")}
+    for n, (i, j, k, o) in enumerate(zip(*g.unravel(idx), strict=True)):
+        kern = _object_kernel(mov, g.rotations[o], g.ext_lo[o], g.ext_hi[o], g.low[o], tuple(v), a, cfg.support_band)
+        (x0, y0), _ = _kernel_box(g.ext_lo[o], g.ext_hi[o], g.low[o], tuple(v))
+        base = np.array([g.xs[i] + x0, g.ys[j] + y0, g.zs[k] + 0.5 * v[2]])
+        tol = cfg.collision_tolerance
+        out["colliding"][n] = bool((sd(base + np.argwhere(kern.near) * v) < -tol + 0.5 * a).any()
+                                   or (sd(base + np.argwhere(kern.deep) * v) < -tol + 1.25 * a).any())
+        bottom = np.array([[ci, cj, lay] for (f0, f1), cols in kern.runs.items() for ci, cj in cols
+                           for lay in range(f0, f1 + 1)])
+        sup = []
+        for dx, dy in [(0, 0), (sx, 0), (-sx, 0), (0, sy), (0, -sy)]:
+            p = base + (bottom + [dx, dy, 0]) * v
+            probes = p[:, None, :] - np.array([[0.0, 0.0, d * v[2]] for d in range(1, kb + 1)])[None]
+            sup.append(bool((sd(probes) < 0.5 * v[2]).any()))
+        out["unsupported"][n] = not sup[0]
+        out["unstable"][n] = not all(sup)
+    return out
+
+
+@pytest.mark.parametrize("path", ["spectral", "direct"])
+@pytest.mark.parametrize("obj_id,grid,orientations", [(3, (21, 19, 4), "yaw8"), (3, (7, 9, 5), "axis24"),
+                                                      (1, (25, 25, 3), "none")])
+def test_fft_matches_its_lattice_definition(scene, monkeypatch, path, obj_id, grid, orientations):
+    # both collision paths (the folded spectra with their layouts and 180-degree mirrored pairs, and the bit-packed
+    # columns at the candidates) must give exactly the lattice answer
+    from dream2real.imagination import validity
+
+    monkeypatch.setattr(validity._DirectCollider, "cost", lambda self: 0.0 if path == "direct" else np.inf)
+    cfg = ImagineConfig(grid=grid, orientations=orientations)
+    mov = scene.object(obj_id)
+    g = build_grid(scene, mov, cfg)
+    r = check_grid(scene, mov, g, cfg, show_progress=False)
+    idx = np.random.default_rng(3).choice(g.size, min(150, g.size), replace=False)
+    ref = _lattice_reference(scene, mov, g, cfg, r, idx)
+    for key, want in ref.items():
+        assert (getattr(r, key).reshape(-1)[idx] != want).sum() <= 1, key
+    assert r.effective["support_gap"] == pytest.approx(round(cfg.support_gap / r.voxel[2]) * r.voxel[2])
+
+
+def test_exact_check_supports_a_bottom_resting_inside_a_post_top(scene):
+    # the ball's lowest points 1.5 mm into the top of a 3 mm post (within the 2 mm tolerance), the rest of its
+    # bottom more than the gap above the table: the rays from the points in the post start inside it and must not
+    # measure the post's height as the gap below
+    import dataclasses
+
+    import trimesh
+
+    from dream2real.perception.model import ObjectModel, mesh_parts_field
+
+    post = trimesh.creation.cylinder(0.003, 0.05).apply_translation([-0.1, -0.05, 0.025])
+    pts = np.asarray(trimesh.sample.sample_surface(post, 500, seed=0)[0], np.float32)
+    obj = ObjectModel(9, "post", "post", pts, np.ones_like(pts), np.zeros_like(pts),
+                      np.asarray(post.vertices, np.float32), np.asarray(post.faces, np.int32),
+                      np.ones((len(post.vertices), 3), np.float32), mesh_parts_field(post, 0.002))
+    model = dataclasses.replace(scene, objects=[*scene.objects, obj])
+    mov = model.object(1)
+    low = float((mov.points - mov.centroid)[:, 2].min())
+    T = np.array([[-0.1, -0.05, 0.05 - 0.0015 - low], [-0.1, -0.05, 0.05 + 0.03 - low]])
+    ex = exact_check(model, mov, np.repeat(np.eye(3)[None], 2, 0), T, ImagineConfig(), samples=1500)
+    assert not ex["colliding"].any()
+    assert ex["unsupported"].tolist() == [False, True]

@@ -29,6 +29,18 @@ def _surface_samples(obj: ObjectModel, n: int, seed: int = 0) -> np.ndarray:
     return np.concatenate([pts, obj.mesh_vertices]).astype(np.float32)
 
 
+def _inside(scenes: list, pts: np.ndarray) -> np.ndarray:
+    """(N,) whether each (N, 3) point lies inside some closed background part (each part's own parity test)."""
+    import open3d as o3d
+
+    out = np.zeros(len(pts), bool)
+    for sc, (blo, bhi) in scenes:
+        near = np.nonzero(~out & np.all(pts >= blo - 1e-4, 1) & np.all(pts <= bhi + 1e-4, 1))[0]
+        if len(near):
+            out[near] = sc.compute_signed_distance(o3d.core.Tensor(pts[near])).numpy() < 0
+    return out
+
+
 def exact_check(model: SceneModel, movable: ObjectModel, rotations: np.ndarray, translations: np.ndarray,
                 cfg: ImagineConfig, workspace: tuple[np.ndarray, np.ndarray] | None = None,
                 samples: int = 3000, effective: dict | None = None) -> dict[str, np.ndarray]:
@@ -74,7 +86,13 @@ def exact_check(model: SceneModel, movable: ObjectModel, rotations: np.ndarray, 
             o[:, :, 2] += 0.001  # start just above the point, so a touching support is found
             rays = np.concatenate([o.reshape(-1, 3), np.tile(np.float32([0, 0, -1]), (o.shape[0] * o.shape[1], 1))], 1)
             hit = all_scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy().reshape(low.shape)
-            sup[k, s:s + chunk] = np.any(low & (hit <= gap + 0.001), 1)
+            ok = low & (hit <= gap + 0.001)
+            # A ray that starts inside the background measures the way out of it (a table's thickness, a wall's
+            # height), not the gap below: such a point rests in the background (within the collision tolerance,
+            # or the pose collides anyway), so "something within the gap below" holds. Without this, a point
+            # 1-2 mm deep in a table or touching a wall's side was "unsupported".
+            ok[low] |= _inside(scenes, o[low])
+            sup[k, s:s + chunk] = np.any(ok, 1)
         if workspace is not None:
             wlo, whi = workspace
             outside[s:s + chunk] = np.any(lo[:, :2] < wlo[:2] - 1e-6, 1) | np.any(hi[:, :2] > whi[:2] + 1e-6, 1)

@@ -1,8 +1,9 @@
 """Physical validity of every candidate pose at once.
 
-For a grid of translations, collision and support of one orientation over every position are
-correlations of occupancy lattices (the moved object's solid vs the background's), so one FFT
-correlation per orientation checks the whole grid (``check_grid``). The lattice spacing is chosen
+For a grid of translations, collision of one orientation over every position is a correlation of
+occupancy lattices (the moved object's solid vs the background's), so FFT correlations check the
+whole grid at once (``check_grid``; ORs of bit-packed lattice columns where the candidates are sparse
+on the lattice); support is an OR of bit-packed background columns. The lattice spacing is chosen
 per axis to divide the grid spacing, so candidate positions fall exactly on lattice points and no
 interpolation of counts is needed. ``check_poses`` is the per-point distance-field fallback for
 arbitrary poses.
@@ -11,13 +12,14 @@ Definitions (shared by both paths and the exact mesh check in :mod:`.exact`):
 - colliding: some point of the moved object lies deeper than ``collision_tolerance`` inside the
   background (support + every other object, distractors included: they are physically there);
 - supported: some point within ``support_band`` of the object's lowest point has background
-  within ``support_gap`` below it;
+  within ``support_gap`` below it (or rests inside it, within the collision tolerance);
 - stable: still supported when shifted by ``stability_shift`` in +x, -x, +y and -y;
 - inside: the moved object's x-y bounding box lies in the workspace.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass, field
@@ -151,70 +153,350 @@ def background_fields(model: SceneModel, movable_id: int) -> list[VoxelField]:
     return [o.sdf for o in [model.support, *model.objects] if o.id != movable_id and o.sdf is not None]
 
 
-def _kernel(obj: ObjectModel, R: np.ndarray, lo: np.ndarray, hi: np.ndarray, low: float,
-            v: tuple[float, float, float], band: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Solid and bottom kernels of the rotated object and the lattice start (object frame)."""
+# Collision classes of the moved object's solid voxels, by their depth d inside its own surface (``a`` = the mean
+# voxel): a voxel at d < a counts as a/2 deep, a deeper one as 1.25 a (see ``check_grid``).
+_NEAR_DEPTH = 0.5
+_DEEP_DEPTH = 1.25
+
+
+def _kernel_box(lo: np.ndarray, hi: np.ndarray, low: float, v: tuple[float, float, float]
+                ) -> tuple[tuple[float, float], tuple[int, int, int]]:
+    """x-y start (object frame) and size of an orientation's kernel; layer 0 lies half a layer above its lowest
+    point, so a flat bottom's voxels sit exactly half a layer inside it."""
     vx, vy, vz = v
-    start = np.array([math.floor(lo[0] / vx + 1e-9) * vx, math.floor(lo[1] / vy + 1e-9) * vy, low + 0.5 * vz])
-    n = [int(math.floor((hi[0] - start[0]) / vx + 1e-9)) + 2, int(math.floor((hi[1] - start[1]) / vy + 1e-9)) + 2,
-         max(1, int(math.floor((hi[2] - start[2]) / vz + 1e-9)) + 1)]
-    coords = [start[d] + v[d] * np.arange(n[d]) for d in range(3)]
-    if obj.sdf is not None:
-        solid = rotated_solid(obj, R, coords) < 0
-    else:
-        solid = np.zeros(n, bool)
-    if not solid.any():  # no field or thinner than the lattice: voxelise the surface points instead
+    sx, sy = math.floor(lo[0] / vx + 1e-9) * vx, math.floor(lo[1] / vy + 1e-9) * vy
+    return (sx, sy), (int(math.floor((hi[0] - sx) / vx + 1e-9)) + 2, int(math.floor((hi[1] - sy) / vy + 1e-9)) + 2,
+                      max(1, int(math.floor((hi[2] - low - 0.5 * vz) / vz + 1e-9)) + 1))
+
+
+@dataclass
+class _Kernel:
+    near: np.ndarray  # (kx, ky, kz) bool: solid voxels less than ``a`` inside the object's surface
+    deep: np.ndarray  # (kx, ky, kz) bool: the deeper solid voxels
+    runs: dict[tuple[int, int], np.ndarray]  # (first, last layer) -> (n, 2) x-y indices of bottom columns
+
+
+def _object_kernel(obj: ObjectModel, R: np.ndarray, lo: np.ndarray, hi: np.ndarray, low: float,
+                   v: tuple[float, float, float], a: float, band: float) -> _Kernel:
+    """Collision classes and bottom runs of ``obj`` rotated by R, on the kernel lattice of ``_kernel_box``."""
+    vx, vy, vz = v
+    (sx, sy), n = _kernel_box(lo, hi, low, v)
+    start = np.array([sx, sy, low - 0.5 * vz])  # one extra layer below the object: the bottom's zero crossing
+    n1 = (n[0], n[1], n[2] + 1)
+    coords = [start[d] + v[d] * np.arange(n1[d]) for d in range(3)]
+    sd = rotated_solid(obj, R, coords) if obj.sdf is not None else np.full(n1, FAR, np.float32)
+    if not (sd[:, :, 1:] < 0).any():  # no field or thinner than the lattice: voxelise the surface points instead
         q = (obj.points - obj.centroid) @ R.T
-        idx = np.rint((q - start) / np.array(v)).astype(np.int64)
-        idx = np.clip(idx, 0, np.array(n) - 1)
-        solid[idx[:, 0], idx[:, 1], idx[:, 2]] = True
-    layers = max(1, int(math.ceil(band / vz)))
-    bottom = solid.copy()
-    bottom[:, :, layers:] = False
-    if not bottom.any():
+        idx = np.floor((q - start) / np.array(v) + 0.5).astype(np.int64)
+        idx = np.clip(idx, [0, 0, 1], np.array(n1) - 1)
+        sd = np.full(n1, 0.5 * vz, np.float32)
+        sd[idx[:, 0], idx[:, 1], idx[:, 2]] = -0.5 * vz
+    below, sd = sd[:, :, 0], sd[:, :, 1:]
+    solid = sd < 0
+    # bottom: the solid voxels of the layers within ``band`` of the lowest point, in the x-y columns whose surface
+    # (the zero crossing of the distance below the column's lowest solid voxel: exact for planar bottoms) lies
+    # within ``band``; as vertical runs [first, last] of layers per column (one run for any convex bottom)
+    has = solid.any(2)
+    n0 = np.argmax(solid, axis=2)
+    s_in = np.take_along_axis(sd, n0[..., None], 2)[..., 0]
+    s_out = np.where(n0 > 0, np.take_along_axis(sd, np.maximum(n0 - 1, 0)[..., None], 2)[..., 0], below)
+    s_out = np.minimum(s_out, s_in + vz)  # a distance is 1-Lipschitz (FAR beyond a field's grid)
+    surface = (n0 + 0.5) * vz - vz * -s_in / np.maximum(s_out - s_in, 1e-9)  # above the lowest point
+    bottom = solid & (has & (surface <= band + 1e-9))[..., None]
+    bottom[:, :, max(1, int(math.ceil(band / vz))):] = False
+    if not bottom.any() and solid.any():
         zmin = int(np.nonzero(solid.any((0, 1)))[0][0])
         bottom[:, :, zmin] = solid[:, :, zmin]
-    return solid.astype(np.float32), bottom.astype(np.float32), start
+    ci, cj, first, last = _column_runs(bottom)
+    runs = {}
+    for key in sorted(set(zip(first.tolist(), last.tolist(), strict=True))):
+        m = (first == key[0]) & (last == key[1])
+        runs[key] = np.stack([ci[m], cj[m]], 1)
+    return _Kernel(solid & (sd >= -a), solid & (sd < -a), runs)
 
 
-class _Spectral:
-    """FFT correlation on a fixed lattice, pruned for small kernels and for the few heights needed.
+def _column_runs(b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Vertical runs of a boolean (x, y, z) array: x, y, first and last z of each."""
+    edge = np.diff(np.pad(b, ((0, 0), (0, 0), (1, 1))).astype(np.int8), axis=2)
+    ci, cj, first = np.nonzero(edge == 1)
+    last = np.nonzero(edge == -1)[2] - 1  # same (x, y, z) order: the k-th start pairs with the k-th end
+    return ci, cj, first, last
 
-    The real transform runs along x; a small kernel's zero padding is transformed axis by axis
-    only where it is non-zero, and the inverse along z is evaluated only at the grid's heights.
+
+def _forward(a: np.ndarray, n: tuple[int, int, int]) -> np.ndarray:
+    """Spectrum of a (zero-padded) real lattice: real transform along axis 0, then along axes 1 and 2.
+
+    Transforming a small kernel axis by axis keeps the zero padding out of all but the last pass.
     """
+    out = sfft.rfft(a, n=n[0], axis=0, workers=-1)
+    out = sfft.fft(out, n=n[1], axis=1, workers=-1, overwrite_x=True)
+    return sfft.fft(out, n=n[2], axis=2, workers=-1, overwrite_x=True).astype(np.complex64, copy=False)
 
-    def __init__(self, shape: tuple[int, int, int], zidx: np.ndarray) -> None:
-        self.fast = (sfft.next_fast_len(shape[0], real=True), sfft.next_fast_len(shape[1]),
-                     sfft.next_fast_len(shape[2]))
-        self.zidx = zidx
-        fz = self.fast[2]
-        # inverse DFT rows along z for the needed heights (a small matrix product beats a full ifft)
-        self.zmat = None
-        if len(zidx) <= 16:
-            m = np.exp(2j * np.pi * np.outer(np.arange(fz), zidx) / fz) / fz
-            self.zmat = m.astype(np.complex64)
 
-    def forward(self, a: np.ndarray) -> np.ndarray:
-        fx, fy, fz = self.fast
-        out = sfft.rfft(a, n=fx, axis=0, workers=-1)
-        out = sfft.fft(out, n=fy, axis=1, workers=-1, overwrite_x=True)
-        return sfft.fft(out, n=fz, axis=2, workers=-1, overwrite_x=True).astype(np.complex64, copy=False)
+def _mirrored(a: _Kernel, b: _Kernel, c: tuple[int, int]) -> bool:
+    """Whether b's collision kernels are a's mirrored in x-y: b[i, j] = a[c0 - i, c1 - j]."""
+    if a.near.shape[2] != b.near.shape[2]:
+        return False
+    for pa, pb in ((a.near, b.near), (a.deep, b.deep)):
+        i, j = np.arange(pb.shape[0]), np.arange(pb.shape[1])
+        si, sj = c[0] - i, c[1] - j
+        vi, vj = (si >= 0) & (si < pa.shape[0]), (sj >= 0) & (sj < pa.shape[1])
+        m = np.zeros_like(pb)
+        m[np.ix_(i[vi], j[vj])] = pa[np.ix_(si[vi], sj[vj])]
+        if m.sum() != pa.sum() or not np.array_equal(m, pb):
+            return False
+    return True
 
-    def correlate(self, F_bg: np.ndarray, kernel: np.ndarray) -> np.ndarray:
-        """(fx, fy, Z) correlation sum_u K(u) B(a + u) at the needed heights."""
-        P = F_bg * np.conj(self.forward(kernel))
-        if self.zmat is not None:
-            A = P @ self.zmat
-        else:
-            A = sfft.ifft(P, axis=2, workers=-1, overwrite_x=True)[:, :, self.zidx]
-        A = sfft.ifft(A, axis=1, workers=-1, overwrite_x=True)
-        return sfft.irfft(A, n=self.fast[0], axis=0, workers=-1)
+
+def _negated(a: np.ndarray, axes: tuple[int, ...], conj: bool = False) -> np.ndarray:
+    """Copy of a spectrum with its frequency indices negated (k -> -k mod N) along ``axes`` (and conjugated)."""
+    out = np.empty_like(a)
+    for combo in itertools.product((0, 1), repeat=len(axes)):
+        so, sa = [slice(None)] * a.ndim, [slice(None)] * a.ndim
+        for ax, part in zip(axes, combo, strict=True):
+            so[ax] = slice(0, 1) if part == 0 else slice(1, None)
+            sa[ax] = slice(0, 1) if part == 0 else slice(None, 0, -1)
+        out[tuple(so)] = a[tuple(sa)]
+    return np.conj(out, out=out) if conj else out
+
+
+def _fold_products(f: list[np.ndarray], g: list[np.ndarray], r1: int, r2: int, w: np.ndarray | None = None
+                   ) -> np.ndarray:
+    """sum_c f_c * g_c with axes 1 and 2 folded by r1 and r2, so its inverse is the correlation at every r-th
+    sample only; ``w`` (r1, 1, r2, 1): block weights (the signal shifted to another residue).
+
+    One plane of axis 0 at a time, so the products and the fold stay in cache (a third of the memory traffic).
+    """
+    h, n1, n2 = f[0].shape
+    out = np.empty((h, n1 // r1, n2 // r2), np.complex64)
+    acc, tmp = np.empty((n1, n2), np.complex64), np.empty((n1, n2), np.complex64)
+    blocks = acc.reshape(r1, n1 // r1, r2, n2 // r2)
+    for k in range(h):
+        np.multiply(f[0][k], g[0][k], out=acc)
+        for fc, gc in zip(f[1:], g[1:], strict=True):
+            acc += np.multiply(fc[k], gc[k], out=tmp)
+        if w is not None:
+            blocks *= w
+        np.sum(blocks, axis=(0, 2), out=out[k])
+    return out
+
+
+def _support_masks(touch: np.ndarray, kernels: list[_Kernel], kb: int, rz: int, Z: int, shift: list[int]
+                   ) -> tuple[dict[tuple[int, int], np.ndarray], int]:
+    """Support of a run of bottom voxels [first, last] (kernel layers) at every lattice column: some layer from
+    first - kb to last - 1 touches the background. Bits: the grid's heights for each of the five stability offsets
+    (byte-aligned blocks), so support and stability are one OR per bottom run and orientation."""
+    nx, ny, nz = touch.shape
+    offsets = [(0, 0), (shift[0], 0), (-shift[0], 0), (0, shift[1]), (0, -shift[1])]
+    zb = -(-Z // 8)  # bytes of height bits per offset
+    words = -(-len(offsets) * zb // 8)
+    hit = np.zeros((nx, ny, nz + 1), np.int32)
+    np.cumsum(touch, axis=2, out=hit[:, :, 1:])  # hit[..., j + 1] - hit[..., i]: touching layers in [i, j]
+    lev = kb + max(rz, 1) * np.arange(Z)  # the lattice layer of the kernel's layer 0 at each height
+    masks: dict[tuple[int, int], np.ndarray] = {}
+    for key in sorted({k for kern in kernels for k in kern.runs}):
+        first, last = key
+        sup = np.packbits(hit[:, :, lev + last] > hit[:, :, lev + first - kb], axis=2, bitorder="little")
+        packed = np.zeros((nx, ny, 8 * words), np.uint8)
+        for k, (dx, dy) in enumerate(offsets):  # bytes k of column (x, y): support of (x + dx, y + dy)
+            packed[max(0, -dx):nx - max(0, dx), max(0, -dy):ny - max(0, dy), k * zb:(k + 1) * zb] = \
+                sup[max(0, dx):nx - max(0, -dx), max(0, dy):ny - max(0, -dy)]
+        masks[key] = packed.view(np.uint64)  # (nx, ny, words)
+    return masks, words
+
+
+class _DirectCollider:
+    """Collision of the two classes' voxels evaluated at the candidates only: per lattice residue of the layers
+    below a height step, each column's occupancy is packed as bits (one per height step), so a vertical run of
+    kernel voxels is a shifted OR of those bits, and a kernel is one OR per run and residue."""
+
+    def __init__(self, occupied: list[np.ndarray], r: tuple[int, int, int], kb: int, counts: tuple[int, int, int],
+                 kernels: list[_Kernel]):
+        self.occupied, self.r, self.kb, self.counts = occupied, r, kb, counts
+        self.feasible = -(-occupied[0].shape[2] // r[2]) <= 64  # a residue's layers fit one 64-bit word
+        self.taps = [self._taps(kern) for kern in kernels] if self.feasible else []
+
+    def _taps(self, kern: _Kernel) -> dict[tuple[int, int, int, int], np.ndarray]:
+        """(class, residue, first bit, length) -> (n, 2) columns: the kernel's runs split by lattice residue."""
+        rz, kb = self.r[2], self.kb
+        out: dict[tuple[int, int, int, int], list[np.ndarray]] = {}
+        for c, vox in enumerate((kern.near, kern.deep)):
+            ci, cj, z0, z1 = _column_runs(vox)
+            for rho in range(rz):
+                t0 = z0 + (rho - kb - z0) % rz  # the run's first layer on this residue
+                ok = t0 <= z1
+                t1 = t0 + rz * ((z1 - t0) // rz)
+                q0, n = (kb + t0) // rz, (t1 - t0) // rz + 1
+                for key in sorted(set(zip(q0[ok].tolist(), n[ok].tolist(), strict=True))):
+                    m = ok & (q0 == key[0]) & (n == key[1])
+                    out.setdefault((c, rho, *key), []).append(np.stack([ci[m], cj[m]], 1))
+        return {k: np.concatenate(v) for k, v in out.items()}
+
+    def cost(self) -> float:
+        calls = sum(len(cols) for taps in self.taps for cols in taps.values())
+        return calls * (2e-6 + self.counts[0] * self.counts[1] * 2.5e-9)  # seconds: a call + its memory
+
+    def run(self, first: list[tuple[int, int, int]], show_progress: bool | None) -> np.ndarray:
+        X, Y, Z = self.counts
+        rx, ry, rz = self.r
+        bits = []  # bits[c][rho][x, y]: bit q = class c occupied at layer rho + rz q
+        for occ in self.occupied:
+            per = []
+            for rho in range(rz):
+                b = np.packbits(occ[:, :, rho::rz], axis=2, bitorder="little")
+                b = np.pad(b, ((0, 0), (0, 0), (0, 8 - b.shape[2])))
+                per.append(np.ascontiguousarray(b).view(np.uint64)[:, :, 0])
+            bits.append(per)
+        cache: dict[tuple[int, int, int, int], np.ndarray] = {}
+        O = len(self.taps)
+        out = np.zeros((X, Y, Z, O), bool)
+        for o in progress(range(O), desc="validity (orientations)", total=O, enabled=show_progress):
+            acc = np.zeros((X, Y), np.uint64)
+            for key, cols in self.taps[o].items():
+                m = cache.get(key)
+                if m is None:  # bits q0 .. q0 + n - 1 of the residue's columns, for every height step
+                    c, rho, q0, n = key
+                    m = np.zeros_like(bits[c][rho])
+                    for q in range(q0, q0 + n):
+                        m |= bits[c][rho] >> np.uint64(q)
+                    cache[key] = m
+                for ci, cj in cols.tolist():
+                    xa, ya = first[o][0] + ci, first[o][1] + cj
+                    np.bitwise_or(acc, m[xa:xa + rx * (X - 1) + 1:rx, ya:ya + ry * (Y - 1) + 1:ry], out=acc)
+            out[..., o] = np.unpackbits(acc[..., None].view(np.uint8), axis=2, count=Z, bitorder="little")
+        return out
+
+
+class _SpectralCollider:
+    """Collision of the two classes' voxels by FFT correlation over the whole lattice (see ``check_grid``)."""
+
+    def __init__(self, occupied: list[np.ndarray], r: tuple[int, int, int], counts: tuple[int, int, int]):
+        self.occupied, self.r, self.counts = occupied, r, counts
+        shape = occupied[0].shape
+        # layout: the real transform runs along one axis, the other two are folded to the candidates' residues
+        # (so the inverse runs on 1 / (r1 r2) of the spectrum); the cheapest such layout
+        best = None
+        for real in range(3):
+            pm = [real] + [d for d in range(3) if d != real]
+            nf = (sfft.next_fast_len(shape[real], real=True),
+                  *(r[d] * sfft.next_fast_len(-(-(shape[d] + r[d] - 1) // r[d])) for d in pm[1:]))
+            size = (nf[0] // 2 + 1) * nf[1] * nf[2]
+            cost = size * (1.0 + 2.0 / (r[pm[1]] * r[pm[2]]))
+            if best is None or cost < best[0]:
+                best = (cost, pm, nf, size)
+        _, self.perm, self.nf, self.size = best
+
+    def cost(self, n: int) -> float:
+        return n * self.size * 1.2e-8  # seconds: two kernel transforms and products per orientation
+
+    def run(self, kernels: list[_Kernel], first: list[tuple[int, int, int]], rotations: np.ndarray,
+            starts: np.ndarray, vxy: tuple[float, float], show_progress: bool | None) -> np.ndarray:
+        perm, nf, r = self.perm, self.nf, self.r
+        spectra = [_forward(np.ascontiguousarray(occ.astype(np.float32).transpose(perm)), nf)
+                   for occ in self.occupied]
+        O = len(kernels)
+        # an orientation turned 180 degrees about z from another one samples the same object points mirrored in
+        # x-y (the lattice is symmetric about the centroid), so its correlation is the other kernel's with the
+        # mirrored background: one kernel transform serves both
+        turn = np.diag([-1.0, -1.0, 1.0])
+        order: list[tuple[int, int | None, tuple[int, int]]] = []
+        seen: set[int] = set()
+        for o in range(O):
+            if o in seen:
+                continue
+            seen.add(o)
+            mate, c = None, (0, 0)
+            for q in range(o + 1, O):
+                if q not in seen and np.allclose(rotations[q], turn @ rotations[o], atol=1e-9):
+                    c = (int(round(-(starts[o, 0] + starts[q, 0]) / vxy[0])),
+                         int(round(-(starts[o, 1] + starts[q, 1]) / vxy[1])))
+                    if _mirrored(kernels[o], kernels[q], c):
+                        mate = q
+                        seen.add(q)
+                    break
+            order.append((o, mate, c))
+        mirrored = None
+        if any(m is not None for _, m, _ in order):
+            # spectrum of B(-x, -y, z): negate the x and y frequencies, or, when one of them is the real axis,
+            # conjugate and negate z instead (B is real)
+            axes = (1, 2) if perm[0] == 2 else (perm.index(2),)
+            mirrored = [_negated(sp, axes, conj=perm[0] != 2) for sp in spectra]
+        out = np.zeros((*self.counts, O), bool)
+        inv = np.argsort(perm)
+        d1, d2 = perm[1], perm[2]
+        for o, mate, c in progress(order, desc="validity (orientation pairs)", total=len(order),
+                                   enabled=show_progress):
+            kern = kernels[o]
+            ksize = kern.near.shape
+            # flipped kernels turn the correlation into a product of spectra (no conjugate pass); each is placed so
+            # the wanted outputs fall on residue 0 of the folded axes
+            pad = [0, 0, 0]
+            for d in perm[1:]:
+                pad[d] = (-(first[o][d] + ksize[d] - 1)) % r[d]
+            kk = np.zeros((2, *(ksize[d] + pad[d] for d in perm)), np.float32)
+            pp = tuple(slice(pad[d], None) for d in perm)
+            kk[(0, *pp)] = kern.near.transpose(perm)[::-1, ::-1, ::-1]
+            kk[(1, *pp)] = kern.deep.transpose(perm)[::-1, ::-1, ::-1]
+            F = [_forward(kk[0], nf), _forward(kk[1], nf)]
+            lag = [pad[d] + ksize[d] - 1 for d in range(3)]  # spectrum index i holds the correlation at i - lag
+            for t, spec in [(o, spectra)] + ([(mate, mirrored)] if mate is not None else []):
+                weights = [np.ones(1), np.ones(r[d1]), np.ones(r[d2])]
+                shifted = False
+                post = None
+                sel = []
+                for j, d in enumerate(perm):
+                    if t == o or d == 2:
+                        start, step = first[o][d] + lag[d], r[d]
+                    else:  # the mate's candidate u reads the mirrored correlation at -u - c
+                        start, step = lag[d] - c[d] - first[t][d], -r[d]
+                    if j == 0:
+                        sel.append((start + step * np.arange(self.counts[d])) % nf[0])
+                        continue
+                    rho = start % r[d]  # a residue other than 0: fold the shifted signal
+                    if rho:
+                        shifted = True
+                        weights[j] = np.exp(2j * np.pi * np.arange(r[d]) * rho / r[d])
+                        ph = np.exp(2j * np.pi * np.arange(nf[j] // r[d]) * rho / nf[j]).astype(np.complex64)
+                        ph = ph.reshape([-1 if i == j else 1 for i in range(3)])
+                        post = ph if post is None else post * ph
+                    sel.append(((start - rho) // r[d] + np.sign(step) * np.arange(self.counts[d])) % (nf[j] // r[d]))
+                w = (weights[1][:, None, None, None] * weights[2][None, None, :, None]).astype(np.complex64)
+                P = _fold_products(F, spec, r[d1], r[d2], w if shifted else None)
+                if post is not None:
+                    P *= post
+                P = sfft.ifft(P, axis=2, workers=-1, overwrite_x=True)
+                P = sfft.ifft(P, axis=1, workers=-1, overwrite_x=True)
+                cnt = sfft.irfft(P, n=nf[0], axis=0, workers=-1) / (r[d1] * r[d2])
+                out[..., t] = (cnt[np.ix_(*sel)] > 0.5).transpose(inv)
+        return out
 
 
 def check_grid(model: SceneModel, movable: ObjectModel, grid: CandidateGrid, cfg: ImagineConfig,
                show_progress: bool | None = None) -> ValidityResult:
-    """Validity of every candidate of ``grid`` (see the module doc), one FFT correlation per orientation."""
+    """Validity of every candidate of ``grid`` (see the module doc), all positions of an orientation at once.
+
+    Lattice: the spacing divides the grid spacing on every axis, so the candidates of an orientation are lattice
+    translations of one kernel (the object sampled on the lattice, its lowest layer half a layer above its lowest
+    point).
+
+    Colliding: a point of the object deeper than ``collision_tolerance`` in the background. A solid voxel u of the
+    kernel lies d(u) inside the object's surface; where the surfaces meet face to face that surface is d(u) beyond
+    u, so the penetration is about d(u) - sdf_bg(u + t), whichever lattice layer u is on (a bottom resting on a
+    flat support gives the same value from every layer), instead of up to a voxel off. d is quantised to two
+    classes (under a mean voxel a: counted as a/2; deeper: 1.25 a), each correlated with the background
+    thresholded at -tolerance + that depth: the two spectra products are summed and inverted once, and only at
+    the candidates' residues (two axes of the spectrum are folded by their lattice steps per grid step). An
+    orientation turned 180 degrees about z from another reuses its kernel spectra against the mirrored background.
+    Where the candidates are sparse on the lattice (the shelf: one x step per 9 lattice steps), the same classes
+    are evaluated at the candidates only instead, as ORs of bit-packed lattice columns per vertical run of kernel
+    voxels (``_DirectCollider``), whichever is estimated cheaper; both give the same answer.
+
+    Supported: some bottom voxel (solid, in the layers within ``support_band`` of the lowest point, in a column
+    whose surface is within the band) has background touching (within half a layer of) one of the lattice layers
+    up to ``support_gap`` below it; stable: also at the four shifted positions. Per vertical run of bottom voxels
+    the answers at all heights and shifts are packed as bits, so support is one OR per run and orientation. The
+    gap and the shift are quantised to the lattice (``effective``).
+    """
     t0 = time.perf_counter()
     X, Y, Z, O = grid.shape
     sp = [grid.xs[1] - grid.xs[0] if X > 1 else None, grid.ys[1] - grid.ys[0] if Y > 1 else None,
@@ -224,76 +506,74 @@ def check_grid(model: SceneModel, movable: ObjectModel, grid: CandidateGrid, cfg
         (vx, rx), (vy, ry), (vz, rz) = (_axis_voxel(s, target) for s in sp)
         v = (vx, vy, vz)
         shift = [max(1, int(round(cfg.stability_shift / vx))), max(1, int(round(cfg.stability_shift / vy)))]
-        # lattice points below the bottom layer that may hold the support: detects gaps up to ks * vz
-        ks = max(1, int(round(cfg.support_gap / vz)))
-        # kernel extents per orientation (object frame)
-        starts, sizes = [], []
-        for o in range(O):
-            lo, hi = grid.ext_lo[o], grid.ext_hi[o]
-            sx = math.floor(lo[0] / vx + 1e-9) * vx
-            sy = math.floor(lo[1] / vy + 1e-9) * vy
-            sizes.append([int(math.floor((hi[0] - sx) / vx + 1e-9)) + 2, int(math.floor((hi[1] - sy) / vy + 1e-9)) + 2,
-                          max(1, int(math.floor((hi[2] - grid.low[o] - 0.5 * vz) / vz + 1e-9)) + 1)])
-            starts.append([sx, sy])
-        starts_a, sizes_a = np.array(starts), np.array(sizes)
+        kb = max(1, int(round(cfg.support_gap / vz)))  # lattice layers below a bottom voxel that count as support
+        boxes = [_kernel_box(grid.ext_lo[o], grid.ext_hi[o], grid.low[o], v) for o in range(O)]
+        starts_a = np.array([b[0] for b in boxes])
+        sizes_a = np.array([b[1] for b in boxes])
         off_x = np.rint((starts_a[:, 0] - starts_a[:, 0].min()) / vx).astype(int) + shift[0]
         off_y = np.rint((starts_a[:, 1] - starts_a[:, 1].min()) / vy).astype(int) + shift[1]
         nx = (X - 1) * rx + int((off_x + sizes_a[:, 0]).max()) + shift[0]
         ny = (Y - 1) * ry + int((off_y + sizes_a[:, 1]).max()) + shift[1]
-        nz = (Z - 1) * rz + ks + int(sizes_a[:, 2].max())
+        nz = (Z - 1) * rz + kb + int(sizes_a[:, 2].max())
         if nx * ny * nz <= cfg.max_voxels:
             break
         target *= 1.25  # keep memory bounded on huge workspaces: coarser lattice
     shape = (nx, ny, nz)
-    az = ks + rz * np.arange(Z)
-    spec = _Spectral(shape, az)
+    a = float(np.mean(v))
     x0 = grid.xs[0] + starts_a[:, 0].min() - shift[0] * vx
     y0 = grid.ys[0] + starts_a[:, 1].min() - shift[1] * vy
-    z0 = grid.zs[0] + 0.5 * vz - ks * vz
+    z0 = grid.zs[0] + 0.5 * vz - kb * vz  # lattice layer kb + rz * k is the kernel's layer 0 at height k
     coords = [x0 + vx * np.arange(nx), y0 + vy * np.arange(ny), z0 + vz * np.arange(nz)]
     sdf = sample_union(background_fields(model, movable.id), coords)
-    # the object's solid is sampled half a layer inside its lowest point (and on average half a voxel
-    # inside its sides), so the background is thickened by that much: a penetration deeper than the
-    # tolerance is then caught as the exact check defines it
-    B = (sdf < -cfg.collision_tolerance + cfg.collision_thickening * float(np.mean(v))).astype(np.float32)
-    touch = sdf < 0.5 * vz  # solid or touching within half a layer
-    S = np.zeros(shape, np.float32)
-    for k in range(1, ks + 1):
-        S[:, :, k:] = np.maximum(S[:, :, k:], touch[:, :, :-k])
-    del sdf, touch
+    kernels = [_object_kernel(movable, grid.rotations[o], grid.ext_lo[o], grid.ext_hi[o], grid.low[o], v, a,
+                              cfg.support_band) for o in range(O)]
+
+    tol = cfg.collision_tolerance
+    occupied = [sdf < -tol + depth * a for depth in (_NEAR_DEPTH, _DEEP_DEPTH)]
+    masks, words = _support_masks(sdf < 0.5 * vz, kernels, kb, rz, Z, shift)
+    del sdf
     t_bg = time.perf_counter()
-    FB = spec.forward(B)
-    FS = spec.forward(S)
-    del B, S
+
+    r = (max(rx, 1), max(ry, 1), max(rz, 1))
+    first = [(int(off_x[o]), int(off_y[o]), kb) for o in range(O)]  # lattice index of each kernel's origin
+    direct = _DirectCollider(occupied, r, kb, (X, Y, Z), kernels)
+    spectral = _SpectralCollider(occupied, r, (X, Y, Z))
+    # the FFT costs the same for any kernel; OR-ing bit-packed columns at the candidates costs per kernel run and
+    # candidate column: cheaper where the candidates are sparse on the lattice (the shelf's 45 mm x steps)
+    if direct.feasible and direct.cost() < spectral.cost(O):
+        colliding = direct.run(first, show_progress)
+    else:
+        colliding = spectral.run(kernels, first, grid.rotations, starts_a, (vx, vy), show_progress)
+    del occupied, direct, spectral
+
     out_shape = grid.shape
-    colliding = np.zeros(out_shape, bool)
     unsupported = np.zeros(out_shape, bool)
     unstable = np.zeros(out_shape, bool)
     outside = np.zeros(out_shape, bool)
     ws = grid.workspace
     eps = 1e-6
-    for o in progress(range(O), desc="validity (orientations)", total=O, enabled=show_progress):
-        solid, bottom, _ = _kernel(movable, grid.rotations[o], grid.ext_lo[o], grid.ext_hi[o], grid.low[o], v,
-                                   cfg.support_band)
-        ax = off_x[o] + rx * np.arange(X)
-        ay = off_y[o] + ry * np.arange(Y)
-        coll = spec.correlate(FB, solid)
-        colliding[..., o] = coll[np.ix_(ax, ay)] > 0.5
-        del coll
-        sup = spec.correlate(FS, bottom) > 0.5
-        unsupported[..., o] = ~sup[np.ix_(ax, ay)]
-        st = (sup[np.ix_(ax + shift[0], ay)] & sup[np.ix_(ax - shift[0], ay)]
-              & sup[np.ix_(ax, ay + shift[1])] & sup[np.ix_(ax, ay - shift[1])])
-        unstable[..., o] = ~st
-        del sup
+    stx, sty = r[0], r[1]
+    zb = -(-Z // 8)
+    for o in range(O):
+        # support and stability: one OR of packed bits per bottom run
+        acc = np.zeros((X, Y, words), np.uint64)
+        for key, cols in kernels[o].runs.items():
+            m = masks[key]
+            for ci, cj in cols.tolist():
+                xa, ya = first[o][0] + ci, first[o][1] + cj
+                np.bitwise_or(acc, m[xa:xa + stx * (X - 1) + 1:stx, ya:ya + sty * (Y - 1) + 1:sty], out=acc)
+        sup = np.unpackbits(acc.view(np.uint8)[:, :, :5 * zb], axis=2, bitorder="little")
+        sup = sup.reshape(X, Y, 5, 8 * zb)[..., :Z].astype(bool)
+        unsupported[..., o] = ~sup[:, :, 0]
+        unstable[..., o] = ~sup.all(axis=2)
         lo, hi = grid.ext_lo[o], grid.ext_hi[o]
         out_x = (grid.xs + lo[0] < ws.lo[0] - eps) | (grid.xs + hi[0] > ws.hi[0] + eps)
         out_y = (grid.ys + lo[1] < ws.lo[1] - eps) | (grid.ys + hi[1] > ws.hi[1] + eps)
         outside[..., o] = out_x[:, None, None] | out_y[None, :, None]
     valid = ~(colliding | unsupported | unstable | outside)
     t1 = time.perf_counter()
-    # the lattice quantises the shift and the support gap (to under half a voxel): record what was used
-    effective = {"stability_shift": (shift[0] * vx, shift[1] * vy), "support_gap": ks * vz}
+    # the lattice quantises the stability shift and the support gap (to under half a voxel): record what was used
+    effective = {"stability_shift": (shift[0] * vx, shift[1] * vy), "support_gap": kb * vz}
     return ValidityResult(valid, colliding, unsupported, unstable, outside, v, shape,
                           {"background": t_bg - t0, "correlation": t1 - t_bg, "total": t1 - t0}, effective)
 
