@@ -86,7 +86,6 @@ class ImagineConfig:
     # physical validity
     voxel_size: float = 0.004  # occupancy lattice for the FFT checks (adapted to divide the grid spacing)
     collision_tolerance: float = 0.002  # allowed penetration (TSDF surfaces are noisy)
-    collision_thickening: float = 0.75  # background thickened by this many voxels (lattice sampling bias)
     support_gap: float = 0.02  # "supported": something within this distance below the lowest points
     support_band: float = 0.01  # the object's points within this height of its lowest point
     stability_shift: float = 0.01  # still supported when shifted this far in +-x and +-y
