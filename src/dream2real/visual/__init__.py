@@ -44,6 +44,14 @@ class VisualModelBackend:
 VISUAL_MODELS: Registry[VisualModelBackend] = Registry("visual model")
 
 
+def _config(backend: str, cls: type, cfg: dict[str, Any]) -> Any:
+    """The back-end's config dataclass from keyword options; an unknown option is a one-line UserError."""
+    try:
+        return cls(**cfg)
+    except TypeError as exc:
+        raise UserError(f"{backend}: {exc}") from None
+
+
 class _VoxelNerf(VisualModelBackend):
     name = "voxel-nerf"
 
@@ -51,10 +59,7 @@ class _VoxelNerf(VisualModelBackend):
         from dream2real.visual.voxel_nerf import VoxelNerfConfig, background_config
 
         self._cfg, self._bg = cfg, background_config
-        try:
-            self.cfg = VoxelNerfConfig(**cfg)
-        except TypeError as exc:
-            raise UserError(f"voxel-nerf: {exc}") from None
+        self.cfg = _config(self.name, VoxelNerfConfig, cfg)
 
     def fit(self, views, bbox_min, bbox_max, init_sdf=None, background=False):
         from dream2real.visual.voxel_nerf import train_voxel_nerf
@@ -92,10 +97,7 @@ class _HashGrid(VisualModelBackend):
         require_cuda(self.name)
         from dream2real.visual.hash_grid import HashGridConfig
 
-        try:
-            self.cfg = HashGridConfig(**cfg)
-        except TypeError as exc:
-            raise UserError(f"hash-grid: {exc}") from None
+        self.cfg = _config(self.name, HashGridConfig, cfg)
 
     def fit(self, views, bbox_min, bbox_max, init_sdf=None, background=False):
         from dream2real.visual.hash_grid import train_hash_grid
@@ -111,10 +113,7 @@ class _Gsplat(VisualModelBackend):
         require_cuda(self.name, "gsplat", extra="gsplat")
         from dream2real.visual.gsplat_field import GsplatConfig
 
-        try:
-            self.cfg = GsplatConfig(**cfg)
-        except TypeError as exc:
-            raise UserError(f"gsplat: {exc}") from None
+        self.cfg = _config(self.name, GsplatConfig, cfg)
 
     def fit(self, views, bbox_min, bbox_max, init_sdf=None, background=False):
         from dream2real.visual.gsplat_field import train_gsplat

@@ -381,19 +381,23 @@ def parse_distortion(d: dict[str, Any], where: str) -> tuple[float, float, float
     return None if all(abs(v) < 1e-12 for v in c) else (c[0], c[1], c[2], c[3], c[4])
 
 
+def distort(x: np.ndarray, y: np.ndarray, dist: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """OpenCV's forward lens model (k1, k2, p1, p2, k3) on normalised image coordinates."""
+    k1, k2, p1, p2, k3 = dist
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    return (x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
+            y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y)
+
+
 def undistort_maps(intr: Intrinsics, dist: tuple[float, ...]) -> np.ndarray:
     """For every pixel of the undistorted image (same intrinsics), where to sample the distorted one: (2, H, W).
 
     The forward OpenCV model is explicit (undistorted -> distorted), so undistortion is a remap. OpenCV itself
     is not a dependency; scipy's map_coordinates does the sampling.
     """
-    k1, k2, p1, p2, k3 = dist
     v, u = np.mgrid[0:intr.height, 0:intr.width].astype(np.float64)
-    x, y = (u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy
-    r2 = x * x + y * y
-    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-    xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
-    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+    xd, yd = distort((u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, dist)
     return np.stack([yd * intr.fy + intr.cy, xd * intr.fx + intr.cx])
 
 
@@ -444,27 +448,14 @@ class ColorRegistration:
     depth_to_color: np.ndarray  # (4, 4)
 
     def __call__(self, rgb: np.ndarray, depth: np.ndarray, intr_d: Intrinsics) -> np.ndarray:
-        from scipy.ndimage import map_coordinates
-
-        v, u = np.mgrid[0:depth.shape[0], 0:depth.shape[1]].astype(np.float64)
-        z = depth.astype(np.float64)
-        p = np.stack([(u - intr_d.cx) / intr_d.fx * z, (v - intr_d.cy) / intr_d.fy * z, z], axis=-1)
-        q = p @ self.depth_to_color[:3, :3].T + self.depth_to_color[:3, 3]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            x, y = q[..., 0] / q[..., 2], q[..., 1] / q[..., 2]
+        pts, idx = backproject(depth, intr_d, self.depth_to_color)  # in colour-camera coordinates
+        front = pts[:, 2] > 0
+        x, y = pts[front, 0] / pts[front, 2], pts[front, 1] / pts[front, 2]
         if self.dist is not None:
-            k1, k2, p1, p2, k3 = self.dist
-            with np.errstate(invalid="ignore"):  # NaN where there is no depth
-                r2 = x * x + y * y
-                radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-                x, y = (x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
-                        y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y)
-        maps = np.stack([y * self.intr.fy + self.intr.cy, x * self.intr.fx + self.intr.cx])
-        ok = (z > 0) & (q[..., 2] > 0) & np.all(np.isfinite(maps), axis=0)
-        maps = np.where(ok[None], maps, -10.0)  # sampled outside the image: black
-        chans = [map_coordinates(rgb[..., c].astype(np.float32), maps, order=1, mode="constant", cval=0.0)
-                 for c in range(rgb.shape[2])]
-        return np.clip(np.round(np.stack(chans, axis=-1)), 0, 255).astype(np.uint8)
+            x, y = distort(x, y, self.dist)
+        maps = np.full((2, depth.size), -10.0)  # no depth or behind the colour camera: sampled outside, black
+        maps[:, idx[front]] = np.stack([y * self.intr.fy + self.intr.cy, x * self.intr.fx + self.intr.cx])
+        return remap(rgb, maps.reshape(2, *depth.shape), depth=False)
 
 
 def read_rigid(path: Path, what: str) -> np.ndarray:
