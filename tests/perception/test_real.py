@@ -19,9 +19,10 @@ from dream2real.scan.format import load_scan
 from tests.perception.conftest import real_frame_scan
 
 # What a person sees in each frame: for every object resting on the table, one or more pixels (u, v) on it,
-# read off the colour images (several for objects made of differently coloured parts: a drill's body and
-# battery, a mug and its handle). Each object must be found, and no perceived object may cover pixels of two
-# of them. The frames differ in the objects present and in how they touch:
+# read off the colour images (several for objects made of differently coloured or separately seen parts: a
+# drill's body and battery, a mug and its handle). Each object must be found as one perceived object, and no
+# perceived object may cover pixels of two of them. The frames differ in the objects present and in how
+# they touch:
 #   0: ten objects standing apart (mustard bottle, drill, blue mug, pepper can, white mug, cracker box,
 #      meat tin, teal bowl, white bowl, tomato can);
 #   1: the same objects, the tomato can right behind the blue mug;
@@ -29,27 +30,34 @@ from tests.perception.conftest import real_frame_scan
 #      standing on the meat tin (nine objects);
 #   3: frame 2's layout plus a translucent water bottle, the blue mug turned.
 OBJECTS: dict[int, dict[str, list[tuple[int, int]]]] = {
-    0: {"mustard": [(285, 110)], "drill": [(365, 135), (345, 175)], "blue mug": [(205, 190)],
+    0: {"mustard": [(285, 110)], "drill": [(365, 135), (345, 175)], "blue mug": [(205, 190), (200, 165)],
         "pepper can": [(175, 265)], "white mug": [(300, 250), (338, 240)], "cracker box": [(500, 240)],
-        "meat tin": [(75, 305)], "teal bowl": [(230, 420)], "white bowl": [(400, 340)], "tomato can": [(540, 365)]},
+        "meat tin": [(75, 305)], "teal bowl": [(230, 420), (230, 340)], "white bowl": [(400, 340), (372, 372)],
+        "tomato can": [(540, 365)]},
     1: {"tomato can": [(170, 185)], "blue mug": [(222, 225)], "pepper can": [(155, 240)], "mustard": [(280, 180)],
         "drill": [(385, 170)], "white mug": [(325, 275), (365, 262)], "cracker box": [(480, 320)],
         "meat tin": [(70, 315)], "teal bowl": [(150, 330)], "white bowl": [(300, 420)]},
     2: {"cracker box": [(260, 70)], "mustard": [(190, 150)], "tomato can": [(145, 180)], "meat tin": [(155, 260)],
-        "drill": [(380, 125)], "blue mug": [(480, 135)], "teal bowl": [(275, 220)], "pepper can": [(310, 210)],
-        "white bowl": [(420, 250)]},
+        "drill": [(380, 125), (400, 178)], "blue mug": [(480, 135)], "teal bowl": [(275, 220), (322, 252)],
+        "pepper can": [(310, 210)], "white bowl": [(420, 250)]},
     3: {"cracker box": [(260, 70)], "mustard": [(190, 150)], "tomato can": [(145, 180)], "meat tin": [(155, 260)],
-        "drill": [(380, 125)], "blue mug": [(485, 120)], "water bottle": [(530, 200), (565, 45)],
+        "drill": [(380, 125), (400, 178)], "blue mug": [(485, 120)], "water bottle": [(530, 200), (565, 45),
+                                                                                       (553, 209)],
         "teal bowl": [(275, 220)], "pepper can": [(310, 210)], "white bowl": [(420, 260)]},
 }
-# Known limitation, not asserted: the tomato can standing on the meat tin (frames 2 and 3). Where the can's
-# metal bottom rim rests on the tin's gold lid the sensor shows neither a depth step nor a crease (its depth is
-# smoothed over the few pixels of lid in front of the can) nor a colour change, so the two stay one object.
+# Known limitations, not asserted:
+# - the tomato can standing on the meat tin (frames 2 and 3). Where the can's metal bottom rim rests on the tin's
+#   gold lid the sensor shows neither a depth step nor a sharp crease (its depth is smoothed over the few pixels
+#   of lid in front of the can) nor a colour change, so the two stay one object;
+# - the drill lying down (frames 2 and 3): its battery pack meets the black handle at a concave crease with a
+#   colour change, what two touching objects show, and is a second object;
+# - the translucent water bottle (frame 3): the sensor reads through its middle, and its base is a second object.
 ALLOWED_MERGES: dict[int, set[frozenset[str]]] = {2: {frozenset({"tomato can", "meat tin"})},
                                                   3: {frozenset({"tomato can", "meat tin"})}}
-# Objects found (the named ones above, plus fragments: a bottle's cap, a bowl's rim, a sliver at a can's
-# edge, pieces of the drill), per frame.
-COUNTS = {0: (10, 16), 1: (10, 13), 2: (8, 13), 3: (9, 16)}
+ALLOWED_SPLITS: dict[int, set[str]] = {2: {"drill"}, 3: {"drill", "water bottle"}}
+# Objects found, per frame: the named ones, less the allowed merges, plus the allowed splits and at most one
+# more (frame 3: a piece of the cart beyond the table's far edge, seen just above it).
+COUNTS = {0: (10, 10), 1: (10, 10), 2: (8, 10), 3: (9, 12)}
 
 
 def _overview_dir(tmp_path: Path) -> Path:
@@ -83,6 +91,7 @@ def test_real_frame_separates_the_objects_on_the_table(real_tabletop_dir, tmp_pa
     for name, pixels in OBJECTS[index].items():
         ids = {_label_at(lab, u, v) for u, v in pixels}
         assert 0 not in ids, f"frame {index}: {name} not found"
+        assert len(ids) == 1 or name in ALLOWED_SPLITS.get(index, set()), f"frame {index}: {name} is in pieces"
         for i in ids:
             owner.setdefault(i, set()).add(name)
     merged = [names for names in owner.values() if len(names) > 1

@@ -19,6 +19,7 @@ from scipy.sparse.csgraph import connected_components
 
 from dream2real.errors import ScanError, WeightsNotFoundError
 from dream2real.perception.config import PerceptionConfig
+from dream2real.perception.fragments import refine_objects
 from dream2real.perception.geometry import Support, View, edges_blurred, points_in_hull, shift
 from dream2real.registry import Registry
 from dream2real.scan.camera import Intrinsics
@@ -300,7 +301,8 @@ def split_components(view: View, support: Support, intr: Intrinsics, cfg: Percep
         k += 1
         out[lab == cid] = k
         border.append(bool(on_border[n]))
-    return Segmentation(out, structure, border)
+    out, groups = refine_objects(view, support, out, edges_blurred(view.depth))
+    return Segmentation(out, structure, [any(border[g - 1] for g in grp) for grp in groups])
 
 
 @SEGMENTERS.register("geometric")

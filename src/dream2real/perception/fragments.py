@@ -1,0 +1,190 @@
+"""Object-level clean-up of a first-view segmentation: edge slivers and the insides of round containers.
+
+Pixel links (:mod:`dream2real.perception.segment`) decide locally; some mistakes only show
+on whole segments:
+
+- a real sensor smears depth across an object's silhouette, so a band of table pixels
+  beside it rises a centimetre or two above the plane: a thin, low *sliver* next to a
+  taller object. It is neither object nor table, and is dropped;
+- looking into a bowl or mug, its inside is seen over the near rim, a depth step away from
+  the outer wall; where the rim is thin and blurred the inside and the outside become two
+  segments. Together their top edges trace one circle (the rim), both lie within it, and
+  one of them faces inward or up: that pair is one container. A can standing in a bowl is
+  not: it rises above the rim or breaks the circle, and its surface faces outward.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+from dream2real.perception.geometry import Support, View
+
+
+def refine_objects(view: View, support: Support, lab: np.ndarray, blurred: bool) -> tuple[np.ndarray, list[list[int]]]:
+    """Drop edge slivers (``blurred`` sensors only) and merge container insides into their walls.
+
+    Returns the new compact label image and, per new object, the old labels it is made of.
+    """
+    lab = lab.copy()
+    n = int(lab.max())
+    if n == 0:
+        return lab, []
+    w = lab.shape[1]
+    k = max(1, int(round(w / 320)))
+    groups = {i: [i] for i in range(1, n + 1)}
+    stats = _Stats(view, support)
+    if blurred:
+        for a in _slivers(lab, stats, k):
+            lab[lab == a] = 0
+            groups.pop(a)
+    merged = True
+    while merged:  # few objects: re-pair after every merge, the merged shape decides the next
+        merged = False
+        for a, b in _adjacent_pairs(lab, k):
+            if _one_container(lab, stats, a, b):
+                lab[lab == b] = a
+                groups[a] += groups.pop(b)
+                stats.forget(a, b)
+                merged = True
+                break
+    order = sorted(groups)
+    remap = np.zeros(n + 1, lab.dtype)
+    remap[order] = np.arange(1, len(order) + 1)
+    return remap[lab], [groups[i] for i in order]
+
+
+class _Stats:
+    """Per-segment points, heights, table-plane footprints and normals (cached until a merge)."""
+
+    def __init__(self, view: View, support: Support) -> None:
+        self.view, self.support = view, support
+        self._cache: dict[int, tuple[np.ndarray, ...]] = {}
+        self.h_all = support.height(view.points)
+        self.p2_all = support.to_plane2d(view.points)
+
+    def get(self, lab: np.ndarray, i: int) -> tuple[np.ndarray, ...]:
+        if i not in self._cache:
+            m = lab == i
+            self._cache[i] = (m, self.view.points[m], self.h_all[m], self.p2_all[m], self.view.normals[m])
+        return self._cache[i]
+
+    def forget(self, *ids: int) -> None:
+        for i in ids:
+            self._cache.pop(i, None)
+
+
+def _adjacent_pairs(lab: np.ndarray, k: int) -> list[tuple[int, int]]:
+    """Pairs of labels within ``k + 1`` pixels of each other in the image (a blur gap of unlabelled pixels)."""
+    r = k + 1
+    h, w = lab.shape
+    pad = np.pad(lab, r)
+    found = []
+    for dy in range(0, r + 1):  # half the window: each offset and its mirror give the same pairs
+        for dx in range(-r, r + 1):
+            if dy == 0 and dx <= 0:
+                continue
+            o = pad[r + dy:r + dy + h, r + dx:r + dx + w]
+            sel = (lab > 0) & (o > 0) & (o != lab)
+            found.append(np.stack([np.minimum(lab[sel], o[sel]), np.maximum(lab[sel], o[sel])], 1))
+    pairs = np.unique(np.concatenate(found), axis=0) if found else np.zeros((0, 2), int)
+    return [(int(x), int(y)) for x, y in pairs]
+
+
+def _slivers(lab: np.ndarray, stats: _Stats, k: int) -> list[int]:
+    """Segments that are thin (gone under an erosion of radius 2k), low (under 70% of the height of a taller
+    neighbour they touch) and smaller than it: depth smeared off that neighbour's silhouette."""
+    out = []
+    disk = _disk(2 * k)
+    sl = ndimage.find_objects(lab)
+    for i, s in enumerate(sl, start=1):
+        if s is None:
+            continue
+        m = lab[s] == i
+        if ndimage.binary_erosion(np.pad(m, 2 * k), disk).sum() >= 0.2 * m.sum():
+            continue
+        _, _, h, _, _ = stats.get(lab, i)
+        ys, xs = s
+        r = 3 * k
+        y0, x0 = max(0, ys.start - r), max(0, xs.start - r)
+        sub = lab[y0:ys.stop + r, x0:xs.stop + r]
+        ring = ndimage.binary_dilation(sub == i, iterations=r) & (sub > 0) & (sub != i)
+        for j in np.unique(sub[ring]):
+            _, _, hj, _, _ = stats.get(lab, int(j))
+            if len(hj) > len(h) and float(h.max()) < 0.7 * float(hj.max()):
+                out.append(i)
+                break
+    return out
+
+
+def _disk(r: int) -> np.ndarray:
+    y, x = np.mgrid[-r:r + 1, -r:r + 1]
+    return x * x + y * y <= r * r
+
+
+def _one_container(lab: np.ndarray, stats: _Stats, a: int, b: int, joined: float = 0.015) -> bool:
+    ma, pa, ha, fa, na = stats.get(lab, a)
+    mb, pb, hb, fb, nb = stats.get(lab, b)
+    if min(len(pa), len(pb)) < 20:
+        return False
+    # joined somewhere: a few of one's points (1%, at least 5) within ``joined`` of the other (a rim, not a gap)
+    small, big = (pa, pb) if len(pa) < len(pb) else (pb, pa)
+    d, _ = cKDTree(big).query(small, k=1)
+    if float(np.partition(d, max(5, len(d) // 100))[max(5, len(d) // 100)]) > joined:
+        return False
+    # the rim: the union's top band traces one circle in the table plane
+    h = np.concatenate([ha, hb])
+    f = np.concatenate([fa, fb]).astype(np.float64)
+    top = float(np.percentile(h, 99))  # robust to a few noisy high points
+    band = (h >= top - max(0.01, 0.1 * top)) & (h <= top)
+    # both reach the rim: the inside's wall rises to it, as the outer wall does; a short can standing in the
+    # bowl does not
+    if band[:len(ha)].sum() < 10 or band[len(ha):].sum() < 10:
+        return False
+    circ = _fit_circle(f[band])
+    if circ is None:
+        return False
+    c, r = circ
+    # both inside the rim (a segment behind the container, touching it, lies outside)
+    for fp in (fa, fb):
+        if np.mean(np.linalg.norm(fp - c, axis=1) <= r + 0.01) < 0.85:
+            return False
+    # one of them is the inside: faces up (the floor) or toward the rim's axis (the inner wall)
+    up = stats.support.plane[:3].astype(np.float32)
+    basis = stats.support.basis.astype(np.float32)
+    for fp, n in ((fa, na), (fb, nb)):
+        ok = np.abs(n).sum(-1) > 0
+        if ok.sum() < 20:
+            continue
+        n, fp = n[ok], fp[ok]
+        toward = c[None, :] - fp
+        toward /= np.maximum(np.linalg.norm(toward, axis=1, keepdims=True), 1e-9)
+        inward = np.sum((n @ basis.T) * toward, axis=1) > 0.3
+        if np.mean(inward | (n @ up > 0.7)) >= 0.6:
+            return True
+    return False
+
+
+def _fit_circle(p: np.ndarray, min_r: float = 0.02, max_r: float = 0.2) -> tuple[np.ndarray, float] | None:
+    """Least-squares circle (Kasa) through 2-D points, or None unless it is a good fit of a plausible rim
+    over at least a third of the circumference."""
+    if len(p) < 20:
+        return None
+    A = np.c_[2 * p, np.ones(len(p))]
+    sol, *_ = np.linalg.lstsq(A, (p * p).sum(1), rcond=None)
+    c = sol[:2]
+    r2 = sol[2] + c @ c
+    if r2 <= 0:
+        return None
+    r = float(np.sqrt(r2))
+    if not (min_r <= r <= max_r):
+        return None
+    res = np.linalg.norm(p - c, axis=1) - r
+    if float(np.sqrt(np.mean(res * res))) > max(0.004, 0.12 * r):
+        return None
+    ang = np.sort(np.arctan2(p[:, 1] - c[1], p[:, 0] - c[0]))
+    gaps = np.diff(np.r_[ang, ang[0] + 2 * np.pi])
+    if 2 * np.pi - gaps.max() < 2 * np.pi / 3:
+        return None
+    return c, r
