@@ -19,7 +19,8 @@ def test_empty_table_warns_and_gives_a_model_with_no_objects(tmp_path):
     with pytest.warns(PerceptionWarning, match="no objects"):
         model = build_scene_model(scan, FAST)
     assert model.objects == []
-    assert model.background_field().query(np.array([[0.0, 0.0, 0.61]]))[0] < 0  # just behind the table: inside
+    behind = model.scan_to_model @ np.array([0.0, 0.0, 0.61, 1.0])  # just behind the table (scan frame): inside
+    assert model.background_field().query(behind[None, :3])[0] < 0
 
 
 def test_object_cut_by_the_border_is_reported(tmp_path):

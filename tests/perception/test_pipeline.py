@@ -132,13 +132,22 @@ def test_one_frame_scan_with_camera_at_the_origin(shop_scan, tmp_path):
     scan = load_scan(shop_scan)
     out = write_scan(tmp_path / "one", [Frame(scan.rgb(0), scan.depth(0), np.eye(4))], scan.intrinsics)
     model = build_scene_model(load_scan(out), PerceptionConfig(labels="basic", voxel_size=0.006))
+    # the model is built in a support-aligned frame: z up along the table's normal, the origin on the table
     n, d = model.support_plane[:3], model.support_plane[3]
-    assert d > 0.5  # camera about 0.6 m above the table, on the normal's side
-    assert n @ np.array([0.0, 0.0, -1.0]) > 0.99  # looking straight down: the table faces the camera (-z)
+    assert n[2] > 0.999 and abs(d) < 0.005
+    S = model.scan_to_model
+    assert np.allclose(S[:3, :3] @ S[:3, :3].T, np.eye(3), atol=1e-9) and np.linalg.det(S[:3, :3]) > 0
+    assert np.allclose(model.poses[0], S)  # the camera's pose in the model frame (it sat at the scan's origin)
+    # the same plane in the scan's (camera) frame: the camera about 0.6 m above the table, looking straight down
+    n_scan, d_scan = S[:3, :3].T @ n, d + n @ S[:3, 3]
+    assert d_scan > 0.5 and n_scan @ np.array([0.0, 0.0, -1.0]) > 0.99
     assert len(model.objects) >= 9
     for o in model.objects:
         h = o.points @ n + d
         assert np.percentile(h, 5) > -0.005 and o.sdf is not None
+    # the simulated scan's own world (z up) needs no new frame
+    assert np.array_equal(build_scene_model(scan, PerceptionConfig(labels="basic", one_view=True,
+                                                                   voxel_size=0.006)).scan_to_model, np.eye(4))
 
 
 def test_object_missing_from_the_first_view_is_found_in_later_views(shop_scan):

@@ -323,6 +323,42 @@ def find_support(view: View, min_height: float, rng: np.random.Generator | None 
     return sup
 
 
+def support_frame(view: View, support: Support, max_tilt_deg: float = 10.0) -> np.ndarray | None:
+    """The (4, 4) transform from ``view``'s world frame to a support-aligned one, or None if its z is up already.
+
+    Imagination samples poses on a grid whose z is up (yaws about z, heights above the table), so a scan
+    whose world is a camera frame (a one-frame capture, camera at the origin: y down, z forward) is
+    perceived in a frame with z along the support's normal, the origin on the support where the first
+    view's optical axis meets it, and x along that axis projected onto the support (away from the camera).
+    """
+    n = support.plane[:3].astype(np.float64)
+    if n[2] >= np.cos(np.deg2rad(max_tilt_deg)):
+        return None
+    c = view.pose[:3, 3].astype(np.float64)
+    f = view.pose[:3, 2].astype(np.float64)  # optical axis (OpenCV: camera z)
+    x = f - (f @ n) * n
+    if np.linalg.norm(x) < 1e-6:  # looking straight down: the image's up direction is "forward"
+        x = -view.pose[:3, 1].astype(np.float64)
+        x = x - (x @ n) * n
+    x /= np.linalg.norm(x)
+    denom = f @ n
+    t = -(c @ n + float(support.plane[3])) / denom if abs(denom) > 1e-6 else 0.0
+    origin = c + max(t, 0.0) * f
+    origin = origin - (origin @ n + float(support.plane[3])) * n  # on the plane
+    R = np.stack([x, np.cross(n, x), n])  # rows: the new axes in world coordinates
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = -R @ origin
+    return T
+
+
+def transform_view(view: View, T: np.ndarray) -> View:
+    """``view`` with its world frame moved by the rigid transform ``T`` (new-from-old)."""
+    R, t = T[:3, :3].astype(np.float32), T[:3, 3].astype(np.float32)
+    return View(view.index, view.rgb, view.depth, T @ view.pose, (view.points @ R.T + t).astype(np.float32),
+                (view.normals @ R.T).astype(np.float32), view.valid)
+
+
 def _find_surfaces(view: View, sup: Support) -> list[SupportSurface]:
     """Height peaks of upward-facing points above the support, big enough to be furniture, not object tops."""
     h = sup.height(view.points)

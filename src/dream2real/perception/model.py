@@ -27,7 +27,7 @@ from dream2real.scan.camera import Intrinsics
 
 SUPPORT_ID = 0  # id used for the support surfaces in label images and fields
 FAR = 1.0  # signed distance reported outside a field's grid (metres): "free space"
-MODEL_VERSION = 1
+MODEL_VERSION = 2  # 2: scan_to_model (a support-aligned frame for scans whose world z is not up)
 
 
 @dataclass
@@ -227,6 +227,11 @@ class SceneModel:
     support_plane: np.ndarray  # (4,) a, b, c, d with unit normal pointing up: a x + b y + c z + d = 0
     config: dict[str, Any] = field(default_factory=dict)  # how it was built (back-ends, voxel size, ...)
     timings: dict[str, float] = field(default_factory=dict)
+    # (4, 4) rigid transform from the scan's world frame to this model's frame. Identity when the scan's world
+    # has z up; for a scan whose world is the camera's frame (one frame, camera at the origin) the model is
+    # built in a support-aligned frame (z along the table's normal) and every pose and point in it, and the
+    # goal poses imagined from it, are in that frame (``poses`` included)
+    scan_to_model: np.ndarray = field(default_factory=lambda: np.eye(4))
 
     def object(self, obj_id: int) -> ObjectModel:
         for o in self.objects:
@@ -260,6 +265,7 @@ class SceneModel:
         meta = {
             "version": MODEL_VERSION, "intrinsics": self.intrinsics.to_dict(), "poses": self.poses.tolist(),
             "support_plane": self.support_plane.tolist(), "config": self.config, "timings": self.timings,
+            "scan_to_model": np.asarray(self.scan_to_model, float).tolist(),
             "objects": [{**o.summary(), "extra": o.extra} for o in self.objects],
             "support": {**self.support.summary(), "extra": self.support.extra},
         }
@@ -287,4 +293,5 @@ class SceneModel:
                             "`dream2real perceive SCAN --rebuild`") from None
         return cls(Path(scan_root) if scan_root else folder.parent, Intrinsics(**meta["intrinsics"]),
                    np.asarray(meta["poses"], float), objects, support, labels, np.asarray(meta["support_plane"]),
-                   meta.get("config", {}), meta.get("timings", {}))
+                   meta.get("config", {}), meta.get("timings", {}),
+                   np.asarray(meta.get("scan_to_model", np.eye(4)), float))

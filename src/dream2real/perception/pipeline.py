@@ -47,7 +47,7 @@ def build_scene_model(scan: Scan, cfg: PerceptionConfig | None = None) -> SceneM
     """Build the instruction-independent SceneModel of ``scan`` (see docs/PERCEPTION.md)."""
     from dream2real.perception.associate import associate, pose_consistent
     from dream2real.perception.fusion import build_object, build_support
-    from dream2real.perception.geometry import find_support, make_view
+    from dream2real.perception.geometry import find_support, make_view, support_frame, transform_view
     from dream2real.perception.labels import LabelContext, make_labeler
     from dream2real.perception.segment import SEGMENTERS
 
@@ -76,6 +76,13 @@ def build_scene_model(scan: Scan, cfg: PerceptionConfig | None = None) -> SceneM
     t = time.perf_counter()
     rng = np.random.default_rng(0)
     support = find_support(views[0], cfg.min_height, rng)
+    to_model = support_frame(views[0], support)
+    if to_model is not None:  # the scan's world z is not up (a camera-frame capture): work support-aligned
+        views = [transform_view(v, to_model) for v in views]
+        rng = np.random.default_rng(0)
+        support = find_support(views[0], cfg.min_height, rng)
+    else:
+        to_model = np.eye(4)
     # views whose depth contradicts the first view under the given poses would corrupt fusion: leave them out
     kept = [views[0]]
     for v in views[1:]:
@@ -130,8 +137,8 @@ def build_scene_model(scan: Scan, cfg: PerceptionConfig | None = None) -> SceneM
         "scan_fingerprint": scan_fingerprint(scan), "support_thr": support.thr, "support_sigma": support.sigma,
         "support_surfaces": [s.height for s in support.surfaces], "warnings": notes,
     }
-    return SceneModel(scan.root, intr, scan.poses.copy(), objects, sup_model, all_labels,
-                      support.plane.astype(np.float64), config, timings)
+    return SceneModel(scan.root, intr, to_model @ scan.poses, objects, sup_model, all_labels,
+                      support.plane.astype(np.float64), config, timings, to_model)
 
 
 def _cache_matches(folder: Path, scan: Scan, cfg: PerceptionConfig) -> bool:

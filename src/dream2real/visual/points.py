@@ -150,7 +150,7 @@ def scene_fields(model: SceneModel, ids: list[int], nerf: dict[str, Any] | None 
         try:
             if i == 0:
                 field = fit_background_nerf(scan, model.labels, [o.id for o in model.objects], cfg,
-                                            bbox=_support_box(model))
+                                            bbox=_support_box(model), poses=model.poses)
             else:
                 field = fit_object_nerf(model, scan, i, cfg)
         finally:

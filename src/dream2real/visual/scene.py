@@ -10,27 +10,29 @@ from dream2real.errors import UserError
 from dream2real.visual.views import Views, masked_points
 
 
-def load_views(scan, labels: np.ndarray, view_ids: Iterable[int] | None = None
+def load_views(scan, labels: np.ndarray, view_ids: Iterable[int] | None = None, poses: np.ndarray | None = None
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Read (images, depths, labels, poses) of the chosen views of a scan."""
+    """Read (images, depths, labels, poses) of the chosen views of a scan; ``poses`` (all views) replaces the
+    scan's, e.g. a SceneModel's, which are in its support-aligned frame when the scan's world z is not up."""
     ids = list(range(scan.num_views)) if view_ids is None else list(view_ids)
     if labels.shape[0] != scan.num_views:
         raise UserError(f"labels have {labels.shape[0]} views but the scan has {scan.num_views}")
     imgs = np.stack([scan.rgb(i) for i in ids])
     deps = np.stack([scan.depth(i) for i in ids])
-    return imgs, deps, np.asarray(labels)[ids], np.asarray(scan.poses)[ids]
+    return imgs, deps, np.asarray(labels)[ids], np.asarray(scan.poses if poses is None else poses)[ids]
 
 
-def object_views(scan, labels: np.ndarray, object_id: int, view_ids: Iterable[int] | None = None) -> Views:
+def object_views(scan, labels: np.ndarray, object_id: int, view_ids: Iterable[int] | None = None,
+                 poses: np.ndarray | None = None) -> Views:
     """Views of one object: its mask is ``labels == object_id``."""
-    imgs, deps, labs, poses = load_views(scan, labels, view_ids)
+    imgs, deps, labs, poses = load_views(scan, labels, view_ids, poses)
     return Views(imgs, labs == object_id, poses, scan.intrinsics, deps)
 
 
-def background_views(scan, labels: np.ndarray, exclude: Iterable[int], view_ids: Iterable[int] | None = None
-                     ) -> Views:
+def background_views(scan, labels: np.ndarray, exclude: Iterable[int], view_ids: Iterable[int] | None = None,
+                     poses: np.ndarray | None = None) -> Views:
     """Views of everything but the ``exclude`` objects, whose pixels are not supervised."""
-    imgs, deps, labs, poses = load_views(scan, labels, view_ids)
+    imgs, deps, labs, poses = load_views(scan, labels, view_ids, poses)
     ex = np.isin(labs, list(exclude))
     return Views(imgs, ~ex, poses, scan.intrinsics, deps, ignore=ex)
 
@@ -48,7 +50,7 @@ def fit_object_nerf(scene_model, scan, object_id: int, cfg=None, view_ids: Itera
     from dream2real.visual.voxel_nerf import VoxelNerfConfig
 
     obj = scene_model.object(object_id)
-    views = object_views(scan, scene_model.labels, object_id, view_ids)
+    views = object_views(scan, scene_model.labels, object_id, view_ids, scene_model.poses)
     lo, hi = (np.array(x, np.float64) for x in obj.bbox)
     # the underside is never seen: let the box reach down to the support plane (a x + b y + c z + d = 0)
     a, b, c, d = np.asarray(scene_model.support_plane, float)
@@ -65,12 +67,12 @@ def fit_object_nerf(scene_model, scan, object_id: int, cfg=None, view_ids: Itera
 
 def fit_background_nerf(scan, labels: np.ndarray, exclude: Iterable[int], cfg=None,
                         bbox: tuple[np.ndarray, np.ndarray] | None = None, view_ids: Iterable[int] | None = None,
-                        z_range: tuple[float, float] | None = None):
+                        z_range: tuple[float, float] | None = None, poses: np.ndarray | None = None):
     """Background field: every pixel but those of ``exclude``; the box defaults to the observed points'
     1st-99th percentiles (robust to stray far readings), optionally clipped in z."""
     from dream2real.visual.voxel_nerf import background_config, train_voxel_nerf
 
-    views = background_views(scan, labels, exclude, view_ids)
+    views = background_views(scan, labels, exclude, view_ids, poses)
     pts, cols = masked_points(views, stride=2)
     if bbox is None:
         if not len(pts):
