@@ -133,13 +133,12 @@ def _one_container(lab: np.ndarray, stats: _Stats, a: int, b: int, joined: float
     d, _ = cKDTree(big).query(small, k=1)
     if float(np.partition(d, max(5, len(d) // 100))[max(5, len(d) // 100)]) > joined:
         return False
-    # the rim: the union's top band traces one circle in the table plane
+    # the rim: the union's top band traces one circle in the table plane; both reach it (the inside's wall
+    # rises to the rim, as the outer wall does; a short can standing in the bowl does not)
     h = np.concatenate([ha, hb])
     f = np.concatenate([fa, fb]).astype(np.float64)
-    top = float(np.percentile(h, 99))  # robust to a few noisy high points
-    band = (h >= top - max(0.01, 0.1 * top)) & (h <= top)
-    # both reach the rim: the inside's wall rises to it, as the outer wall does; a short can standing in the
-    # bowl does not
+    top = float(np.percentile(h, 99))
+    band = _rim_band(h, top)
     if band[:len(ha)].sum() < 10 or band[len(ha):].sum() < 10:
         return False
     circ = _fit_circle(f[band])
@@ -151,19 +150,38 @@ def _one_container(lab: np.ndarray, stats: _Stats, a: int, b: int, joined: float
         if np.mean(np.linalg.norm(fp - c, axis=1) <= r + 0.01) < 0.85:
             return False
     # one of them is the inside: faces up (the floor) or toward the rim's axis (the inner wall)
-    up = stats.support.plane[:3].astype(np.float32)
-    basis = stats.support.basis.astype(np.float32)
     for fp, n in ((fa, na), (fb, nb)):
         ok = np.abs(n).sum(-1) > 0
-        if ok.sum() < 20:
-            continue
-        n, fp = n[ok], fp[ok]
-        toward = c[None, :] - fp
-        toward /= np.maximum(np.linalg.norm(toward, axis=1, keepdims=True), 1e-9)
-        inward = np.sum((n @ basis.T) * toward, axis=1) > 0.3
-        if np.mean(inward | (n @ up > 0.7)) >= 0.6:
-            return True
+        if ok.sum() >= 20:
+            inward, up = facing_inside(n[ok], fp[ok], c, stats.support)
+            if np.mean(inward | up) >= 0.6:
+                return True
     return False
+
+
+def _rim_band(h: np.ndarray, top: float) -> np.ndarray:
+    return (h >= top - max(0.01, 0.1 * top)) & (h <= top)
+
+
+def rim_circle(h: np.ndarray, f2: np.ndarray) -> tuple[np.ndarray, float, float] | None:
+    """(centre, radius, height) of the rim of an open round container: its top band (heights ``h`` above
+    the support) traces a circle in the support plane (``f2``, in-plane coordinates); None otherwise."""
+    if len(h) < 20:
+        return None
+    top = float(np.percentile(h, 99))  # robust to a few noisy high points
+    circ = _fit_circle(f2[_rim_band(h, top)].astype(np.float64))
+    return None if circ is None else (circ[0], circ[1], top)
+
+
+def facing_inside(n: np.ndarray, f2: np.ndarray, centre: np.ndarray, support: Support
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Per point with normal ``n`` at in-plane position ``f2``: (faces the vertical axis through ``centre``,
+    faces up)."""
+    up = support.plane[:3].astype(np.float32)
+    toward = centre[None, :] - f2
+    toward = toward / np.maximum(np.linalg.norm(toward, axis=1, keepdims=True), 1e-9)
+    inward = np.sum((n @ support.basis.T.astype(np.float32)) * toward, axis=1) > 0.3
+    return inward, n @ up > 0.7
 
 
 def _fit_circle(p: np.ndarray, min_r: float = 0.02, max_r: float = 0.2) -> tuple[np.ndarray, float] | None:

@@ -194,9 +194,61 @@ def object_field(f: Fused, pts: np.ndarray, views: list[View], labels: list[np.n
     c = _centres(lo, vs, dims)
     tol = max(1.0 * vs, 2.5 * support.sigma, 0.003)
     occ = carve(c, views, labels, oid, intr, tol) & (support.height(c) > 0)
+    if len(views) == 1:  # one view leaves the inside of a bowl or mug behind its near wall uncarved
+        occ &= ~open_interior(c, views[0], labels[0] == oid, support, vs)
     dist = surface_distance(f, pts, c, vs)
     sd = np.where(occ, -dist, dist).astype(np.float32)
     return VoxelField(lo.astype(np.float64), float(vs), sd.reshape(dims))
+
+
+def open_interior(centres: np.ndarray, view: View, mask: np.ndarray, support: Support, vs: float) -> np.ndarray:
+    """Voxels inside a round container's rim that one view could not see (behind its near wall), as free.
+
+    The prior: a bowl, mug or cup seen from above is open and about rotationally symmetric. Its top edge
+    traces a circle on the table plane (:func:`~dream2real.perception.fragments.rim_circle`), part of its
+    inner wall is seen facing the rim's axis, and the inner radius at each height is where that wall is.
+    Space within that radius, above the lowest inside point seen and below the rim, is empty, though the
+    near wall hides it. Objects that are not open containers are left as carved.
+    """
+    from dream2real.perception.fragments import facing_inside, rim_circle
+
+    free = np.zeros(len(centres), bool)
+    m = mask & view.valid & (np.abs(view.normals).sum(-1) > 0)
+    if m.sum() < 100:
+        return free
+    P, N = view.points[m], view.normals[m]
+    h, f2 = support.height(P), support.to_plane2d(P).astype(np.float64)
+    rim = rim_circle(h, f2)
+    if rim is None:
+        return free
+    cen, r, top = rim
+    rad = np.linalg.norm(f2 - cen, axis=1)
+    inward, up = facing_inside(N, f2, cen, support)
+    # seen through the opening: the line of sight crosses the rim's plane inside the circle (the outer wall
+    # below the rim is seen past it, from outside)
+    cam = view.pose[:3, 3].astype(np.float32)
+    hc = float(support.height(cam[None])[0])
+    if hc <= top:
+        return free
+    s = np.clip((hc - top) / np.maximum(hc - h, 1e-6), 0.0, 1.0)[:, None]
+    cross = support.to_plane2d(cam[None] + s * (P - cam[None])).astype(np.float64)
+    through = np.linalg.norm(cross - cen, axis=1) < r - 0.005
+    inside = through & (inward | up) & (rad < r - 0.005) & (h < top - 0.01)
+    wall = inside & inward & ~up
+    if inside.sum() < max(50, 0.05 * len(P)) or wall.sum() < 20:
+        return free
+    # the inner radius against height, from the wall seen (1 cm bands with enough points; flat beyond them)
+    edges = np.arange(float(h[wall].min()), top + 0.01, 0.01)
+    bands = [(0.5 * (a + b), float(np.median(rad[wall & (h >= a) & (h < b)])))
+             for a, b in zip(edges[:-1], edges[1:], strict=True) if np.sum(wall & (h >= a) & (h < b)) >= 10]
+    if not bands:
+        return free
+    hb, rb = np.array(bands).T
+    hv = support.height(centres)
+    rc = np.linalg.norm(support.to_plane2d(centres).astype(np.float64) - cen, axis=1)
+    margin = max(vs, 0.005)
+    floor = float(np.percentile(h[inside], 1))  # the lowest inside point seen (robust to a stray one)
+    return (hv > floor + margin) & (hv < top) & (rc < np.interp(hv, hb, rb) - margin)
 
 
 def support_field(support: Support, bg_points: np.ndarray, lo: np.ndarray, hi: np.ndarray,
