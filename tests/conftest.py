@@ -14,7 +14,7 @@ os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
 REAL_TABLETOP = Path(__file__).resolve().parents[2] / "shared" / "data" / "real-tabletop"
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def real_tabletop_dir() -> Path:
     """The shared real RGB-D frames (never copied into the repo); skip when absent."""
     d = Path(os.environ.get("DREAM2REAL_REAL_TABLETOP", REAL_TABLETOP))
