@@ -6,6 +6,8 @@ import argparse
 import time
 from pathlib import Path
 
+import numpy as np
+
 NAME = "perceive"
 HELP = "build the scene model of a scan (objects, names, meshes, distance fields), cached in SCAN/scene_model"
 ORDER = 30
@@ -53,6 +55,9 @@ def run(args: argparse.Namespace) -> int:
     n_views = len(model.config.get("used_views", []))
     print(f"{how} scene model of {args.scan} ({n_views} views, labels: {model.config.get('labeler', '?')}) "
           f"in {dt:.1f} s")
+    if not np.allclose(model.scan_to_model, np.eye(4)):
+        print("the scan's world z is not up: the model (centroids below, goal poses) is in a support-aligned frame, "
+              "z up from the table; scan_to_model in scene_model/model.json converts (docs/REAL_SCANS.md)")
     rows = [("id", "name", "description", "size (cm)", "centroid (m)")]
     for o in model.objects:
         rows.append((str(o.id), o.name, o.description, " x ".join(f"{100 * s:.1f}" for s in o.size),
