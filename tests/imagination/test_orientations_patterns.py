@@ -6,7 +6,7 @@ import numpy as np
 import trimesh
 
 from dream2real.imagination import ImagineConfig
-from dream2real.imagination.poses import axis_rotations, build_grid, principal_axes
+from dream2real.imagination.poses import axis_rotations, build_grid, principal_axes, solid_points
 from dream2real.imagination.relations import RefBox, RelationGeometry, upright_preference
 from dream2real.language.rules import wants_upright
 from dream2real.language.taskspec import Relation, TaskSpec
@@ -116,7 +116,7 @@ def test_x_gap_found_with_strays():
         assert len(gaps) == 1 and np.linalg.norm(gaps[0] - sites[gap]) < 0.006
 
 
-def test_settle_lowers_a_turned_object_onto_its_support_only():
+def test_settle_lowers_an_object_onto_its_support():
     from dream2real.imagination.pipeline import settle
 
     scene = build_scene()
@@ -130,5 +130,7 @@ def test_settle_lowers_a_turned_object_onto_its_support_only():
     T[:3, 3] = [0.15, 0.15, grid.zs[1] - grid.low[o]]  # hovering one grid step above the lowest height
     drop = settle(scene, bottle, grid, cfg, T, 1)
     assert 0 < drop <= grid.zs[1] - grid.zs[0] + 1e-9
-    T[:3, :3] = np.eye(3)  # the scanned up direction: its underside was never seen, no settling
-    assert settle(scene, bottle, grid, cfg, T, 1) == 0.0
+    # as scanned: its underside was never seen, but its solid (the field) bounds it, so it settles as well
+    T[:3, :3] = np.eye(3)
+    T[2, 3] = grid.zs[1] - (solid_points(bottle) - bottle.centroid)[:, 2].min()
+    assert 0 < settle(scene, bottle, grid, cfg, T, 1) <= grid.zs[1] - grid.zs[0] + 1e-9

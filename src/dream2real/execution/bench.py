@@ -151,6 +151,7 @@ def run_task(scene, task: Task, cfg: ExecutionConfig) -> dict[str, Any]:
     return {"task": task.name, "outcome": res.outcome, "in_region": bool(inside),
             "position_error_m": res.position_error_m, "orientation_error_deg": res.orientation_error_deg,
             "goals_unreachable": res.goals_unreachable, "goal_index": res.goal_index,
+            "place_raise_m": res.place_raise_m,
             "planning_ms": [round(p["time_s"] * 1000, 1) for p in res.planning],
             "time_s": round(time.perf_counter() - t0, 1)}
 
@@ -181,6 +182,7 @@ def run_task_imagine(scene, task: Task, cfg: ExecutionConfig, views: int = 8) ->
     return {"task": task.name, "outcome": rec["outcome"], "in_region": bool(rec["in_success_region"]),
             "position_error_m": rec["position_error_m"], "orientation_error_deg": rec["orientation_error_deg"],
             "goals_unreachable": rec["goals_unreachable"], "goal_index": rec["goal_index"],
+            "place_raise_m": rec.get("place_raise_m"),
             "planning_ms": [round(p["time_s"] * 1000, 1) for p in rec["planning"]],
             "time_s": round(time.perf_counter() - t0, 1)}
 

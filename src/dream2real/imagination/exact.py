@@ -14,6 +14,7 @@ import time
 import numpy as np
 
 from dream2real.imagination.config import ImagineConfig
+from dream2real.imagination.poses import field_surface
 from dream2real.perception.model import ObjectModel, SceneModel
 
 
@@ -22,11 +23,14 @@ def _background_objects(model: SceneModel, movable_id: int) -> list[ObjectModel]
 
 
 def _surface_samples(obj: ObjectModel, n: int, seed: int = 0) -> np.ndarray:
+    """Samples of the moved object's mesh plus its field's zero level set: a TSDF mesh holds only the observed
+    surface, while the object is solid down to its support (the same solid as :mod:`.validity`'s)."""
     import trimesh
 
     mesh = trimesh.Trimesh(obj.mesh_vertices, obj.mesh_triangles, process=False)
     pts, _ = trimesh.sample.sample_surface(mesh, n, seed=seed)
-    return np.concatenate([pts, obj.mesh_vertices]).astype(np.float32)
+    extra = [field_surface(obj.sdf)] if obj.sdf is not None else []
+    return np.concatenate([pts, obj.mesh_vertices, *extra]).astype(np.float32)
 
 
 def _inside(scenes: list, pts: np.ndarray) -> np.ndarray:

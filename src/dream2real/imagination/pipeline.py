@@ -10,7 +10,7 @@ import numpy as np
 
 from dream2real.errors import UserError
 from dream2real.imagination.config import ImagineConfig
-from dream2real.imagination.poses import CandidateGrid, build_grid, quaternion_xyzw
+from dream2real.imagination.poses import CandidateGrid, build_grid, quaternion_xyzw, solid_points
 from dream2real.imagination.scorers import SCORERS, ScoringContext
 from dream2real.imagination.search import search
 from dream2real.imagination.validity import ValidityResult, check_grid
@@ -88,19 +88,16 @@ def settle(model, movable, grid: CandidateGrid, cfg: ImagineConfig, T: np.ndarra
     """How far the chosen pose (at height index ``k``) can be lowered, at most to the next lower grid height,
     and stay physically valid.
 
-    Only for an object turned onto another side (its new underside was seen by the scan). The height grid
-    is coarse (about 1 cm on the shelf), so the lowest valid height of a column can hover
-    up to a step above its support; this checks poses ``step`` apart below it with the per-point check
-    (:func:`check_poses`, the same definitions) and returns the largest drop reached without an invalid pose
-    or a contact (points of the object inside the background's surface).
+    The height grid is coarse (about 1 cm on the shelf, 2-3 cm on tabletops), so the lowest valid height of a
+    column can hover up to a step above its support (a bowl's floor); this checks poses ``step`` apart below
+    it with the per-point check (:func:`check_poses`, the same definitions) and returns the largest drop
+    reached without an invalid pose or a contact (the object's solid inside the background's surface). The
+    solid (:func:`.poses.solid_points`) reaches the unseen underside of an object resting as scanned, so
+    that one settles too without sinking into its support.
     """
     from dream2real.imagination.validity import check_poses
 
     if len(grid.zs) < 2 or k < 1:  # never below the grid's lowest height (just above the support plane)
-        return 0.0
-    if T[2, 2] > 0.9:
-        # still resting on the side it was scanned on (a yaw at most): that underside was never seen, so its
-        # points stop short of the object's true bottom and a contact test would sink it into the support
         return 0.0
     dz = float(grid.zs[k] - grid.zs[k - 1])
     n = int(np.floor(dz / step + 1e-9))
@@ -116,7 +113,7 @@ def settle(model, movable, grid: CandidateGrid, cfg: ImagineConfig, T: np.ndarra
     from dream2real.perception.model import union_fields
 
     fld = union_fields(background_fields(model, movable.id))
-    q = (movable.points - movable.centroid).astype(np.float32) @ T[:3, :3].T.astype(np.float32)
+    q = (solid_points(movable) - movable.centroid).astype(np.float32) @ T[:3, :3].T.astype(np.float32)
     for i, tr in enumerate(trans):
         if fld.query((q + tr.astype(np.float32)).reshape(-1, 3)).min() < 0:
             ok[i:] = False

@@ -10,7 +10,8 @@ goes), so a scanned point ``p`` moves to ``R (p - c) + t``. The pose of the obje
 Grid axes: ``xs`` and ``ys`` are centroid positions; ``zs`` are heights of the object's *lowest
 point* (so every orientation can rest on the same support levels); the centroid height of
 candidate ``(i, j, k, o)`` is ``zs[k] - low[o]``. Score and validity arrays have shape
-``(X, Y, Z, O)``.
+``(X, Y, Z, O)``. The lowest point and the extents are those of the object's *solid*
+(:func:`solid_points`), not only of its observed surface.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from scipy.spatial.transform import Rotation
 
 from dream2real.errors import UserError
 from dream2real.imagination.config import ImagineConfig
-from dream2real.perception.model import ObjectModel, SceneModel
+from dream2real.perception.model import ObjectModel, SceneModel, VoxelField
 
 
 def yaw_rotations(n: int) -> np.ndarray:
@@ -115,9 +116,9 @@ class CandidateGrid:
     ys: np.ndarray  # (Y,) centroid y
     zs: np.ndarray  # (Z,) height of the lowest point
     rotations: np.ndarray  # (O, 3, 3)
-    low: np.ndarray  # (O,) lowest z of the rotated object-frame points
-    ext_lo: np.ndarray  # (O, 3) rotated object-frame bbox min
-    ext_hi: np.ndarray  # (O, 3) rotated object-frame bbox max
+    low: np.ndarray  # (O,) lowest z of the rotated object-frame solid (see ``solid_points``)
+    ext_lo: np.ndarray  # (O, 3) rotated object-frame bbox min of the solid
+    ext_hi: np.ndarray  # (O, 3) rotated object-frame bbox max of the solid
     centroid: np.ndarray  # (3,) original centroid = object-frame origin
     workspace: Workspace
     axes: np.ndarray | None = None  # (3, 3) the object's principal axes (columns, longest first), scanned pose
@@ -156,6 +157,38 @@ class CandidateGrid:
         return T
 
 
+def field_surface(fld: VoxelField) -> np.ndarray:
+    """(M, 3) float32 points of a field's zero level set: its sign changes along the lattice edges, placed by
+    linear interpolation (where the field's trilinear interpolant crosses zero on each edge)."""
+    v = fld.values
+    solid = v < 0
+    out = []
+    for axis in range(3):
+        n = v.shape[axis]
+        a, b = (np.take(v, np.arange(0, n - 1), axis), np.take(v, np.arange(1, n), axis))
+        edge = np.take(solid, np.arange(0, n - 1), axis) != np.take(solid, np.arange(1, n), axis)
+        idx = np.argwhere(edge).astype(np.float64)
+        va, vb = a[edge], b[edge]
+        idx[:, axis] += va / (va - vb)  # the two ends have opposite signs, so va != vb
+        out.append(idx)
+    pts = np.concatenate(out) if out else np.zeros((0, 3))
+    return (fld.origin + fld.voxel_size * pts).astype(np.float32)
+
+
+def solid_points(obj: ObjectModel) -> np.ndarray:
+    """(N, 3) world points that bound the object's solid: its observed surface points plus the zero level set
+    of its signed-distance field.
+
+    Cameras see a resting object's top and sides only, so its observed points stop millimetres to centimetres
+    above the support, while its field (carved down to the support) is solid down to it: a pose's lowest point
+    and extents must be the solid's, or imagined goals sink into their support.
+    """
+    pts = np.asarray(obj.points, np.float32)
+    if obj.sdf is None:
+        return pts
+    return np.concatenate([pts, field_surface(obj.sdf)])
+
+
 def principal_axes(q: np.ndarray) -> np.ndarray:
     """Proper rotation A (columns = the point cloud's principal axes, longest extent first).
 
@@ -192,7 +225,7 @@ def build_grid(model: SceneModel, movable: ObjectModel, cfg: ImagineConfig) -> C
     if cfg.orientations == "axis24":
         # 6-DoF: align the object's own principal axes with the world's in each of the 24 ways
         rots = np.einsum("oij,kj->oik", rots, axes)
-    rq = np.einsum("oij,nj->oni", rots, q)
+    rq = np.einsum("oij,nj->oni", rots, solid_points(movable).astype(np.float64) - c)
     ext_lo, ext_hi = rq.min(1), rq.max(1)
     foot = ext_hi[:, :2] - ext_lo[:, :2]
     room = ws.hi[:2] - ws.lo[:2]

@@ -11,6 +11,8 @@ arbitrary poses.
 Definitions (shared by both paths and the exact mesh check in :mod:`.exact`):
 - colliding: some point of the moved object lies deeper than ``collision_tolerance`` inside the
   background (support + every other object, distractors included: they are physically there);
+- the moved object is its solid (observed points plus its field's zero level set, see
+  :func:`.poses.solid_points`): the lowest point and extents are the solid's;
 - supported: some point within ``support_band`` of the object's lowest point has background
   within ``support_gap`` below it (or rests inside it, within the collision tolerance);
 - stable: still supported when shifted by ``stability_shift`` in +x, -x, +y and -y;
@@ -28,7 +30,7 @@ import numpy as np
 import scipy.fft as sfft
 
 from dream2real.imagination.config import ImagineConfig
-from dream2real.imagination.poses import CandidateGrid
+from dream2real.imagination.poses import CandidateGrid, solid_points
 from dream2real.perception.model import FAR, ObjectModel, SceneModel, VoxelField
 from dream2real.utils.progress import progress
 
@@ -588,7 +590,7 @@ def check_poses(model: SceneModel, movable: ObjectModel, rotations: np.ndarray, 
     from dream2real.perception.model import union_fields
 
     fld = union_fields(background_fields(model, movable.id))
-    q = (movable.points - movable.centroid).astype(np.float32)
+    q = (solid_points(movable) - movable.centroid).astype(np.float32)
     n = len(rotations)
     coll = np.zeros(n, bool)
     sup = np.zeros((5, n), bool)
