@@ -43,7 +43,8 @@ def test_random_scorer_is_seeded(scene):
 def test_ablation_switches_run(scene):
     r = imagine(scene, make_task(), CFG.replace(smoothing=False, coarse_to_fine=False, show_distractors=True,
                                                 visual_model="one_view"), show_progress=False)
-    assert r.counts["scored"] == r.counts["valid"]
+    # dense: every valid pose not hovering over a valid one below it (see lowest_of_stacks)
+    assert r.counts["scored"] == r.counts["resting"] and 0 < r.counts["resting"] <= r.counts["valid"]
 
 
 def test_write_run(scene, tmp_path):
@@ -133,3 +134,13 @@ def test_cli_bad_grid(tmp_path, fake_perception, capsys):
     rc = main(["imagine", str(tmp_path), "put the ball next to the block", "--out", str(tmp_path / "r"),
                "--grid", "huge"])
     assert rc == 2 and "--grid" in capsys.readouterr().err
+
+
+def test_lowest_of_stacks_keeps_one_pose_per_run_of_valid_heights():
+    from dream2real.imagination.pipeline import lowest_of_stacks
+
+    v = np.zeros((1, 2, 6, 1), bool)
+    v[0, 0, [1, 2, 3, 5], 0] = True  # resting at height 1 (2 and 3 hover above it), and on something at 5
+    v[0, 1, [0], 0] = True
+    out = lowest_of_stacks(v)
+    assert np.flatnonzero(out[0, 0, :, 0]).tolist() == [1, 5] and np.flatnonzero(out[0, 1, :, 0]).tolist() == [0]

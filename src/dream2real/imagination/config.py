@@ -90,6 +90,9 @@ class ImagineConfig:
     support_band: float = 0.01  # the object's points within this height of its lowest point
     stability_shift: float = 0.01  # still supported when shifted this far in +-x and +-y
     height_clearance: float = 0.003  # lowest height of the grid above the support plane
+    # more heights than grid[2] where needed to keep them at most this far apart (0: off). Under support_gap, every
+    # floor (a bowl's, a box's) has a height within reach above it, and settle then lowers the goal onto it
+    max_height_step: float = 0.016
     settle: bool = True  # lower the chosen pose (within one height step) while it stays valid
     max_voxels: int = 4_000_000  # cap on the background lattice (memory); the voxel grows to fit
 
@@ -112,6 +115,8 @@ class ImagineConfig:
             raise UserError("render size must be between 16 and 2048 pixels")
         if self.batch_size < 1 or self.top_k < 1 or self.goal_candidates < 1:
             raise UserError("batch size, top-k and the number of goal candidates must be >= 1")
+        if self.max_height_step < 0:
+            raise UserError(f"max_height_step must be >= 0 (0: off), got {self.max_height_step}")
 
     @classmethod
     def preset(cls, name: str, **overrides: Any) -> ImagineConfig:

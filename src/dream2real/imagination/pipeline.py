@@ -83,6 +83,15 @@ def _visible(task, cfg: ImagineConfig) -> list[int]:
     return ids
 
 
+def lowest_of_stacks(valid: np.ndarray) -> np.ndarray:
+    """The valid poses whose next lower height (same x, y, orientation) is not valid: the others hover a height
+    step or more above a support within reach (the gap exceeds the step), the same placement as the one below,
+    which :func:`settle` would lower them to. Scoring only these keeps the cost of finer heights down."""
+    out = valid.copy()
+    out[:, :, 1:] &= ~valid[:, :, :-1]
+    return out
+
+
 def settle(model, movable, grid: CandidateGrid, cfg: ImagineConfig, T: np.ndarray, k: int,
            step: float = 0.001) -> float:
     """How far the chosen pose (at height index ``k``) can be lowered, at most to the next lower grid height,
@@ -148,8 +157,10 @@ def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool |
                                f"{grid.workspace.to_dict()['min'][:2]}..{grid.workspace.to_dict()['max'][:2]}: "
                                f"{vres.why_none()}")
 
+    resting = lowest_of_stacks(vres.valid)
+    counts["resting"] = int(resting.sum())
     t = time.perf_counter()
-    ctx = ScoringContext(model, task, grid, cfg, vres.valid)
+    ctx = ScoringContext(model, task, grid, cfg, resting)
     scorer = SCORERS.create(cfg.scorer, ctx)
     timings["scorer_load"] = time.perf_counter() - t
     size = cfg.render_size or getattr(scorer, "input_size", 0) or 224
@@ -175,10 +186,10 @@ def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool |
 
     t = time.perf_counter()
     batch = cfg.batch_size if scorer.needs_images else 65536
-    res = search(vres.valid, score_fn, coarse_to_fine=cfg.coarse_to_fine, smoothing=cfg.smoothing,
+    res = search(resting, score_fn, coarse_to_fine=cfg.coarse_to_fine, smoothing=cfg.smoothing,
                  sigma=cfg.smooth_sigma, size=cfg.smooth_size, stride=cfg.c2f_stride, modes=cfg.c2f_modes,
                  fraction=cfg.c2f_fraction, batch=batch, top_k=cfg.top_k, candidates=cfg.goal_candidates,
-                 show_progress=show_progress)
+                 show_progress=show_progress, heights=cfg.grid[2])
     total = time.perf_counter() - t
     timings["render"] = acc["render"]
     timings["score"] = acc["score"]

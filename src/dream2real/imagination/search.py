@@ -152,8 +152,12 @@ def _finalise(ev: _Evaluator, do_smooth: bool, sigma: float, size: int, top_k: i
 def search(valid: np.ndarray, score_fn: Callable[[np.ndarray], np.ndarray], *, coarse_to_fine: bool = True,
            smoothing: bool = True, sigma: float = 0.7, size: int = 3, stride: int = 0, modes: int = 6,
            fraction: float = 0.04, batch: int = 256, top_k: int = 8, candidates: int = 0,
-           show_progress: bool | None = None) -> SearchResult:
-    """Score valid cells of ``valid`` (X, Y, Z, O) with ``score_fn(flat_indices)`` and pick the best."""
+           show_progress: bool | None = None, heights: int | None = None) -> SearchResult:
+    """Score valid cells of ``valid`` (X, Y, Z, O) with ``score_fn(flat_indices)`` and pick the best.
+
+    ``heights``: the number of heights the coarse budget and the number of refined modes are sized for (default
+    Z): heights added only to bring floors within reach hold few extra placements and need no extra budget.
+    """
     ev = _Evaluator(valid, score_fn, batch, show_progress)
     n_valid = int(valid.sum())
     levels: list[dict] = []
@@ -161,13 +165,15 @@ def search(valid: np.ndarray, score_fn: Callable[[np.ndarray], np.ndarray], *, c
         levels.append({"stride": 1, "scored": ev(np.nonzero(valid.reshape(-1))[0], "scoring (dense)")})
         return _finalise(ev, smoothing, sigma, size, top_k, levels, candidates)
     if stride <= 0:
-        budget = 0.5 * fraction * valid.size
+        nz = valid.shape[2] if heights is None else min(valid.shape[2], heights)
+        budget = 0.5 * fraction * valid.size * nz / valid.shape[2]
         stride = 2
         while stride < 64 and len(_block_representatives(valid, stride)) > budget:
             stride *= 2
     reps = _block_representatives(valid, stride)
     # many (height, orientation) slices (6-DoF grids) hold many separate modes: refine more of them
-    modes = modes * max(1, int(round(np.sqrt(valid.shape[2] * valid.shape[3] / 8))))
+    nz = valid.shape[2] if heights is None else min(valid.shape[2], heights)
+    modes = modes * max(1, int(round(np.sqrt(nz * valid.shape[3] / 8))))
     levels.append({"stride": stride, "scored": ev(reps, f"scoring (coarse, stride {stride})")})
     st = stride
     while True:
