@@ -57,3 +57,16 @@ def test_pepper_can_goes_inside_a_bowl(frame0, bowl):
     assert np.linalg.norm(res.goal_position[:2] - cen) < r - 0.01  # within the rim
     assert moved[:, 2].min() < top - 0.02  # sunk into the bowl, not standing on its rim
     assert moved[:, 2].min() > 0.003  # and not through the bowl's floor onto the table
+
+
+def test_result_gives_the_goal_in_the_scan_frame_too(frame0):
+    model, ids = frame0
+    res = imagine(model, _task(model, ids, "pepper can", "inside", "white bowl"),
+                  ImagineConfig(scorer="relations"), show_progress=False)
+    sf = res.to_dict()["goal"]["scan_frame"]
+    S = model.scan_to_model
+    c_scan = np.linalg.inv(S) @ np.r_[model.object(ids["pepper can"]).centroid, 1.0]  # scanned centroid, camera frame
+    goal_scan = np.array(sf["motion"]) @ c_scan
+    assert np.allclose(goal_scan[:3], np.array(sf["transform"])[:3, 3], atol=1e-5)
+    assert np.allclose(S @ goal_scan, np.r_[res.goal_position, 1.0], atol=1e-5)
+    assert goal_scan[2] > 0.3  # in front of the camera (OpenCV z forward), where the table is

@@ -47,6 +47,7 @@ class ImagineResult:
     config: ImagineConfig | None = None
     notes: list[str] = field(default_factory=list)
     candidates: list[dict[str, Any]] = field(default_factory=list)  # goal candidates for execution, best first
+    scan_to_model: np.ndarray | None = None  # the SceneModel's frame (see SceneModel.scan_to_model)
 
     def to_dict(self) -> dict[str, Any]:
         r = lambda a, n=6: np.round(np.asarray(a, float), n).tolist()  # noqa: E731
@@ -60,6 +61,7 @@ class ImagineResult:
                          "points to their goal positions",
                 "scanned_centroid": r(self.grid.centroid),
                 "grid_index": list(self.best_index),
+                **self._scan_frame(r),
             },
             "score": float(self.score), "raw_score": float(self.raw_score),
             "scorer": self.scorer, "scorer_model": self.scorer_model,
@@ -74,6 +76,20 @@ class ImagineResult:
             "config": self.config.to_dict() if self.config else None,
             "notes": self.notes,
         }
+
+
+    def _scan_frame(self, r) -> dict[str, Any]:
+        """The goal in the scan's own world frame, when the model was built in a support-aligned one."""
+        S = self.scan_to_model
+        if S is None or np.allclose(S, np.eye(4)):
+            return {}
+        Si = np.linalg.inv(S)
+        return {"scan_frame": {
+            "transform": r(Si @ self.goal_transform), "motion": r(Si @ self.goal_motion @ S),
+            "scan_to_model": r(S, 8),
+            "frame": "the scan's world frame (its poses.txt); the fields above are in the scene model's "
+                     "support-aligned frame (z up from the table): transform = inv(scan_to_model) @ transform, "
+                     "motion = inv(scan_to_model) @ motion @ scan_to_model"}}
 
 
 def _visible(task, cfg: ImagineConfig) -> list[int]:
@@ -234,4 +250,4 @@ def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool |
         tuple(int(x[0]) for x in grid.unravel(np.array([best]))), top, images, res.levels,
         {"voxel": [round(float(v), 6) for v in vres.voxel], "lattice": list(vres.lattice_shape),
          "seconds": {k: round(v, 4) for k, v in vres.seconds.items()}},
-        task, cfg, notes, candidates)
+        task, cfg, notes, candidates, np.asarray(getattr(model, "scan_to_model", np.eye(4)), float))
