@@ -45,19 +45,18 @@ OBJECTS: dict[int, dict[str, list[tuple[int, int]]]] = {
                                                                                        (553, 209)],
         "teal bowl": [(275, 220)], "pepper can": [(310, 210)], "white bowl": [(420, 260)]},
 }
+# The tomato can standing on the meat tin (frames 2 and 3) shows neither a depth step nor a colour change where
+# its bottom rim rests on the tin's lid; the segmenter tells it apart as an object standing on another (the tin's
+# lid is a flat ledge at its foot), see fragments.py.
 # Known limitations, not asserted:
-# - the tomato can standing on the meat tin (frames 2 and 3). Where the can's metal bottom rim rests on the tin's
-#   gold lid the sensor shows neither a depth step nor a sharp crease (its depth is smoothed over the few pixels
-#   of lid in front of the can) nor a colour change, so the two stay one object;
 # - the drill lying down (frames 2 and 3): its battery pack meets the black handle at a concave crease with a
 #   colour change, what two touching objects show, and is a second object;
 # - the translucent water bottle (frame 3): the sensor reads through its middle, and its base is a second object.
-ALLOWED_MERGES: dict[int, set[frozenset[str]]] = {2: {frozenset({"tomato can", "meat tin"})},
-                                                  3: {frozenset({"tomato can", "meat tin"})}}
+ALLOWED_MERGES: dict[int, set[frozenset[str]]] = {}
 ALLOWED_SPLITS: dict[int, set[str]] = {2: {"drill"}, 3: {"drill", "water bottle"}}
 # Objects found, per frame: the named ones, less the allowed merges, plus the allowed splits and at most one
 # more (frame 3: a piece of the cart beyond the table's far edge, seen just above it).
-COUNTS = {0: (10, 10), 1: (10, 10), 2: (8, 10), 3: (9, 12)}
+COUNTS = {0: (10, 10), 1: (10, 10), 2: (9, 11), 3: (10, 13)}
 
 
 def _overview_dir(tmp_path: Path) -> Path:

@@ -302,8 +302,10 @@ def merge_contained(points: dict[int, np.ndarray], support: Support, first_seen:
             inside = points_in_hull(p2b, hull, margin=0.005).mean()
             # a plant's leaves on its pot, a duck's head: above the top of the larger object, over it, within 2 cm
             on_top = False
-            if not flat and np.percentile(hb, 2) >= ha.max() - 0.02 and \
-                    points_in_hull(p2b.mean(0, keepdims=True), hull, margin=0.005)[0]:
+            # (a part is much smaller than what it tops; an object standing on another, split off by the
+            # segmenter (fragments.py), can be as large as it)
+            if not flat and len(points[b]) <= 0.6 * len(points[a]) and np.percentile(hb, 2) >= ha.max() - 0.02 \
+                    and points_in_hull(p2b.mean(0, keepdims=True), hull, margin=0.005)[0]:
                 d, _ = cKDTree(points[a]).query(points[b], k=1, distance_upper_bound=0.02)
                 on_top = bool(np.isfinite(d).any())
             if (inside >= 0.7 and flat) or on_top:

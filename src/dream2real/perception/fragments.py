@@ -10,7 +10,13 @@ on whole segments:
   the outer wall; where the rim is thin and blurred the inside and the outside become two
   segments. Together their top edges trace one circle (the rim), both lie within it, and
   one of them faces inward or up: that pair is one container. A can standing in a bowl is
-  not: it rises above the rim or breaks the circle, and its surface faces outward.
+  not: it rises above the rim or breaks the circle, and its surface faces outward;
+- an object standing on another (a can on a tin) meets it at a concave crease with little
+  colour change, so the links do not cut there. The lower one's top shows as a flat ledge
+  well above the table at the foot of a tall surface rising from it: the segment is cut at
+  the ledge's height when what rises above it is tall, a good share of the segment, and
+  stands within the lower part's footprint (a drill's body overhangs its battery; a
+  bottle's shoulders slope and its cap is small; a bowl's floor lies low).
 """
 
 from __future__ import annotations
@@ -19,7 +25,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from dream2real.perception.geometry import Support, View
+from dream2real.perception.geometry import Support, View, convex_hull_2d, points_in_hull
 
 
 def refine_objects(view: View, support: Support, lab: np.ndarray, blurred: bool) -> tuple[np.ndarray, list[list[int]]]:
@@ -52,7 +58,13 @@ def refine_objects(view: View, support: Support, lab: np.ndarray, blurred: bool)
     order = sorted(groups)
     remap = np.zeros(n + 1, lab.dtype)
     remap[order] = np.arange(1, len(order) + 1)
-    return remap[lab], [groups[i] for i in order]
+    lab, groups = remap[lab], [groups[i] for i in order]
+    for i in range(1, len(groups) + 1):  # a split piece comes from the same old labels as its segment
+        top = _stacked_top(lab == i, stats, k)
+        if top is not None:
+            lab[top] = len(groups) + 1
+            groups.append(list(groups[i - 1]))
+    return lab, groups
 
 
 class _Stats:
@@ -206,3 +218,57 @@ def _fit_circle(p: np.ndarray, min_r: float = 0.02, max_r: float = 0.2) -> tuple
     if 2 * np.pi - gaps.max() < 2 * np.pi / 3:
         return None
     return c, r
+
+
+def _stacked_top(m: np.ndarray, stats: _Stats, k: int, min_ledge: float = 0.025, min_rise: float = 0.05
+                 ) -> np.ndarray | None:
+    """Pixels of an object standing on another within segment ``m``, or None (see the module's notes).
+
+    The ledge: upward-facing pixels (normals within 25 degrees of the support's), at least ``min_ledge``
+    above the table and ``min_rise`` below the segment's top, bunched at one height (the densest
+    centimetre); the largest piece more than 1 cm above it that touches it in the image is the upper object.
+    """
+    n = int(m.sum())
+    if n < 200:
+        return None
+    (sl,) = ndimage.find_objects(m.astype(np.int8))
+    sub = m[sl]
+    h = stats.h_all[sl][sub]
+    up = stats.view.normals[sl][sub] @ stats.support.plane[:3].astype(np.float32)
+    top = float(np.percentile(h, 99))
+    led = (up > 0.9) & (h > min_ledge) & (h < top - min_rise)
+    if led.sum() < 0.02 * n:
+        return None
+    hist, edges = np.histogram(h[led], bins=np.arange(min_ledge, top, 0.005))
+    j = int(np.argmax(hist[:-1] + hist[1:])) if len(hist) > 1 else 0
+    led &= (h >= edges[j]) & (h < edges[j] + 0.01)
+    if led.sum() < 0.02 * n:
+        return None
+    hl = float(np.median(h[led]))
+    upper, lower = h > hl + 0.01, h < hl + 0.005
+    # both parts sizeable: a bottle's cap or a box's lip is a small share; a ledge near an object's foot
+    # (a bowl's floor) has little below it
+    if upper.mean() < 0.25 or lower.mean() < 0.15:
+        return None
+    img, ledge_img = np.zeros(sub.shape, bool), np.zeros(sub.shape, bool)
+    img[sub], ledge_img[sub] = upper, led
+    cc, nc = ndimage.label(img)
+    near = ndimage.binary_dilation(ledge_img, _disk(6 * k))  # a blurred sensor rounds the crease over a few px
+    touch = np.bincount(cc[near & img], minlength=nc + 1)
+    size = np.bincount(cc.ravel(), minlength=nc + 1)
+    size[0] = 0
+    c = int(np.argmax(size * (touch >= 5 * k)))
+    if c == 0 or size[c] < 0.25 * n:
+        return None
+    piece = cc[sub] == c
+    # it stands on the lower part: its footprint within the lower part's (the ledge and the sides below it;
+    # not the foot of an overhanging body, level with the ledge)
+    f = stats.p2_all[sl][sub].astype(np.float64)
+    hull, _ = convex_hull_2d(f[led | (h < hl - 0.005)])
+    # (from one view the lid's far side hides behind the upper object: allow a few points beyond it)
+    if np.mean(points_in_hull(f[piece], hull, margin=0.01)) < 0.9:
+        return None
+    out = np.zeros(m.shape, bool)
+    out[sl] = cc == c
+    return out
+
