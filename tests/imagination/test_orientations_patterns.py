@@ -134,3 +134,19 @@ def test_settle_lowers_an_object_onto_its_support():
     T[:3, :3] = np.eye(3)
     T[2, 3] = grid.zs[1] - (solid_points(bottle) - bottle.centroid)[:, 2].min()
     assert 0 < settle(scene, bottle, grid, cfg, T, 1) <= grid.zs[1] - grid.zs[0] + 1e-9
+
+
+def test_tabletop_yaws_include_ones_square_to_the_world():
+    from dream2real.imagination.poses import _with_aligned_yaws
+
+    rng = np.random.default_rng(0)
+    box = rng.uniform([-0.05, -0.035, 0.0], [0.05, 0.035, 0.03], (2000, 3))  # 10 x 7 cm, long along x
+    R20 = _rot([0, 0, 1], 20.0)[:3, :3]
+    q = box @ R20.T  # scanned at a 20 degree yaw
+    rots = _with_aligned_yaws(axis_rotations("yaw8"), q)
+    assert np.allclose(rots[0], np.eye(3)) and len(rots) == 16  # the scanned yaws first, then the aligned ones
+    area = [np.prod(np.ptp((q @ R.T)[:, :2], axis=0)) for R in rots]  # its x-y bounding box
+    assert min(area) < 0.0075  # some pose is square to the world's axes (10 x 7 cm, to the PCA's degree)
+    assert min(area[:8]) > 0.0085  # which no yaw relative to the scan is
+    # an object already square to the world gains nothing
+    assert len(_with_aligned_yaws(axis_rotations("yaw8"), box)) == 8

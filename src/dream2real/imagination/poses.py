@@ -177,16 +177,22 @@ def field_surface(fld: VoxelField) -> np.ndarray:
 
 def solid_points(obj: ObjectModel) -> np.ndarray:
     """(N, 3) world points that bound the object's solid: its observed surface points plus the zero level set
-    of its signed-distance field.
+    of its signed-distance field under them (z up: the model's frame).
 
     Cameras see a resting object's top and sides only, so its observed points stop millimetres to centimetres
     above the support, while its field (carved down to the support) is solid down to it: a pose's lowest point
     and extents must be the solid's, or imagined goals sink into their support.
     """
     pts = np.asarray(obj.points, np.float32)
-    if obj.sdf is None:
+    if obj.sdf is None or not len(pts):
         return pts
-    return np.concatenate([pts, field_surface(obj.sdf)])
+    surf = field_surface(obj.sdf)
+    # only the unseen underside: below the observed points and within their footprint. Sideways the carved
+    # solid bulges where few views looked (a box of cookies 1-2 cm wider), which would keep it out of a
+    # receptacle it fits in
+    lo, hi = pts[:, :2].min(0) - 0.005, pts[:, :2].max(0) + 0.005
+    under = (surf[:, 2] < pts[:, 2].min()) & np.all((surf[:, :2] >= lo) & (surf[:, :2] <= hi), axis=1)
+    return np.concatenate([pts, surf[under]])
 
 
 def principal_axes(q: np.ndarray) -> np.ndarray:
@@ -210,6 +216,27 @@ def principal_axes(q: np.ndarray) -> np.ndarray:
     return A
 
 
+def _with_aligned_yaws(yaws: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """The yaws relative to the scanned orientation, then the same yaws relative to the one that lines the
+    object's longest horizontal axis up with world x (duplicates within 2 degrees dropped).
+
+    Yaws relative to the scan alone leave an object scanned at 20 degrees no pose square to anything: a
+    box of cookies then fits an axis-aligned metal box in none of them.
+    """
+    xy = np.asarray(q, np.float64)[:, :2]
+    if len(xy) < 3:
+        return yaws
+    w, v = np.linalg.eigh(np.cov(xy.T) + 1e-12 * np.eye(2))
+    major = v[:, int(np.argmax(w))]
+    a = -float(np.arctan2(major[1], major[0]))
+    Rz = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+    out = list(yaws)
+    for R in np.einsum("oij,jk->oik", yaws, Rz):
+        if all(np.arccos(np.clip((np.trace(R.T @ P) - 1) / 2, -1, 1)) > np.deg2rad(2) for P in out):
+            out.append(R)
+    return np.array(out)
+
+
 def _axis(lo: float, hi: float, n: int) -> np.ndarray:
     return np.array([0.5 * (lo + hi)]) if n == 1 else np.linspace(lo, hi, n)
 
@@ -225,6 +252,8 @@ def build_grid(model: SceneModel, movable: ObjectModel, cfg: ImagineConfig) -> C
     if cfg.orientations == "axis24":
         # 6-DoF: align the object's own principal axes with the world's in each of the 24 ways
         rots = np.einsum("oij,kj->oik", rots, axes)
+    elif cfg.orientations.startswith("yaw"):
+        rots = _with_aligned_yaws(rots, q)
     rq = np.einsum("oij,nj->oni", rots, solid_points(movable).astype(np.float64) - c)
     ext_lo, ext_hi = rq.min(1), rq.max(1)
     foot = ext_hi[:, :2] - ext_lo[:, :2]
