@@ -103,3 +103,31 @@ def test_llm_labeler_without_an_endpoint_is_a_clear_error(monkeypatch):
     monkeypatch.delenv("DREAM2REAL_LLM_BASE_URL", raising=False)
     with pytest.raises(UserError):
         LABELERS.create("llm", PerceptionConfig())
+
+
+def test_oracle_names_a_cut_off_piece_as_a_fragment(shop_scan, shop_model):
+    """Two perceived objects on one ground-truth object: the larger keeps the name, the other is its fragment
+    (so the name stays unambiguous for the parser)."""
+    import dataclasses
+
+    import numpy as np
+
+    scan = load_scan(shop_scan)
+    used = shop_model.config["used_views"]
+    views = [make_view(i, scan.rgb(i), scan.depth(i), scan.poses[i], scan.intrinsics) for i in used]
+    labels = [shop_model.labels[i].copy() for i in used]
+    oracle = LABELERS.create("oracle", PerceptionConfig(), scan)
+    named = [dataclasses.replace(o) for o in shop_model.objects]
+    oracle.label(named, LabelContext(scan, views, labels, PerceptionConfig()))
+    apple = next(o for o in named if o.name == "apple")
+    piece = dataclasses.replace(apple, id=max(o.id for o in named) + 1)
+    for lab in labels:  # the top fifth of the apple's pixels in every view become the piece
+        vs, us = np.nonzero(lab == apple.id)
+        if len(vs):
+            cut = vs < np.percentile(vs, 20)
+            lab[vs[cut], us[cut]] = piece.id
+    objects = [dataclasses.replace(o) for o in named] + [piece]
+    oracle.label(objects, LabelContext(scan, views, labels, PerceptionConfig()))
+    names = {o.id: o.name for o in objects}
+    assert names[apple.id] == "apple" and names[piece.id] == "apple fragment"
+    assert sorted(n for n in names.values() if n != "apple fragment") == sorted(o.name for o in named)

@@ -137,6 +137,18 @@ class OracleLabeler:
             else:
                 o.name, o.description, o.label_confidence = f"unknown object {o.id}", "an unknown object", 0.0
             o.label_source = "oracle"
+        # two perceived objects on one ground-truth object: the one covering more of it is the object, the others
+        # are pieces of it the segmentation cut off (named so; "the lying bottle" is not made ambiguous by them)
+        best: dict[int, ObjectModel] = {}
+        for o in objects:
+            g = o.extra.get("gt_id")
+            if g is not None and (g not in best or votes[o.id][g] > votes[best[g].id][g]):
+                best[g] = o
+        for o in objects:
+            g = o.extra.get("gt_id")
+            if g is not None and best[g] is not o:
+                o.name, o.description = f"{o.name} fragment", f"a fragment of {o.description}"
+                o.extra["fragment_of_gt_id"] = g
         names = _unique_names([o.name for o in objects])
         for o, n in zip(objects, names, strict=True):
             o.name = n
