@@ -150,3 +150,12 @@ def test_tabletop_yaws_include_ones_square_to_the_world():
     assert min(area[:8]) > 0.0085  # which no yaw relative to the scan is
     # an object already square to the world gains nothing
     assert len(_with_aligned_yaws(axis_rotations("yaw8"), box)) == 8
+
+
+def test_round_objects_get_no_squared_yaws():
+    from dream2real.imagination.poses import _with_aligned_yaws
+
+    rng = np.random.default_rng(1)
+    ball = rng.normal(size=(2000, 3))
+    ball /= np.linalg.norm(ball, axis=1, keepdims=True)
+    assert len(_with_aligned_yaws(axis_rotations("yaw8"), 0.035 * ball)) == 8

@@ -218,7 +218,8 @@ def principal_axes(q: np.ndarray) -> np.ndarray:
 
 def _with_aligned_yaws(yaws: np.ndarray, q: np.ndarray) -> np.ndarray:
     """The yaws relative to the scanned orientation, then the same yaws relative to the one that lines the
-    object's longest horizontal axis up with world x (duplicates within 2 degrees dropped).
+    object's longest horizontal axis up with world x (duplicates within 2 degrees dropped; none for an
+    object about as wide as long).
 
     Yaws relative to the scan alone leave an object scanned at 20 degrees no pose square to anything: a
     box of cookies then fits an axis-aligned metal box in none of them.
@@ -227,6 +228,8 @@ def _with_aligned_yaws(yaws: np.ndarray, q: np.ndarray) -> np.ndarray:
     if len(xy) < 3:
         return yaws
     w, v = np.linalg.eigh(np.cov(xy.T) + 1e-12 * np.eye(2))
+    if w.max() < 1.5 * w.min():  # round in plan (fruit, a can, a ball): no axis to square, only ties to add
+        return yaws
     major = v[:, int(np.argmax(w))]
     a = -float(np.arctan2(major[1], major[0]))
     Rz = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
