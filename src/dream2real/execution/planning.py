@@ -122,11 +122,12 @@ class CollisionChecker:
 
 
 def plan_rrt_connect(checker: CollisionChecker, q_start: np.ndarray, q_goal: np.ndarray, time_limit: float = 2.0,
-                     simplify_time: float = 0.3, resolution: float = 0.025) -> PlanResult:
+                     simplify_time: float = 0.3, resolution: float = 0.01) -> PlanResult:
     """Plan a collision-free joint path with RRT-Connect, then shortcut and smooth it.
 
     ``resolution`` (rad) is the largest joint step between collision checks along motions
-    (2.5 cm at the tool for a 1 m lever; the arm links are checked with zero margin).
+    (1 cm at the tool for a 1 m lever; the arm links are checked with zero margin); the final path is
+    checked again at half that step.
 
     Returns a :class:`PlanResult` with ``path=None`` when the start or goal is in
     collision or no exact solution is found within ``time_limit`` seconds.
@@ -162,18 +163,27 @@ def plan_rrt_connect(checker: CollisionChecker, q_start: np.ndarray, q_goal: np.
             goal[i] = float(q_goal[i])
         ss.setStartAndGoalStates(start, goal)
         ss.setPlanner(og.RRTConnect(si))
-        status = ss.solve(float(time_limit))
-        name = status.asString().lower().replace(" ", "_")
-        if not bool(status) or "exact" not in name:
-            return PlanResult(None, time.perf_counter() - t0, "timeout" if "approx" in name or "timeout" in name
-                              else name, checker.checks)
-        raw = ss.getSolutionPath().getStateCount()
-        ss.simplifySolution(float(simplify_time))
-        sol = ss.getSolutionPath()
-        path = [np.array([sol.getState(k)[i] for i in range(7)]) for k in range(sol.getStateCount())]
-        del ss, sol, si, space
-        path = shortcut(checker, path, resolution)
-        return PlanResult(path, time.perf_counter() - t0, "exact", checker.checks, raw)
+        for _ in range(3):
+            left = float(time_limit) - (time.perf_counter() - t0)
+            if left <= 0:
+                break
+            ss.clear()
+            status = ss.solve(left)
+            name = status.asString().lower().replace(" ", "_")
+            if not bool(status) or "exact" not in name:
+                return PlanResult(None, time.perf_counter() - t0, "timeout" if "approx" in name or "timeout" in name
+                                  else name, checker.checks)
+            raw = ss.getSolutionPath().getStateCount()
+            ss.simplifySolution(float(simplify_time))
+            sol = ss.getSolutionPath()
+            path = [np.array([sol.getState(k)[i] for i in range(7)]) for k in range(sol.getStateCount())]
+            path = shortcut(checker, path, resolution)
+            # OMPL checks motions at its own subdivision: a segment can graze an obstacle between its samples.
+            # Checked again at half the step, a path that grazes is planned anew (a few percent of plans)
+            if all(_segment_free(checker, a, b, 0.5 * resolution) for a, b in zip(path[:-1], path[1:],
+                                                                                strict=True)):
+                return PlanResult(path, time.perf_counter() - t0, "exact", checker.checks, raw)
+        return PlanResult(None, time.perf_counter() - t0, "timeout", checker.checks)
     finally:
         checker.set_config(saved)
 
