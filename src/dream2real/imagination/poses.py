@@ -231,8 +231,7 @@ def _with_aligned_yaws(yaws: np.ndarray, q: np.ndarray) -> np.ndarray:
     if w.max() < 1.5 * w.min():  # round in plan (fruit, a can, a ball): no axis to square, only ties to add
         return yaws
     major = v[:, int(np.argmax(w))]
-    a = -float(np.arctan2(major[1], major[0]))
-    Rz = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+    Rz = Rotation.from_euler("z", -float(np.arctan2(major[1], major[0]))).as_matrix()
     out = list(yaws)
     for R in np.einsum("oij,jk->oik", yaws, Rz):
         if all(np.arccos(np.clip((np.trace(R.T @ P) - 1) / 2, -1, 1)) > np.deg2rad(2) for P in out):

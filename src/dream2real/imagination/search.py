@@ -160,19 +160,18 @@ def search(valid: np.ndarray, score_fn: Callable[[np.ndarray], np.ndarray], *, c
     """
     ev = _Evaluator(valid, score_fn, batch, show_progress)
     n_valid = int(valid.sum())
+    nz = valid.shape[2] if heights is None else min(valid.shape[2], heights)
     levels: list[dict] = []
     if not coarse_to_fine or n_valid <= 64:
         levels.append({"stride": 1, "scored": ev(np.nonzero(valid.reshape(-1))[0], "scoring (dense)")})
         return _finalise(ev, smoothing, sigma, size, top_k, levels, candidates)
     if stride <= 0:
-        nz = valid.shape[2] if heights is None else min(valid.shape[2], heights)
         budget = 0.5 * fraction * valid.size * nz / valid.shape[2]
         stride = 2
         while stride < 64 and len(_block_representatives(valid, stride)) > budget:
             stride *= 2
     reps = _block_representatives(valid, stride)
     # many (height, orientation) slices (6-DoF grids) hold many separate modes: refine more of them
-    nz = valid.shape[2] if heights is None else min(valid.shape[2], heights)
     modes = modes * max(1, int(round(np.sqrt(nz * valid.shape[3] / 8))))
     levels.append({"stride": stride, "scored": ev(reps, f"scoring (coarse, stride {stride})")})
     st = stride

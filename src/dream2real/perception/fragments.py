@@ -149,8 +149,7 @@ def _one_container(lab: np.ndarray, stats: _Stats, a: int, b: int, joined: float
     # rises to the rim, as the outer wall does; a short can standing in the bowl does not)
     h = np.concatenate([ha, hb])
     f = np.concatenate([fa, fb]).astype(np.float64)
-    top = float(np.percentile(h, 99))
-    band = _rim_band(h, top)
+    band, _ = _top_band(h)
     if band[:len(ha)].sum() < 10 or band[len(ha):].sum() < 10:
         return False
     circ = _fit_circle(f[band])
@@ -171,8 +170,11 @@ def _one_container(lab: np.ndarray, stats: _Stats, a: int, b: int, joined: float
     return False
 
 
-def _rim_band(h: np.ndarray, top: float) -> np.ndarray:
-    return (h >= top - max(0.01, 0.1 * top)) & (h <= top)
+def _top_band(h: np.ndarray) -> tuple[np.ndarray, float]:
+    """The points within a centimetre (or a tenth of the height) of the top, and the top's height: the 99th
+    percentile, robust to a few noisy high points."""
+    top = float(np.percentile(h, 99))
+    return (h >= top - max(0.01, 0.1 * top)) & (h <= top), top
 
 
 def rim_circle(h: np.ndarray, f2: np.ndarray) -> tuple[np.ndarray, float, float] | None:
@@ -180,8 +182,8 @@ def rim_circle(h: np.ndarray, f2: np.ndarray) -> tuple[np.ndarray, float, float]
     the support) traces a circle in the support plane (``f2``, in-plane coordinates); None otherwise."""
     if len(h) < 20:
         return None
-    top = float(np.percentile(h, 99))  # robust to a few noisy high points
-    circ = _fit_circle(f2[_rim_band(h, top)].astype(np.float64))
+    band, top = _top_band(h)
+    circ = _fit_circle(f2[band].astype(np.float64))
     return None if circ is None else (circ[0], circ[1], top)
 
 

@@ -22,6 +22,7 @@ import numpy as np
 from scipy import ndimage
 
 from dream2real.perception.config import PerceptionConfig
+from dream2real.perception.fragments import facing_inside, rim_circle
 from dream2real.perception.geometry import Support, View, points_in_hull
 from dream2real.perception.model import FAR, SUPPORT_ID, ObjectModel, VoxelField
 from dream2real.scan.camera import Intrinsics
@@ -210,8 +211,6 @@ def open_interior(centres: np.ndarray, view: View, mask: np.ndarray, support: Su
     Space within that radius, above the lowest inside point seen and below the rim, is empty, though the
     near wall hides it. Objects that are not open containers are left as carved.
     """
-    from dream2real.perception.fragments import facing_inside, rim_circle
-
     free = np.zeros(len(centres), bool)
     m = mask & view.valid & (np.abs(view.normals).sum(-1) > 0)
     if m.sum() < 100:
