@@ -124,7 +124,7 @@ def bench_pipeline(seeds: list[int | None], with_shelf: bool) -> dict:
             task = task_for(model, instr)
             r = imagine(model, task, cfg, show_progress=False)
             dt = time.perf_counter() - t
-            d = imagine(model, task, cfg.replace(coarse_to_fine=False), show_progress=False)
+            d = imagine(model, task, cfg.replace(**{"search.coarse_to_fine": False}), show_progress=False)
             row = {"scene": scene, "seed": seed, "instruction": instr, "seconds": round(dt, 3),
                    "timings": {k: round(v, 3) for k, v in r.timings.items()},
                    "sampled": r.counts["sampled"], "valid": r.counts["valid"], "scored": r.counts["scored"],

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
+from dream2real.execution import ExecutionConfig, ExecutionResult, Outcome, PickPlace
 from dream2real.execution.evaluate import evaluate_region, success_region
-from dream2real.execution.pick_place import ExecutionConfig, PickPlace
 from dream2real.sim.world import PANDA_HOME, SimWorld
 from tests.execution._exec_helpers import BOX, WALL, observed_surface, small_scene, translation
 
@@ -26,7 +28,7 @@ def test_pick_and_place_on_table_reaches_goal():
     with SimWorld(small_scene()) as world:
         p0, _ = world.object_pose("box")
         res = run(world, [translation([-0.1, 0.3, 0.0])], gif_every=48, gif_size=(48, 36))
-        assert res.outcome == "success", res.message
+        assert res.outcome is Outcome.SUCCESS, res.message
         assert res.position_error_m < 0.02
         assert res.orientation_error_deg < 10
         p1, _ = world.object_pose("box")
@@ -46,7 +48,7 @@ def test_place_inside_bowl_is_in_success_region():
         # the bowl's inner floor is a few mm above its base: aim the box's bottom 1.5 cm above the table
         goal = np.array([0.12, 0.12, p0[2] + 0.015])
         res = run(world, [translation(goal - p0)])
-        assert res.outcome == "success", res.message
+        assert res.outcome is Outcome.SUCCESS, res.message
         region = evaluate_region(world, res.object_body, "put the box inside the blue and white bowl",
                                  {"objects": [{"name": "bowl", "description": bowl.spec.description},
                                               {"name": "box", "description": "a small box"}]})
@@ -58,12 +60,12 @@ def test_goal_sunk_into_the_table_is_released_above_it():
     # a perceived object lacks its unseen underside, so an imagined goal can sink it into the support
     with SimWorld(small_scene()) as world:
         res = run(world, [translation([-0.1, 0.3, -0.012])])
-        assert res.outcome == "success", res.message
+        assert res.outcome is Outcome.SUCCESS, res.message
         assert 0.012 - 0.006 <= res.place_raise_m <= 0.012 + 0.003  # just clear, within the tolerated contact
         p1, _ = world.object_pose("box")
         assert abs(p1[2] - 0.02) < 0.004  # resting on the table, not inside it
         strict = run(world, [translation([0.0, 0.0, -0.012])], max_place_raise=0.0)
-        assert strict.outcome == "no_reachable_grasp"
+        assert strict.outcome is Outcome.NO_REACHABLE_GRASP
 
 
 def test_unreachable_goal_candidates_are_removed():
@@ -72,14 +74,14 @@ def test_unreachable_goal_candidates_are_removed():
         ok = translation([-0.1, 0.3, 0.0])
         res = run(world, [far, far @ translation([0, 0.1, 0]), ok])
         assert res.goals_considered == 3 and res.goals_unreachable == 2
-        assert res.goal_index == 2 and res.outcome == "success"
+        assert res.goal_index == 2 and res.outcome is Outcome.SUCCESS
 
 
 def test_no_reachable_grasp_leaves_arm_home():
     far_box = {**BOX, "position": [0.75, 0.0]}  # 1.25 m from the base
     with SimWorld(small_scene(box=far_box)) as world:
         res = run(world, [translation([-0.5, 0.0, 0.0])])
-        assert res.outcome == "no_reachable_grasp" and "reachable" in res.message
+        assert res.outcome is Outcome.NO_REACHABLE_GRASP and "reachable" in res.message
         assert at_home(world)
 
 
@@ -87,7 +89,7 @@ def test_no_plan_within_time_limit():
     box = {**BOX, "position": [0.0, -0.2]}
     with SimWorld(small_scene(WALL, box=box)) as world:
         res = run(world, [translation([0.0, 0.35, 0.0])], plan_time_s=1e-5)
-        assert res.outcome == "no_plan" and "within" in res.message
+        assert res.outcome is Outcome.NO_PLAN and "within" in res.message
         assert at_home(world)
 
 
@@ -95,7 +97,7 @@ def test_heavy_object_slips_off_the_cup():
     heavy = {**BOX, "mass": 20.0}  # 196 N against a 60 N suction cup
     with SimWorld(small_scene(box=heavy)) as world:
         res = run(world, [translation([-0.1, 0.3, 0.0])])
-        assert res.outcome == "slipped"
+        assert res.outcome is Outcome.SLIPPED
         assert res.final_arm == "home" and at_home(world)
 
 
@@ -104,7 +106,18 @@ def test_no_grasp_candidates():
         pts, nrm = observed_surface(world, "box")
         down = np.tile([0.0, 0.0, -1.0], (len(pts), 1))
         res = PickPlace(world, ExecutionConfig()).run(pts, down, [translation([0, 0.3, 0])])
-        assert res.outcome == "no_grasp_candidates"
+        assert res.outcome is Outcome.NO_GRASP_CANDIDATES
+
+
+def test_outcome_is_a_str_enum_and_records_hold_the_plain_string():
+    assert [o.value for o in Outcome] == ["success", "missed_goal", "no_grasp_candidates", "no_reachable_grasp",
+                                          "no_plan", "no_contact", "slipped"]
+    res = ExecutionResult("no_plan", "m")  # a plain string is accepted and checked
+    assert res.outcome is Outcome.NO_PLAN and res.outcome == "no_plan" and f"{res.outcome}" == "no_plan"
+    d = res.to_dict()
+    assert type(d["outcome"]) is str and json.loads(json.dumps(d))["outcome"] == "no_plan"
+    with pytest.raises(ValueError):
+        ExecutionResult("exploded", "")
 
 
 def test_success_region_hook():

@@ -8,7 +8,7 @@ import trimesh
 from dream2real.imagination import ImagineConfig
 from dream2real.imagination.poses import axis_rotations, build_grid, principal_axes, solid_points
 from dream2real.imagination.relations import RefBox, RelationGeometry, upright_preference
-from dream2real.language.rules import wants_upright
+from dream2real.language.cues import wants_upright
 from dream2real.language.taskspec import Relation, TaskSpec
 from tests.imagination.conftest import build_scene, make_object
 

@@ -41,8 +41,9 @@ def test_random_scorer_is_seeded(scene):
 
 
 def test_ablation_switches_run(scene):
-    r = imagine(scene, make_task(), CFG.replace(smoothing=False, coarse_to_fine=False, show_distractors=True,
-                                                visual_model="one_view"), show_progress=False)
+    cfg = CFG.replace(**{"search.smoothing": False, "search.coarse_to_fine": False, "render.show_distractors": True,
+                         "render.visual_model": "one_view"})
+    r = imagine(scene, make_task(), cfg, show_progress=False)
     # dense: every valid pose not hovering over a valid one below it (see lowest_of_stacks)
     assert r.counts["scored"] == r.counts["resting"] and 0 < r.counts["resting"] <= r.counts["valid"]
 

@@ -36,11 +36,11 @@ def test_parse_grid_custom_and_bad():
 
 
 def test_grid_geometry(scene):
-    cfg = ImagineConfig(grid=(11, 11, 3), max_height_step=0.0)
+    cfg = ImagineConfig(grid=(11, 11, 3)).replace(**{"validity.max_height_step": 0.0})
     g = build_grid(scene, scene.object(1), cfg)
     assert g.shape == (11, 11, 3, 1)
     # by default more heights where three would be further apart than max_height_step, same range
-    fine = build_grid(scene, scene.object(1), cfg.replace(max_height_step=0.016))
+    fine = build_grid(scene, scene.object(1), cfg.replace(**{"validity.max_height_step": 0.016}))
     assert fine.shape[2] > 3 and np.diff(fine.zs).max() <= 0.016 + 1e-9
     assert np.isclose(fine.zs[0], g.zs[0]) and np.isclose(fine.zs[-1], g.zs[-1])
     assert np.isclose(g.xs[0], -0.25) and np.isclose(g.xs[-1], 0.25)  # workspace from the model's config

@@ -10,6 +10,7 @@ import pytest
 
 from dream2real.errors import WeightsNotFoundError
 from dream2real.imagination import SCORERS, ImagineConfig, imagine
+from dream2real.imagination.config import ClipScorerConfig, RenderConfig
 from dream2real.imagination.poses import build_grid
 from dream2real.imagination.relations import RelationGeometry
 from dream2real.imagination.scorers import ScoringContext
@@ -87,8 +88,8 @@ def tiny_clip(tmp_path_factory):
 
 
 def test_clip_scorer_with_tiny_model(scene, tiny_clip):
-    cfg = ImagineConfig(grid=(15, 15, 1), scorer="clip", clip_model=str(tiny_clip), render_size=48, views=(0, 1),
-                        batch_size=16)
+    cfg = ImagineConfig(grid=(15, 15, 1), scorer="clip", clip=ClipScorerConfig(model=str(tiny_clip), batch_size=16),
+                        render=RenderConfig(size=48, views=(0, 1)))
     r = imagine(scene, make_task(), cfg, show_progress=False)
     assert r.scorer == "clip" and r.scorer_model == str(tiny_clip)
     assert r.counts["rendered"] == r.counts["scored"] > 0
@@ -98,7 +99,7 @@ def test_clip_scorer_with_tiny_model(scene, tiny_clip):
 
 
 def test_explicit_clip_without_weights_is_a_clear_error(scene, tmp_path):
-    cfg = ImagineConfig(grid=(11, 11, 1), scorer="clip", clip_model=str(tmp_path / "nowhere"))
+    cfg = ImagineConfig(grid=(11, 11, 1), scorer="clip", clip=ClipScorerConfig(model=str(tmp_path / "nowhere")))
     with pytest.raises(WeightsNotFoundError) as exc:
         imagine(scene, make_task(), cfg, show_progress=False)
     msg = str(exc.value)
@@ -106,7 +107,7 @@ def test_explicit_clip_without_weights_is_a_clear_error(scene, tmp_path):
 
 
 def test_auto_falls_back_to_relations(scene, tmp_path, capsys):
-    cfg = ImagineConfig(grid=(11, 11, 1), scorer="auto", clip_model=str(tmp_path / "nowhere"))
+    cfg = ImagineConfig(grid=(11, 11, 1), scorer="auto", clip=ClipScorerConfig(model=str(tmp_path / "nowhere")))
     r = imagine(scene, make_task(), cfg, show_progress=False)
     assert r.scorer == "relations"
     assert "relations scorer instead" in capsys.readouterr().err

@@ -280,7 +280,7 @@ def test_pattern_references_leave_out_loose_look_alikes():
 
 def test_pattern_split_by_its_gap_stays_whole():
     from dream2real.language.objects import ObjectInfo
-    from dream2real.language.rules import pattern_members
+    from dream2real.language.patterns import pattern_members
 
     row = [ObjectInfo(i, f"can {i}", "a can", (0.07 * x, 0.0, 0.05)) for i, x in enumerate([0, 1, 3, 4, 9])]
     assert pattern_members(row) == [0, 1, 2, 3]  # the two halves join; the far one does not

@@ -9,6 +9,7 @@ import pytest
 
 from dream2real.errors import UserError, WeightsNotFoundError
 from dream2real.perception import LABELERS, PerceptionConfig, SceneModel
+from dream2real.perception.config import ClipLabelsConfig
 from dream2real.perception.geometry import make_view
 from dream2real.perception.labels import LabelContext, colour_name, make_labeler
 from dream2real.perception.pipeline import CACHE_DIR
@@ -52,8 +53,9 @@ def _ctx(scan_root: Path, model: SceneModel, first_only: bool = False) -> tuple[
 @pytest.mark.parametrize("label_views", ["all", "first"])
 def test_clip_labels_from_the_vocabulary(tiny_clip, shop_scan, shop_model, label_views):
     vocab = ["apple", "bowl", "banana", "toy duck", "box"]
-    cfg = PerceptionConfig(labels="clip", clip_model=str(tiny_clip), vocabulary=vocab, label_views=label_views,
-                           colours=["red", "blue", "white"], materials=["metal", "wicker"])
+    clip = ClipLabelsConfig(model=str(tiny_clip), vocabulary=vocab, views=label_views, colours=["red", "blue", "white"],
+                            materials=["metal", "wicker"])
+    cfg = PerceptionConfig(labels="clip", clip=clip)
     objs, ctx = _ctx(shop_scan, shop_model, first_only=label_views == "first")
     ctx.cfg = cfg
     LABELERS.create("clip", cfg).label(objs, ctx)
@@ -70,14 +72,15 @@ def test_clip_labels_from_the_vocabulary(tiny_clip, shop_scan, shop_model, label
 def test_missing_clip_weights_name_the_model_and_the_fix(tmp_path):
     missing = tmp_path / "no-such-clip"
     with pytest.raises(WeightsNotFoundError) as exc:
-        LABELERS.create("clip", PerceptionConfig(clip_model=str(missing)))
+        LABELERS.create("clip", PerceptionConfig(clip=ClipLabelsConfig(model=str(missing))))
     msg = str(exc.value)
     assert str(missing) in msg and "--clip-model" in msg and "huggingface-cli download" in msg
 
 
 def test_auto_falls_back_to_basic_names_with_a_notice(shop_scan, capsys, tmp_path):
     scan = load_scan(shop_scan)
-    labeler, name = make_labeler(PerceptionConfig(labels="auto", clip_model=str(tmp_path / "none")), scan)
+    cfg = PerceptionConfig(labels="auto", clip=ClipLabelsConfig(model=str(tmp_path / "none")))
+    labeler, name = make_labeler(cfg, scan)
     assert name == "basic"
     assert "notice" in capsys.readouterr().err
 

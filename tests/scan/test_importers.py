@@ -434,7 +434,7 @@ def test_nerfstudio_lens_distortion_is_removed(tmp_path):
 
 
 def test_intrinsics_file_distortion(tmp_path):
-    from dream2real.scan.importers.common import read_intrinsics
+    from dream2real.scan.importers.intrinsics import read_intrinsics
 
     f = tmp_path / "cam.json"
     f.write_text(json.dumps({"fx": 60, "fy": 62, "cx": 31.7, "cy": 23.4, "dist_coeffs": [-0.1, 0.01, 0, 0]}))

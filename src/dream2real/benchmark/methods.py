@@ -21,8 +21,8 @@ from dream2real.registry import Registry
 class MethodConfig:
     name: str
     description: str
-    imagine: dict[str, Any] = field(default_factory=dict, hash=False)  # ImagineConfig overrides
-    perception: dict[str, Any] = field(default_factory=dict, hash=False)  # PerceptionConfig overrides
+    imagine: dict[str, Any] = field(default_factory=dict, hash=False)  # ImagineConfig dotted-path overrides
+    perception: dict[str, Any] = field(default_factory=dict, hash=False)  # PerceptionConfig dotted-path overrides
     scorer: str | None = None  # forced scorer (Physics-Only: random); None = the variant's scorer
     # a back-end that predicts the goal without imagination (DALL-E-Bot); None = Dream2Real's imagine()
     predictor: Callable[..., Any] | None = field(default=None, hash=False, compare=False)
@@ -45,14 +45,14 @@ def _method(cfg: MethodConfig) -> None:
 _method(MethodConfig("d2r", "Dream2Real: imagine, render, score (goal / normalising caption), smooth"))
 _method(MethodConfig("physics-only", "Physics-Only: a random physically valid pose", scorer="random"))
 _method(MethodConfig("d2r-distract", "D2R-Distract: distractors are shown in the renders",
-                     imagine={"show_distractors": True}))
+                     imagine={"render.show_distractors": True}))
 _method(MethodConfig("d2r-no-norm", "D2R-No-Norm: no normalising caption", imagine={"use_norm": False}))
 _method(MethodConfig("d2r-vis-prior", "D2R-Vis-Prior: the normalising caption is used as the goal caption",
                      imagine={"vis_prior": True}))
 _method(MethodConfig("d2r-one-view", "D2R-One-View: the first view only, as a coloured point cloud",
-                     imagine={"visual_model": "one_view"}, perception={"one_view": True}))
+                     imagine={"render.visual_model": "one_view"}, perception={"one_view": True}))
 _method(MethodConfig("d2r-no-smooth", "D2R-No-Smooth: the score grid is not smoothed",
-                     imagine={"smoothing": False}))
+                     imagine={"search.smoothing": False}))
 
 
 def dalle_bot_predictor(*args: Any, **kwargs: Any) -> Any:
@@ -122,11 +122,12 @@ def make_variants(methods: list[str], perceptions: list[str], scorers: list[str]
 
 
 def perception_config(variant: Variant, **overrides: Any) -> Any:
-    """The PerceptionConfig of a variant; ``overrides`` (e.g. model folders) apply to every choice."""
+    """The PerceptionConfig of a variant; ``overrides`` (dotted paths, e.g. ``clip.model``) apply to every choice."""
     from dream2real.perception.config import PerceptionConfig
+    from dream2real.utils.config import apply
 
     method = METHODS.create(variant.method)
-    return PerceptionConfig(**{**PERCEPTIONS[variant.perception], **overrides, **method.perception})
+    return apply(PerceptionConfig(), {**PERCEPTIONS[variant.perception], **overrides, **method.perception})
 
 
 def imagine_config(variant: Variant, scene: str, seed: int, grid: str = "paper", **overrides: Any) -> Any:
@@ -137,3 +138,13 @@ def imagine_config(variant: Variant, scene: str, seed: int, grid: str = "paper",
     preset = GRID_FOR_SCENE.get(scene, "default") if grid == "paper" else grid
     kw = {**method.imagine, **overrides, "scorer": variant.scorer, "seed": seed}
     return ImagineConfig.preset(preset, **kw)
+
+
+def run_config(variant: Variant, scene: str, seed: int, grid: str = "paper",
+               imagine_overrides: dict[str, Any] | None = None,
+               perception_overrides: dict[str, Any] | None = None) -> Any:
+    """The whole config tree one benchmark run uses (the rules parser, default execution)."""
+    from dream2real.config import Dream2RealConfig
+
+    return Dream2RealConfig(perception=perception_config(variant, **(perception_overrides or {})),
+                            imagination=imagine_config(variant, scene, seed, grid, **(imagine_overrides or {})))

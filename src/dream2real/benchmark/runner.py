@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from dream2real.benchmark.methods import METHODS, Variant, imagine_config, perception_config
+from dream2real.benchmark.methods import METHODS, Variant, run_config
 from dream2real.benchmark.store import ResultsStore, RunRow
 from dream2real.benchmark.success import evaluate, gt_object, predicted_true_pose
 from dream2real.benchmark.tasks import TaskDef
@@ -316,29 +316,27 @@ def _settings(job: GroupJob, spec: RunSpec, extra: dict[str, Any] | None = None)
             "execute": job.execute, **(extra or {})}
 
 
-def _model_for(variant: Variant, scan_root: Path, models: dict[str, Any],
-               overrides: dict[str, Any]) -> tuple[Any, Any, float]:
-    """The scene model of a perception config, built once per scan (cached on disk by perception)."""
-    import dream2real.perception as perception
-
-    pcfg = perception_config(variant, **overrides)
-    key = repr(sorted(pcfg.cache_key().items()))
+def _model_for(pipe: Any, scan_root: Path, models: dict[str, Any]) -> tuple[Any, float]:
+    """The scene model of the pipeline's perception config, perceived once per scan (and cached on disk)."""
+    key = repr(sorted(pipe.config.perception.cache_key().items()))
     if key in models:
         if isinstance(models[key], BaseException):
             raise models[key]  # the same config failed on this scan already: don't rebuild for every run
-        return models[key], pcfg, 0.0
+        return models[key], 0.0
     t0 = time.perf_counter()
     try:
-        model = perception.load_or_build(scan_root, pcfg)
+        model = pipe.perceive(scan_root)
     except Exception as exc:
         models[key] = exc
         raise
     models[key] = model
-    return model, pcfg, time.perf_counter() - t0
+    return model, time.perf_counter() - t0
 
 
 def run_one(job: GroupJob, spec: RunSpec, scan_root: Path, gt: dict[str, Any], models: dict[str, Any],
             scan_s: float = 0.0) -> RunRow:
+    from dream2real.pipeline import Pipeline
+
     task, variant = spec.task, spec.variant
     timings: dict[str, float] = {"scan": scan_s}
     stage = "perception"
@@ -346,28 +344,20 @@ def run_one(job: GroupJob, spec: RunSpec, scan_root: Path, gt: dict[str, Any], m
     extra: dict[str, Any] = {}
     try:
         method = METHODS.create(variant.method)
-        model, pcfg, perceive_s = _model_for(variant, scan_root, models, job.perception_overrides)
+        config = run_config(variant, job.scene, spec.seed, job.grid, job.imagine_overrides, job.perception_overrides)
+        pipe = Pipeline(config, chosen={"perception"})  # the variant's perception, not whatever the scan holds
+        model, perceive_s = _model_for(pipe, scan_root, models)
         timings["perceive"] = perceive_s
-        extra["perception"] = pcfg.to_dict()
+        extra["perception"] = pipe.config.perception.to_dict()
         stage = "language"
-        from dream2real.language import ObjectInfo, parse_instruction
-
         t0 = time.perf_counter()
-        objects = [ObjectInfo(int(s["id"]), s["name"], s["description"], tuple(s["centroid"]), tuple(s["size"]))
-                   for s in model.summaries()]
-        taskspec = parse_instruction(task.instruction, objects, parser="rules")
+        taskspec = pipe.parse(model, task.instruction)
         timings["parse"] = time.perf_counter() - t0
         extra["taskspec"] = taskspec.to_dict()
         stage = "imagination"
-        icfg = imagine_config(variant, job.scene, spec.seed, job.grid, **job.imagine_overrides)
-        extra["imagine"] = icfg.to_dict()
+        extra["imagine"] = pipe.config.imagination.to_dict()
         t0 = time.perf_counter()
-        if method.predictor is not None:
-            result = method.predictor(model, taskspec, icfg)
-        else:
-            from dream2real.imagination import imagine
-
-            result = imagine(model, taskspec, icfg)
+        result = pipe.imagine(model, taskspec, method.predictor)
         timings["imagine"] = time.perf_counter() - t0
         stage = "evaluation"
         G = world_motion(result)
@@ -379,7 +369,7 @@ def run_one(job: GroupJob, spec: RunSpec, scan_root: Path, gt: dict[str, Any], m
         detail = {**outcome.to_dict(), "already_satisfied": before.success,
                   "moved_object": taskspec.name(taskspec.movable)}
         run_rel = Path("runs") / task.name / variant.slug / f"r{spec.repeat:02d}-seed{spec.seed}"
-        _write_artefacts(Path(job.out) / run_rel, result)
+        _write_artefacts(Path(job.out) / run_rel, pipe, result, scan_root, task.instruction)
         exec_success = None
         if job.execute:
             stage = "execution"
@@ -419,14 +409,12 @@ def world_motion(result: Any) -> np.ndarray:
     return T @ C
 
 
-def _write_artefacts(folder: Path, result: Any) -> None:
-    """The imagination stage's own run folder (heatmap, best render, top-k, result.json)."""
-    from dream2real.imagination import write_run
-
+def _write_artefacts(folder: Path, pipe: Any, result: Any, scan_root: Path, instruction: str) -> None:
+    """The run's own folder, as `dream2real imagine` writes it (heatmap, renders, result.json, config.yaml)."""
     if folder.exists():
         shutil.rmtree(folder)
     folder.parent.mkdir(parents=True, exist_ok=True)
-    write_run(result, folder)
+    pipe.write(result, folder, scan_root, instruction)
 
 
 def _execute(scan_root: Path, run_dir: Path, task: TaskDef, gt: dict[str, Any]) -> tuple[bool, dict[str, Any]]:

@@ -13,7 +13,10 @@ from typing import Any
 import numpy as np
 
 from dream2real.errors import UserError
-from dream2real.execution.pick_place import ExecutionConfig, ExecutionResult, PickPlace, overview_camera
+from dream2real.execution.config import ExecutionConfig
+from dream2real.execution.pick_place import PickPlace
+from dream2real.execution.result import ExecutionResult
+from dream2real.execution.views import overview_camera
 from dream2real.utils.io import read_json
 
 

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 from dream2real.errors import UserError
+from dream2real.utils import config as config_tree
+from dream2real.utils.config import opt, sub
 
 ORIENTATIONS = ("none", "yaw4", "yaw8", "axis24")
 VISUAL_MODELS = ("mesh", "points", "one_view", "nerf")  # see dream2real.visual.points
@@ -45,89 +47,142 @@ def parse_grid(text: str) -> tuple[tuple[int, int, int], str | None]:
 
 
 @dataclass
-class ImagineConfig:
-    """Everything that chooses how goal poses are imagined and scored.
+class ClipScorerConfig:
+    """The CLIP scorer's own options (the paper's scorer; see docs/IMAGINATION.md)."""
 
-    Ablations of the paper: ``scorer="random"`` (Physics-Only), ``show_distractors`` (D2R-Distract),
-    ``use_norm=False`` (D2R-No-Norm), ``vis_prior`` (D2R-Vis-Prior), ``visual_model="one_view"``
-    (D2R-One-View), ``smoothing=False`` (D2R-No-Smooth).
-    """
+    model: str | None = opt(None, "CLIP name or local folder (default ViT-L/14-336 on a GPU, ViT-B/32 on a CPU)",
+                            flag="--clip-model")
+    batch_size: int = opt(32, "renders per forward pass", flag="--batch-size")
+    device: str = opt("auto", "torch device: auto | cpu | cuda | cuda:N", flag="--device")
 
-    grid: tuple[int, int, int] = (60, 60, 5)  # positions along x, y and heights
-    # "none" (keep the scanned orientation) | "yaw4" / "yaw8" (tabletop: turns about the world z) |
-    # "axis24" (6-DoF: the 24 ways of aligning the object's principal axes with the world's)
-    orientations: str = "none"
-    # x-y rectangle [xmin, ymin, xmax, ymax] (optionally + [zmin, zmax] of the object's lowest point);
-    # None: model.config["workspace"] if present, else the support surfaces' bounds around the objects
-    workspace: tuple[float, ...] | None = None
-    scorer: str = "auto"  # auto | clip | relations | random
-    smoothing: bool = True
-    smooth_sigma: float = 0.7
-    smooth_size: int = 3
-    coarse_to_fine: bool = True
-    c2f_stride: int = 0  # coarse stride in grid cells; 0 = choose from the budget
-    c2f_modes: int = 6  # modes refined per level
-    c2f_fraction: float = 0.04  # aim to score at most this fraction of the dense grid
-    render_size: int = 0  # 0 = the scorer's input size (224 for ViT-B/32, 336 for ViT-L/14-336)
-    views: tuple[int, ...] = (0,)  # scan camera indices rendered (several = scores averaged)
-    show_distractors: bool = False
-    use_norm: bool = True
-    vis_prior: bool = False
-    # what candidates are rendered from: "mesh" (TSDF mesh sampled densely; the most faithful model that
-    # needs no training) | "points" (fused coloured points) | "one_view" (first view's points only) |
-    # "nerf" (voxel-nerf fields baked to points; trained on first use, ~1 min per object, cached in the scan)
-    visual_model: str = "mesh"
-    seed: int = 0
-    clip_model: str | None = None  # HF name or local folder; None = ViT-L/14-336 on GPU, ViT-B/32 on CPU
-    device: str = "auto"
-    batch_size: int = 32
-    top_k: int = 8
-    goal_candidates: int = 32  # best poses listed in result.json for execution to choose a reachable one from
-    # physical validity
-    voxel_size: float = 0.004  # occupancy lattice for the FFT checks (adapted to divide the grid spacing)
-    collision_tolerance: float = 0.002  # allowed penetration (TSDF surfaces are noisy)
-    support_gap: float = 0.02  # "supported": something within this distance below the lowest points
-    support_band: float = 0.01  # the object's points within this height of its lowest point
-    stability_shift: float = 0.01  # still supported when shifted this far in +-x and +-y
-    height_clearance: float = 0.003  # lowest height of the grid above the support plane
+    def __post_init__(self) -> None:
+        if self.batch_size < 1:
+            raise UserError(f"the CLIP batch size must be >= 1, got {self.batch_size}")
+
+
+@dataclass
+class RenderConfig:
+    """How candidate arrangements are rendered for an image scorer."""
+
+    size: int = opt(0, "render size in pixels (0: the scorer's input size, 224 for ViT-B/32, 336 for ViT-L/14-336)",
+                    flag="--render-size")
+    views: tuple[int, ...] = opt((0,), "scan camera indices rendered (several: scores averaged)", flag="--views",
+                                 metavar="I[,J...]")
+    # "mesh" (TSDF mesh sampled densely; the most faithful model that needs no training) | "points" (fused
+    # coloured points) | "one_view" (first view's points only: D2R-One-View) | "nerf" (voxel-nerf fields baked to
+    # points; trained on first use, ~1 min per object, cached in the scan)
+    visual_model: str = opt("mesh", "what candidates are rendered from", flag="--visual-model",
+                            choices=VISUAL_MODELS)
+    show_distractors: bool = opt(False, "D2R-Distract ablation: distractors are shown", flag="--show-distractors")
+
+    def __post_init__(self) -> None:
+        self.views = tuple(int(v) for v in self.views)
+        if not self.views:
+            raise UserError("at least one camera view must be rendered")
+        if self.visual_model not in VISUAL_MODELS:
+            raise UserError(f"visual model must be one of {', '.join(VISUAL_MODELS)}, got {self.visual_model!r}")
+        if self.size and not 16 <= self.size <= 2048:
+            raise UserError("render size must be between 16 and 2048 pixels")
+
+
+@dataclass
+class SearchConfig:
+    """Which candidates are scored (coarse-to-fine) and how the score grid is smoothed."""
+
+    coarse_to_fine: bool = opt(True, "coarse-to-fine search; --dense scores every valid pose", flag="--dense",
+                               sets=False)
+    stride: int = opt(0, "coarse stride in grid cells (0: chosen from the budget)")
+    modes: int = opt(6, "modes refined per level")
+    fraction: float = opt(0.04, "aim to score at most this fraction of the dense grid")
+    smoothing: bool = opt(True, "D2R-No-Smooth ablation: the score grid is not smoothed", flag="--no-smooth")
+    smooth_sigma: float = opt(0.7, "Gaussian sigma in grid cells (the paper's 3x3, 0.7)")
+    smooth_size: int = opt(3, "smoothing kernel size in grid cells (odd)")
+
+    def __post_init__(self) -> None:
+        if self.smooth_size < 1 or self.smooth_size % 2 == 0 or self.smooth_sigma <= 0:
+            raise UserError("smoothing kernel size must be odd and >= 1 and sigma > 0")
+        if self.stride < 0 or self.modes < 1 or not 0 < self.fraction <= 1:
+            raise UserError("search stride must be >= 0, modes >= 1 and fraction in (0, 1]")
+
+
+@dataclass
+class ValidityConfig:
+    """Physical validity of a pose: no collision, supported, stable (the paper's three checks)."""
+
+    voxel_size: float = opt(0.004, "occupancy lattice of the FFT checks, metres (adapted to divide the grid spacing)")
+    collision_tolerance: float = opt(0.002, "allowed penetration, metres (TSDF surfaces are noisy)")
+    support_gap: float = opt(0.02, "supported: something within this distance below the lowest points, metres")
+    support_band: float = opt(0.01, "the object's points within this height of its lowest point, metres")
+    stability_shift: float = opt(0.01, "still supported when shifted this far in +-x and +-y, metres")
+    height_clearance: float = opt(0.003, "lowest height of the grid above the support plane, metres")
     # more heights than grid[2] where needed to keep them at most this far apart (0: off). Under support_gap, every
     # floor (a bowl's, a box's) has a height within reach above it, and settle then lowers the goal onto it
-    max_height_step: float = 0.016
-    settle: bool = True  # lower the chosen pose (within one height step) while it stays valid
-    max_voxels: int = 4_000_000  # cap on the background lattice (memory); the voxel grows to fit
+    max_height_step: float = opt(0.016, "largest gap between grid heights, metres (0: off)")
+    settle: bool = opt(True, "lower the chosen pose (within one height step) while it stays valid")
+    max_voxels: int = opt(4_000_000, "cap on the background lattice (memory); the voxel grows to fit")
+
+    def __post_init__(self) -> None:
+        if self.max_height_step < 0:
+            raise UserError(f"max_height_step must be >= 0 (0: off), got {self.max_height_step}")
+        if self.voxel_size <= 0 or self.max_voxels < 1:
+            raise UserError("the validity voxel size must be > 0 and max_voxels >= 1")
+
+
+@dataclass
+class ImagineConfig:
+    """Everything that chooses how goal poses are imagined and scored, as a tree of small sections.
+
+    Ablations of the paper: ``scorer="random"`` (Physics-Only), ``render.show_distractors`` (D2R-Distract),
+    ``use_norm=False`` (D2R-No-Norm), ``vis_prior`` (D2R-Vis-Prior), ``render.visual_model="one_view"``
+    (D2R-One-View), ``search.smoothing=False`` (D2R-No-Smooth).
+    """
+
+    grid: tuple[int, int, int] = opt((60, 60, 5), "positions along x, y and heights")
+    # "none" (keep the scanned orientation) | "yaw4" / "yaw8" (tabletop: turns about the world z) |
+    # "axis24" (6-DoF: the 24 ways of aligning the object's principal axes with the world's)
+    orientations: str = opt("none", "candidate orientations", flag="--orientations", choices=ORIENTATIONS)
+    # x-y rectangle [xmin, ymin, xmax, ymax] (optionally + [zmin, zmax] of the object's lowest point);
+    # None: model.config["workspace"] if present, else the support surfaces' bounds around the objects
+    workspace: tuple[float, ...] | None = opt(None, "candidate region xmin,ymin,xmax,ymax[,zmin,zmax] (default: the "
+                                                    "support surfaces around the objects)", flag="--workspace",
+                                              metavar="XMIN,YMIN,XMAX,YMAX[,ZMIN,ZMAX]")
+    scorer: str = opt("auto", "auto | clip | relations | random", flag="--scorer")
+    use_norm: bool = opt(True, "D2R-No-Norm ablation: no normalising caption", flag="--no-norm")
+    vis_prior: bool = opt(False, "D2R-Vis-Prior ablation: the normalising caption is the goal", flag="--vis-prior")
+    seed: int = opt(0, "random seed (the random scorer, tie breaks)", flag="--seed")
+    top_k: int = opt(8, "best poses shown in topk.png", flag="--top-k")
+    goal_candidates: int = opt(32, "best poses listed in result.json for execution to choose a reachable one from")
+    clip: ClipScorerConfig = sub(ClipScorerConfig)
+    render: RenderConfig = sub(RenderConfig)
+    search: SearchConfig = sub(SearchConfig)
+    validity: ValidityConfig = sub(ValidityConfig)
 
     def __post_init__(self) -> None:
         self.grid = tuple(int(g) for g in self.grid)  # type: ignore[assignment]
-        self.views = tuple(int(v) for v in self.views)
         if len(self.grid) != 3 or min(self.grid) < 1:
             raise UserError(f"grid must be three sizes >= 1 (x, y, heights), got {self.grid}")
         if self.orientations not in ORIENTATIONS:
             raise UserError(f"orientations must be one of {', '.join(ORIENTATIONS)}, got {self.orientations!r}")
-        if self.visual_model not in VISUAL_MODELS:
-            raise UserError(f"visual model must be one of {', '.join(VISUAL_MODELS)}, got {self.visual_model!r}")
-        if self.workspace is not None and len(self.workspace) not in (4, 6):
-            raise UserError("workspace must be [xmin, ymin, xmax, ymax] or [xmin, ymin, xmax, ymax, zmin, zmax]")
-        if not self.views:
-            raise UserError("at least one camera view must be rendered")
-        if self.smooth_size < 1 or self.smooth_size % 2 == 0 or self.smooth_sigma <= 0:
-            raise UserError("smoothing kernel size must be odd and >= 1 and sigma > 0")
-        if self.render_size and not 16 <= self.render_size <= 2048:
-            raise UserError("render size must be between 16 and 2048 pixels")
-        if self.batch_size < 1 or self.top_k < 1 or self.goal_candidates < 1:
-            raise UserError("batch size, top-k and the number of goal candidates must be >= 1")
-        if self.max_height_step < 0:
-            raise UserError(f"max_height_step must be >= 0 (0: off), got {self.max_height_step}")
+        if self.workspace is not None:
+            self.workspace = tuple(float(v) for v in self.workspace)
+            if len(self.workspace) not in (4, 6):
+                raise UserError("workspace must be [xmin, ymin, xmax, ymax] or [xmin, ymin, xmax, ymax, zmin, zmax]")
+        if self.top_k < 1 or self.goal_candidates < 1:
+            raise UserError("top-k and the number of goal candidates must be >= 1")
 
     @classmethod
     def preset(cls, name: str, **overrides: Any) -> ImagineConfig:
+        """A grid preset with dotted-path overrides (``{"render.show_distractors": True}``)."""
         shape, ori = parse_grid(name)
-        return cls(grid=shape, orientations=ori or overrides.pop("orientations", "none"), **overrides)
+        ori = ori or overrides.pop("orientations", "none")
+        return config_tree.apply(cls(grid=shape, orientations=ori), overrides)
 
     def replace(self, **changes: Any) -> ImagineConfig:
-        return replace(self, **changes)
+        """A copy with dotted-path changes: ``cfg.replace(scorer="random", **{"search.smoothing": False})``."""
+        return config_tree.apply(self, changes)
 
     def to_dict(self) -> dict[str, Any]:
-        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v) for f in fields(self)}
+        return config_tree.to_dict(self)
 
 
 @dataclass

@@ -67,8 +67,8 @@ def exact_check(model: SceneModel, movable: ObjectModel, rotations: np.ndarray, 
     coll = np.zeros(n, bool)
     sup = np.zeros((5, n), bool)
     outside = np.zeros(n, bool)
-    sx, sy = (effective or {}).get("stability_shift", (cfg.stability_shift, cfg.stability_shift))
-    gap = float((effective or {}).get("support_gap", cfg.support_gap))
+    sx, sy = (effective or {}).get("stability_shift", (cfg.validity.stability_shift, cfg.validity.stability_shift))
+    gap = float((effective or {}).get("support_gap", cfg.validity.support_gap))
     shifts = np.array([[0, 0], [sx, 0], [-sx, 0], [0, sy], [0, -sy]], np.float32)
     chunk = 64
     for s in range(0, n, chunk):
@@ -82,8 +82,8 @@ def exact_check(model: SceneModel, movable: ObjectModel, rotations: np.ndarray, 
             if len(near):
                 d = sc.compute_signed_distance(o3d.core.Tensor(p[near].reshape(-1, 3))).numpy()
                 dmin[near] = np.minimum(dmin[near], d.reshape(len(near), -1).min(1))
-        coll[s:s + chunk] = dmin < -cfg.collision_tolerance
-        low = p[:, :, 2] <= p[:, :, 2].min(1, keepdims=True) + cfg.support_band
+        coll[s:s + chunk] = dmin < -cfg.validity.collision_tolerance
+        low = p[:, :, 2] <= p[:, :, 2].min(1, keepdims=True) + cfg.validity.support_band
         for k, sh in enumerate(shifts):
             o = p.copy()
             o[:, :, :2] += sh
@@ -137,7 +137,7 @@ def pybullet_check(model: SceneModel, movable: ObjectModel, rotations: np.ndarra
             p.resetBasePositionAndOrientation(body, translations[k].tolist(), quats[k].tolist(), physicsClientId=cid)
             for b in bodies:
                 pts = p.getClosestPoints(body, b, 0.0, physicsClientId=cid)
-                if any(c[8] < -cfg.collision_tolerance for c in pts):
+                if any(c[8] < -cfg.validity.collision_tolerance for c in pts):
                     out[k] = True
                     break
         return out, time.perf_counter() - t0

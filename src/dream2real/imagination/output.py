@@ -104,8 +104,8 @@ td{{padding:2px 10px}} .row{{display:flex;gap:2em;flex-wrap:wrap}}</style></head
 """
 
 
-def write_run(result, out: Path, overwrite: bool = False) -> Path:
-    """Write the run folder atomically (a failure leaves nothing half-written)."""
+def write_run(result, out: Path, overwrite: bool = False, extra_files: dict[str, str] | None = None) -> Path:
+    """Write the run folder atomically (a failure leaves nothing half-written); ``extra_files``: name -> text."""
     out = Path(out)
     d = result.to_dict()
     with atomic_output_dir(out, overwrite) as tmp:
@@ -118,4 +118,6 @@ def write_run(result, out: Path, overwrite: bool = False) -> Path:
         np.savez_compressed(tmp / "scores.npz", scores=result.scores, smoothed=result.smoothed, valid=result.valid,
                             xs=g.xs, ys=g.ys, zs=g.zs, rotations=g.rotations, low=g.low)
         (tmp / "report.html").write_text(_report(d))
+        for name, text in (extra_files or {}).items():
+            (tmp / name).write_text(text)
     return out

@@ -20,7 +20,7 @@ class NoValidPoseError(UserError):
     """No candidate pose passed the physical checks."""
 
 
-@dataclass
+@dataclass(kw_only=True)
 class ImagineResult:
     movable_id: int
     movable_name: str
@@ -94,7 +94,7 @@ class ImagineResult:
 
 def _visible(task, cfg: ImagineConfig) -> list[int]:
     ids = [i for i in task.relevant if i != task.movable]
-    if cfg.show_distractors:
+    if cfg.render.show_distractors:
         ids += [i for i in task.distractors if i != task.movable and i not in ids]
     return ids
 
@@ -179,12 +179,12 @@ def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool |
     ctx = ScoringContext(model, task, grid, cfg, resting)
     scorer = SCORERS.create(cfg.scorer, ctx)
     timings["scorer_load"] = time.perf_counter() - t
-    size = cfg.render_size or getattr(scorer, "input_size", 0) or 224
+    size = cfg.render.size or getattr(scorer, "input_size", 0) or 224
 
     from dream2real.imagination.render import PointRenderer
 
     t = time.perf_counter()
-    renderer = PointRenderer(model, movable.id, _visible(task, cfg), size, cfg.views, cfg.visual_model,
+    renderer = PointRenderer(model, movable.id, _visible(task, cfg), size, cfg.render.views, cfg.render.visual_model,
                              getattr(scorer, "device", "cpu"))
     timings["render_setup"] = time.perf_counter() - t
     acc = {"render": 0.0, "score": 0.0}
@@ -201,10 +201,11 @@ def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool |
         return s
 
     t = time.perf_counter()
-    batch = cfg.batch_size if scorer.needs_images else 65536
-    res = search(resting, score_fn, coarse_to_fine=cfg.coarse_to_fine, smoothing=cfg.smoothing,
-                 sigma=cfg.smooth_sigma, size=cfg.smooth_size, stride=cfg.c2f_stride, modes=cfg.c2f_modes,
-                 fraction=cfg.c2f_fraction, batch=batch, top_k=cfg.top_k, candidates=cfg.goal_candidates,
+    batch = cfg.clip.batch_size if scorer.needs_images else 65536
+    sc = cfg.search
+    res = search(resting, score_fn, coarse_to_fine=sc.coarse_to_fine, smoothing=sc.smoothing, sigma=sc.smooth_sigma,
+                 size=sc.smooth_size, stride=sc.stride, modes=sc.modes, fraction=sc.fraction, batch=batch,
+                 top_k=cfg.top_k, candidates=cfg.goal_candidates,
                  show_progress=show_progress, heights=cfg.grid[2])
     total = time.perf_counter() - t
     timings["render"] = acc["render"]
@@ -215,7 +216,7 @@ def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool |
     T = grid.poses(np.array([best]))[0]
     M = grid.motions(np.array([best]))[0]
     notes: list[str] = []
-    if cfg.settle:
+    if cfg.validity.settle:
         t = time.perf_counter()
         drop = settle(model, movable, grid, cfg, T, int(grid.unravel(np.array([best]))[2][0]))
         timings["settle"] = time.perf_counter() - t
@@ -244,10 +245,14 @@ def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool |
     timings["figures"] = time.perf_counter() - t
     timings["total"] = sum(timings.values())
     return ImagineResult(
-        movable.id, movable.name, T, M, T[:3, 3].copy(), quaternion_xyzw(T[:3, :3]),
-        float(res.smoothed.reshape(-1)[best]), float(res.scores.reshape(-1)[best]), scorer.name,
-        getattr(scorer, "model_name", None), timings, counts, grid, vres.valid, res.scores, res.smoothed,
-        tuple(int(x[0]) for x in grid.unravel(np.array([best]))), top, images, res.levels,
-        {"voxel": [round(float(v), 6) for v in vres.voxel], "lattice": list(vres.lattice_shape),
-         "seconds": {k: round(v, 4) for k, v in vres.seconds.items()}},
-        task, cfg, notes, candidates, np.asarray(getattr(model, "scan_to_model", np.eye(4)), float))
+        movable_id=movable.id, movable_name=movable.name, goal_transform=T, goal_motion=M,
+        goal_position=T[:3, 3].copy(), goal_quaternion=quaternion_xyzw(T[:3, :3]),
+        score=float(res.smoothed.reshape(-1)[best]), raw_score=float(res.scores.reshape(-1)[best]),
+        scorer=scorer.name, scorer_model=getattr(scorer, "model_name", None), timings=timings, counts=counts,
+        grid=grid, valid=vres.valid, scores=res.scores, smoothed=res.smoothed,
+        best_index=tuple(int(x[0]) for x in grid.unravel(np.array([best]))), top=top, images=images,
+        search_levels=res.levels,
+        validity={"voxel": [round(float(v), 6) for v in vres.voxel], "lattice": list(vres.lattice_shape),
+                  "seconds": {k: round(v, 4) for k, v in vres.seconds.items()}},
+        task=task, config=cfg, notes=notes, candidates=candidates,
+        scan_to_model=np.asarray(getattr(model, "scan_to_model", np.eye(4)), float))

@@ -81,9 +81,9 @@ def default_workspace(model: SceneModel, movable: ObjectModel, cfg: ImagineConfi
     if ws is None:
         ws = model.config.get("workspace") if isinstance(model.config, dict) else None
         source = "scene model"
-    z0 = support_height(model) + cfg.height_clearance
+    z0 = support_height(model) + cfg.validity.height_clearance
     others = [o for o in model.objects if o.id != movable.id and len(o.points)]
-    top = max([float(o.points[:, 2].max()) for o in others], default=z0) + cfg.height_clearance
+    top = max([float(o.points[:, 2].max()) for o in others], default=z0) + cfg.validity.height_clearance
     if ws is not None:
         ws = [float(v) for v in ws]
         zlo, zhi = (ws[4], ws[5]) if len(ws) == 6 else (z0, top)
@@ -265,10 +265,10 @@ def build_grid(model: SceneModel, movable: ObjectModel, cfg: ImagineConfig) -> C
                         f"large for the workspace ({room[0]:.3f} x {room[1]:.3f} m) in every orientation; "
                         "enlarge the workspace")
     nx, ny, nz = cfg.grid
-    if nz > 1 and cfg.max_height_step > 0:
+    if nz > 1 and cfg.validity.max_height_step > 0:
         # heights further apart than the support gap leave some floors (a box's, a bowl's) out of reach: no height
         # puts the object's bottom within the gap above them, so nothing can rest there
-        nz = max(nz, int(np.ceil((ws.hi[2] - ws.lo[2]) / cfg.max_height_step - 1e-9)) + 1)
+        nz = max(nz, int(np.ceil((ws.hi[2] - ws.lo[2]) / cfg.validity.max_height_step - 1e-9)) + 1)
     return CandidateGrid(_axis(ws.lo[0], ws.hi[0], nx), _axis(ws.lo[1], ws.hi[1], ny),
                          np.array([ws.lo[2]]) if nz == 1 else np.linspace(ws.lo[2], ws.hi[2], nz),
                          rots, ext_lo[:, 2].copy(), ext_lo, ext_hi, c, ws, axes)

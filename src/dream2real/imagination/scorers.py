@@ -93,7 +93,7 @@ class RelationsScorer:
 
         fields = background_fields(ctx.model, ctx.task.movable)
         self.bg = union_fields(fields) if fields else None
-        self.probe = np.linspace(0.0, float(ctx.cfg.support_gap), 6)
+        self.probe = np.linspace(0.0, float(ctx.cfg.validity.support_gap), 6)
         if self.upright and len(g.rotations) > 1:
             self.orient = upright_preference(g.rotations, g.axes, g.ext_lo, g.ext_hi)
 
@@ -187,8 +187,8 @@ class ClipScorer:
         import torch
 
         cfg = ctx.cfg
-        self.device = resolve_device(cfg.device)
-        name = cfg.clip_model or (CLIP_GPU_DEFAULT if self.device.startswith("cuda") else CLIP_CPU_DEFAULT)
+        self.device = resolve_device(cfg.clip.device)
+        name = cfg.clip.model or (CLIP_GPU_DEFAULT if self.device.startswith("cuda") else CLIP_CPU_DEFAULT)
         self.model_name = name
         if not clip_weights_available(name):
             raise _missing(name)
@@ -209,7 +209,7 @@ class ClipScorer:
         self.mean = torch.tensor(mean, device=self.device).view(1, 3, 1, 1)
         self.std = torch.tensor(std, device=self.device).view(1, 3, 1, 1)
         self.input_size = int(self.model.config.vision_config.image_size)
-        self.batch = cfg.batch_size
+        self.batch = cfg.clip.batch_size
         self.use_norm, self.vis_prior = cfg.use_norm, cfg.vis_prior
         caps = [ctx.task.goal_caption, ctx.task.normalising_caption]
         with torch.no_grad():

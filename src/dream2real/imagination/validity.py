@@ -503,12 +503,13 @@ def check_grid(model: SceneModel, movable: ObjectModel, grid: CandidateGrid, cfg
     X, Y, Z, O = grid.shape
     sp = [grid.xs[1] - grid.xs[0] if X > 1 else None, grid.ys[1] - grid.ys[0] if Y > 1 else None,
           grid.zs[1] - grid.zs[0] if Z > 1 else None]
-    target = cfg.voxel_size
+    vc = cfg.validity
+    target = vc.voxel_size
     while True:
         (vx, rx), (vy, ry), (vz, rz) = (_axis_voxel(s, target) for s in sp)
         v = (vx, vy, vz)
-        shift = [max(1, int(round(cfg.stability_shift / vx))), max(1, int(round(cfg.stability_shift / vy)))]
-        kb = max(1, int(round(cfg.support_gap / vz)))  # lattice layers below a bottom voxel that count as support
+        shift = [max(1, int(round(vc.stability_shift / vx))), max(1, int(round(vc.stability_shift / vy)))]
+        kb = max(1, int(round(vc.support_gap / vz)))  # lattice layers below a bottom voxel that count as support
         boxes = [_kernel_box(grid.ext_lo[o], grid.ext_hi[o], grid.low[o], v) for o in range(O)]
         starts_a = np.array([b[0] for b in boxes])
         sizes_a = np.array([b[1] for b in boxes])
@@ -517,7 +518,7 @@ def check_grid(model: SceneModel, movable: ObjectModel, grid: CandidateGrid, cfg
         nx = (X - 1) * rx + int((off_x + sizes_a[:, 0]).max()) + shift[0]
         ny = (Y - 1) * ry + int((off_y + sizes_a[:, 1]).max()) + shift[1]
         nz = (Z - 1) * rz + kb + int(sizes_a[:, 2].max())
-        if nx * ny * nz <= cfg.max_voxels:
+        if nx * ny * nz <= cfg.validity.max_voxels:
             break
         target *= 1.25  # keep memory bounded on huge workspaces: coarser lattice
     shape = (nx, ny, nz)
@@ -528,9 +529,9 @@ def check_grid(model: SceneModel, movable: ObjectModel, grid: CandidateGrid, cfg
     coords = [x0 + vx * np.arange(nx), y0 + vy * np.arange(ny), z0 + vz * np.arange(nz)]
     sdf = sample_union(background_fields(model, movable.id), coords)
     kernels = [_object_kernel(movable, grid.rotations[o], grid.ext_lo[o], grid.ext_hi[o], grid.low[o], v, a,
-                              cfg.support_band) for o in range(O)]
+                              cfg.validity.support_band) for o in range(O)]
 
-    tol = cfg.collision_tolerance
+    tol = cfg.validity.collision_tolerance
     occupied = [sdf < -tol + depth * a for depth in (_NEAR_DEPTH, _DEEP_DEPTH)]
     masks, words = _support_masks(sdf < 0.5 * vz, kernels, kb, rz, Z, shift)
     del sdf
@@ -594,8 +595,8 @@ def check_poses(model: SceneModel, movable: ObjectModel, rotations: np.ndarray, 
     n = len(rotations)
     coll = np.zeros(n, bool)
     sup = np.zeros((5, n), bool)
-    steps = np.linspace(0.0, cfg.support_gap, max(2, int(math.ceil(cfg.support_gap / 0.002)) + 1))
-    shifts = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]], np.float32) * cfg.stability_shift
+    steps = np.linspace(0.0, cfg.validity.support_gap, max(2, int(math.ceil(cfg.validity.support_gap / 0.002)) + 1))
+    shifts = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]], np.float32) * cfg.validity.stability_shift
     per = max(1, chunk_points // max(1, len(q) * len(steps)))
     lo_all = np.zeros((n, 3), np.float32)
     hi_all = np.zeros((n, 3), np.float32)
@@ -605,10 +606,10 @@ def check_poses(model: SceneModel, movable: ObjectModel, rotations: np.ndarray, 
         p = np.einsum("bij,nj->bni", R, q) + t[:, None, :]
         lo_all[s:s + per], hi_all[s:s + per] = p.min(1), p.max(1)
         d = fld.query(p.reshape(-1, 3)).reshape(p.shape[:2])
-        coll[s:s + per] = d.min(1) < -cfg.collision_tolerance
+        coll[s:s + per] = d.min(1) < -cfg.validity.collision_tolerance
         zlow = p[:, :, 2].min(1, keepdims=True)
         for k, sh in enumerate(shifts):
-            bot = p[:, :, 2] <= zlow + cfg.support_band
+            bot = p[:, :, 2] <= zlow + cfg.validity.support_band
             pts = p.copy()
             pts[:, :, :2] += sh
             hit = np.zeros(bot.shape, bool)

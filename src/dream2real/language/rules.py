@@ -17,54 +17,50 @@ Two sentence shapes cover what rearrangement users type:
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, field, fields
 
-import numpy as np
-
 from dream2real.errors import UserError
-from dream2real.language.captions import relation_captions
+from dream2real.language.build import build_taskspec
+from dream2real.language.cues import RESULTATIVE
 from dream2real.language.embed import get_embedder
 from dream2real.language.errors import AmbiguityError, GroundingError, InstructionError
 from dream2real.language.grounding import GROUND_STOP, Grounded, Grounder
 from dream2real.language.objects import ObjectInfo
-from dream2real.language.taskspec import PATTERN_TYPES, Relation, TaskSpec
+from dream2real.language.patterns import _KIND_TEXT, pattern_members
+from dream2real.language.spans import (
+    _CONJ,
+    _MOVABLE_LEADS,
+    _PATTERN_BOUNDS,
+    _VERBISH,
+    _clip,
+    _drop_negated,
+    _is_group,
+    _phrase,
+    _Span,
+    _split,
+    relation_spans,
+)
+from dream2real.language.taskspec import TaskSpec
 from dream2real.language.text import (
     CONTAINERS,
     GROUP_MARKERS,
     PATTERN_GENERIC,
     PATTERN_WORDS,
-    RELATION_PHRASES,
     SHAPE_WORDS,
     SURFACES,
     UPRIGHT_WORDS,
-    VERBS,
     content_words,
     fix_typos,
-    is_plural,
     is_stop,
     tokenize,
 )
-
-# Words that say how the moved object should end up, not which object it is:
-# "stand the bottle UPRIGHT in front of the book" still means the fallen bottle.
-RESULTATIVE = frozenset({"upright", "vertically", "vertical", "straight", "erect", "up", "upwards", "flat",
-                         "upside", "down", "sideways"})
-# Clause boundaries for the pattern form and for reordered relation sentences.
-_VERBISH = VERBS | {"completes", "completed", "finishes", "finished", "forms", "formed", "makes", "made",
-                    "lines", "lined", "arranged", "arranges", "placed", "stands", "sets", "fill", "fits"}
-_PATTERN_BOUNDS = _VERBISH | {"with", "using", "by", "so", "that", "to", "into", "as", "of", ",", "and",
-                              "for", "then", "until", "such", "which", "they", "them", "it", "will"}
-_MOVABLE_LEADS = {"with", "using", "use", "add", "adding", "by", "put", "place", "move", "placing",
-                  "putting", "moving", "set", "get", "bring", "take", "stand", "pop"}
-_CONJ = {"and", ",", "plus"}
-_KIND_TEXT = {"row": "row", "triangle": "triangle", "x_shape": "X"}
-_NEGATIONS = (("instead", "of"), ("rather", "than"), ("but", "not"), ("and", "not"), ("not",))
+from dream2real.utils.config import opt
 
 
 @dataclass
 class RulesConfig:
-    embedder: str | None = None  # local sentence-embedding model folder (else $DREAM2REAL_TEXT_EMBEDDER)
+    embedder: str | None = opt(None, "local sentence-embedding model folder (else $DREAM2REAL_TEXT_EMBEDDER)",
+                               flag="--embedder", metavar="DIR")
     min_score: float = 0.55  # below this a phrase matches nothing
     weak_score: float = 0.8  # below this a match is reported as weak
     ambiguity_margin: float = 0.04  # two objects this close are a tie: refuse to choose
@@ -97,84 +93,6 @@ class _Failure(Exception):
     progress: int  # how many of the sentence's phrases grounded before this failed
     prior: float
     error: InstructionError
-
-
-def _clip(text: str, n: int = 60) -> str:
-    text = " ".join(text.split())
-    return text if len(text) <= n else text[: n - 3].rstrip() + "..."
-
-
-def _phrase(tokens: list[str], stop: frozenset[str] = GROUND_STOP) -> str:
-    """The phrase as the user wrote it, trimmed of leading/trailing function words."""
-    keep = [i for i in range(len(tokens)) if not is_stop(tokens, i, stop)]
-    if not keep:
-        return " ".join(t for t in tokens if t != ",")
-    return " ".join(t for t in tokens[keep[0]:keep[-1] + 1] if t != ",")
-
-
-def _is_group(tokens: list[str], stop: frozenset[str] = GROUND_STOP) -> bool:
-    """A plural or set phrase: "the bottles", "the other balls", "the rest", "both bowls"."""
-    for i, t in enumerate(tokens):
-        if t in GROUP_MARKERS and (t != "rest" or (i > 0 and tokens[i - 1] == "the")):
-            return True
-    content = [t for i, t in enumerate(tokens) if not is_stop(tokens, i, stop) and not t.isdigit()]
-    return bool(content) and is_plural(content[-1])
-
-
-def _split(tokens: list[str], seps: set[str]) -> list[list[str]]:
-    parts, cur = [], []
-    for t in tokens:
-        if t in seps:
-            parts.append(cur)
-            cur = []
-        else:
-            cur.append(t)
-    parts.append(cur)
-    return [p for p in parts if p]
-
-
-def _drop_negated(tokens: list[str]) -> list[str]:
-    """Remove "..., not the basket" / "instead of the basket" clauses: they name no target."""
-    out: list[str] = []
-    i = 0
-    while i < len(tokens):
-        for neg in _NEGATIONS:
-            n = len(neg)
-            # a leading "not" ("do not ...") negates the whole command: leave it to fail plainly
-            if tuple(tokens[i:i + n]) == neg and (i >= 2 or neg != ("not",)):
-                j = i + n
-                while j < len(tokens) and tokens[j] != ",":
-                    j += 1
-                i = j
-                break
-        else:
-            out.append(tokens[i])
-            i += 1
-    return out
-
-
-@dataclass
-class _Span:
-    start: int
-    end: int
-    type: str
-    prior: float
-
-
-def relation_spans(tokens: list[str]) -> list[_Span]:
-    """Every spatial phrase in the sentence, longest match first at each position."""
-    spans = []
-    i = 0
-    while i < len(tokens):
-        for phrase, rel, prior in RELATION_PHRASES:
-            n = len(phrase)
-            if tuple(tokens[i:i + n]) == phrase:
-                spans.append(_Span(i, i + n, rel, prior))
-                i += n
-                break
-        else:
-            i += 1
-    return spans
 
 
 class RulesParser:
@@ -498,97 +416,3 @@ class RulesParser:
             warnings.append(f"{apart} lie apart from the {_KIND_TEXT[kind]}: shown to the VLM but "
                             "not used as its references")
         return _Parsed(movable, refs, kind, score, warnings, pattern_refs=members)
-
-
-def pattern_members(objs: list[ObjectInfo], link: float = 1.6, bridge: float = 2.2) -> list[int]:
-    """The objects that form the pattern, by where they are: loose look-alikes lying apart are left out.
-
-    Single-linkage clusters of centroids at ``link`` x the median nearest-neighbour
-    spacing give the tightly packed pattern (the largest cluster). A cluster at
-    least half its size within ``bridge`` x the spacing is the other piece of a
-    pattern split by its gap and joins it; smaller groups lying apart (loose
-    look-alikes, distractor pairs) do not. Without centroids for all of them,
-    every object is a member.
-    """
-    ids = [o.id for o in objs]
-    if len(objs) < 4 or any(o.centroid is None for o in objs):
-        return ids
-    pts = np.array([o.centroid for o in objs], dtype=float)
-    d = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
-    np.fill_diagonal(d, np.inf)
-    spacing = float(np.median(d.min(axis=1)))
-    if not np.isfinite(spacing) or spacing <= 1e-6:
-        return ids
-    labels = _clusters(d, link * spacing)
-    sizes = np.bincount(labels)
-    main = int(np.argmax(sizes))
-    keep = labels == main
-    for c in range(len(sizes)):
-        if c != main and sizes[c] >= max(2, sizes[main] / 2) and \
-                d[np.ix_(labels == c, keep)].min() <= bridge * spacing:
-            keep |= labels == c
-    if keep.sum() < 2:
-        return ids
-    return [i for i, k in zip(ids, keep, strict=True) if k]
-
-
-def _clusters(d: np.ndarray, threshold: float) -> np.ndarray:
-    """Connected components of the graph "closer than threshold"."""
-    n = len(d)
-    labels = -np.ones(n, dtype=int)
-    current = 0
-    for start in range(n):
-        if labels[start] >= 0:
-            continue
-        stack = [start]
-        labels[start] = current
-        while stack:
-            i = stack.pop()
-            for j in np.nonzero((d[i] <= threshold) & (labels < 0))[0]:
-                labels[j] = current
-                stack.append(int(j))
-        current += 1
-    return labels
-
-
-def build_taskspec(instruction: str, objects: list[ObjectInfo], movable: int, references: list[int],
-                   relation: str | None, *, parser: str, confidence: float = 1.0,
-                   warnings: list[str] | None = None, goal_caption: str | None = None,
-                   normalising_caption: str | None = None,
-                   relation_references: list[int] | None = None) -> TaskSpec:
-    """Assemble a TaskSpec; captions are generated from the relation unless given.
-
-    ``references`` become the relevant objects (shown to the VLM); the relation's
-    own references default to the same list, but a pattern's may be the subset
-    that actually forms it (see :func:`pattern_members`).
-    """
-    by_id = {o.id: o for o in objects}
-    relevant = [i for i in dict.fromkeys(references) if i != movable]
-    rel_refs = [i for i in (relation_references or relevant) if i in relevant] or relevant
-    if relation is not None and (goal_caption is None or normalising_caption is None):
-        goal, norm = relation_captions(by_id[movable], relation, [by_id[i] for i in rel_refs])
-        goal_caption = goal_caption or goal
-        normalising_caption = normalising_caption or norm
-    if relation in PATTERN_TYPES:
-        relevant, rel_refs = sorted(relevant), sorted(rel_refs)
-    return TaskSpec(
-        instruction=instruction, movable=movable, relevant=relevant,
-        distractors=[o.id for o in objects if o.id != movable and o.id not in relevant],
-        goal_caption=goal_caption or "", normalising_caption=normalising_caption or "",
-        relation=Relation(relation, list(rel_refs)) if relation else None,
-        names={o.id: o.name for o in objects}, parser=parser,
-        confidence=max(0.0, min(1.0, confidence)), warnings=list(warnings or []),
-        upright=wants_upright(instruction),
-    )
-
-
-_UPRIGHT_CUES = frozenset({"upright", "vertical", "vertically", "erect", "stand", "stood"})
-
-
-def wants_upright(instruction: str) -> bool:
-    """Whether the instruction asks for the object to end up standing ("stand the bottle ...", "upright").
-
-    "standing" alone is left out: it usually describes a reference ("next to the standing bottles").
-    """
-    words = re.findall(r"[a-z]+", instruction.lower())
-    return any(w in _UPRIGHT_CUES for w in words)

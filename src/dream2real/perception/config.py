@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import sys
 import warnings
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from typing import Any
+
+from dream2real.errors import UserError
+from dream2real.utils import config as config_tree
+from dream2real.utils.config import opt, sub
 
 DEFAULT_CLIP_MODEL = "openai/clip-vit-base-patch32"
 DEFAULT_SAM_MODEL = "facebook/sam-vit-base"
@@ -38,41 +42,72 @@ def warn(msg: str, notes: list[str] | None = None) -> None:
 
 
 @dataclass
+class ClipLabelsConfig:
+    """The CLIP labeller: vocabularies it chooses names, colours and materials from."""
+
+    model: str = opt(DEFAULT_CLIP_MODEL, "CLIP model folder or hub id for labels (read from the local cache only)",
+                     flag="--label-clip-model")
+    vocabulary: list[str] = opt(help="object names to choose from", factory=lambda: list(DEFAULT_VOCABULARY))
+    colours: list[str] = opt(help="colour words to choose from", factory=lambda: list(DEFAULT_COLOURS))
+    materials: list[str] = opt(help="material words to choose from", factory=lambda: list(DEFAULT_MATERIALS))
+    views: str = opt("all", "all | first (first-view-only labels, the D2R-One-View ablation)")
+    max_views: int = opt(8, "views cropped per object")
+
+
+@dataclass
+class SamConfig:
+    model: str = opt(DEFAULT_SAM_MODEL, "Segment Anything model folder or hub id", flag="--sam-model")
+
+
+@dataclass
+class LlmLabelsConfig:
+    model: str = opt("", "model name for the llm labeller (empty: the client's default)")
+
+
+@dataclass
 class PerceptionConfig:
     """How a SceneModel is built. Every field is plain data so it can be cached and compared."""
 
-    segmenter: str = "geometric"  # geometric | sam | oracle (privileged)
-    labels: str = "auto"  # auto (clip if weights load, else basic) | clip | llm | oracle (privileged) | basic
-    voxel_size: float = 0.004  # TSDF voxel (metres); the paper used 0.002
-    erode_px: int = 2  # masks are eroded by this many pixels before fusion (at 640 px width; scaled)
-    views: int = 0  # use at most this many views (0 = all), spread evenly over the scan
-    one_view: bool = False  # D2R-One-View: everything from the first view only
+    segmenter: str = opt("geometric", "first-view segmentation: geometric (no weights) | sam | oracle (privileged)",
+                         flag="--segmenter")
+    labels: str = opt("auto", "object names: auto (clip if its weights load, else basic) | clip | llm | basic | "
+                              "oracle (privileged: simulated scans only)", flag="--labels")
+    voxel_size: float = opt(0.004, "TSDF voxel in metres (the paper used 0.002)", flag="--voxel-size")
+    erode_px: int = opt(2, "masks are eroded by this many pixels before fusion (at 640 px width; scaled)")
+    views: int = opt(0, "use at most this many views (0: all), spread evenly over the scan", flag="--max-views")
+    one_view: bool = opt(False, "D2R-One-View: perceive from the first view only", flag="--one-view")
     # segmentation
-    min_height: float = 0.004  # points closer than this to a support plane are support (metres)
-    min_object_px: int = 80  # segments smaller than this (at 640x480; scaled) are dropped
-    max_object_size: float = 0.45  # larger segments are scene structure (shelves, walls), not objects
-    colour_split: float = 0.22  # RGB distance (0-1) that, with a crease, separates touching objects
+    min_height: float = opt(0.004, "points closer than this to a support plane are support (metres)")
+    min_object_px: int = opt(80, "segments smaller than this (at 640x480; scaled) are dropped")
+    max_object_size: float = opt(0.45, "larger segments are scene structure (shelves, walls), not objects")
+    colour_split: float = opt(0.22, "RGB distance (0-1) that, with a crease, separates touching objects")
     # association
-    assign_dist: float = 0.0  # 3D distance linking a pixel to an object's points (0 = 2.5 voxels, >= 8 mm)
-    # labels
-    clip_model: str = DEFAULT_CLIP_MODEL  # local folder or hub id (read from the local hub cache only)
-    sam_model: str = DEFAULT_SAM_MODEL
-    vocabulary: list[str] = field(default_factory=lambda: list(DEFAULT_VOCABULARY))
-    colours: list[str] = field(default_factory=lambda: list(DEFAULT_COLOURS))
-    materials: list[str] = field(default_factory=lambda: list(DEFAULT_MATERIALS))
-    label_views: str = "all"  # all | first (first-view-only labels, the D2R-One-View ablation)
-    label_max_views: int = 8
-    llm_model: str = ""  # model name for the llm labeler (empty: the client's default)
-    device: str = "cpu"
+    assign_dist: float = opt(0.0, "3D distance linking a pixel to an object's points (0: 2.5 voxels, >= 8 mm)")
+    device: str = opt("cpu", "torch device of the learned back-ends")
+    clip: ClipLabelsConfig = sub(ClipLabelsConfig)
+    sam: SamConfig = sub(SamConfig)
+    llm: LlmLabelsConfig = sub(LlmLabelsConfig)
+
+    def __post_init__(self) -> None:
+        if not 0 < self.voxel_size <= 0.05:
+            raise UserError(f"perception voxel size must be in (0, 0.05] metres, e.g. 0.004; got {self.voxel_size}")
+        if self.views < 0:
+            raise UserError(f"perception views must be >= 0 (0: all), got {self.views}")
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        return config_tree.to_dict(self)
 
     def cache_key(self) -> dict[str, Any]:
         """The fields that change the built model (device does not)."""
         d = self.to_dict()
         d.pop("device", None)
         return d
+
+    def describe_changes(self, other: PerceptionConfig) -> str:
+        """``key=value`` for each option of ``self`` that differs from ``other`` (for messages)."""
+        mine, theirs = config_tree.flatten(self), config_tree.flatten(other)
+        diff = [f"{k}={mine[k]}" for k in mine if k != "device" and mine[k] != theirs.get(k)]
+        return ", ".join(diff) or "the same options"
 
     @property
     def assign_distance(self) -> float:

@@ -257,18 +257,18 @@ class ClipLabeler:
 
     def __init__(self, cfg: PerceptionConfig, scan: Scan | None = None) -> None:
         self.cfg = cfg
-        self.clip = ClipModel(cfg.clip_model, cfg.device)  # loads now so "auto" can fall back early
+        self.clip = ClipModel(cfg.clip.model, cfg.device)  # loads now so "auto" can fall back early
 
     def per_view(self, objects: list[ObjectModel], ctx: LabelContext) -> dict[int, list[dict]]:
         """Per object, per crop: best name, colour and material (used by the llm labeler too)."""
         cfg = self.cfg
-        first = cfg.one_view or cfg.label_views == "first"
+        first = cfg.one_view or cfg.clip.views == "first"
         clip = self.clip
-        vocab = list(cfg.vocabulary)
+        vocab = list(cfg.clip.vocabulary)
         tn = clip.text_features([f"a photo of {_article(v)} {v}." for v in vocab])
         results: dict[int, list[dict]] = {}
         for o in objects:
-            crops = _crop_views(o, ctx, first, cfg.label_max_views)
+            crops = _crop_views(o, ctx, first, cfg.clip.max_views)
             if not crops:
                 results[o.id] = []
                 continue
@@ -277,12 +277,12 @@ class ClipLabeler:
             agg = lp.mean(0)
             j = int(np.argmax(agg))
             name = vocab[j]
-            cols = list(cfg.colours)
+            cols = list(cfg.clip.colours)
             pairs = [f"{a} and {b}" for i, a in enumerate(cols) for b in cols[i + 1:]]
             cprompts = cols + pairs
             tc = clip.text_features([f"a photo of {_article(c)} {c} {name}." for c in cprompts])
             lc = (clip.logit_scale * f @ tc.T).log_softmax(-1).numpy()
-            mats = list(cfg.materials)
+            mats = list(cfg.clip.materials)
             tm = clip.text_features([f"a photo of {_article(name)} {name}."]
                                     + [f"a photo of {_article(m)} {m} {name}." for m in mats])
             lm = (clip.logit_scale * f @ tm.T).log_softmax(-1).numpy()
@@ -325,7 +325,7 @@ class LlmLabeler:
         if not callable(getattr(self.llm, "complete", None)):
             raise UserError("dream2real.language.llm has no complete(prompt) function; use --labels clip or basic")
         self.cfg = cfg
-        self._kw = {"model": cfg.llm_model} if cfg.llm_model else {}
+        self._kw = {"model": cfg.llm.model} if cfg.llm.model else {}
         make = getattr(getattr(self.llm, "LLMConfig", None), "make", None)
         if make is not None:  # fail now, before the slow work, if no endpoint is configured
             make(**self._kw).check()

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from dream2real.errors import ScanError
+from dream2real.errors import ScanError, UserError
 from dream2real.perception.config import PerceptionConfig, warn
 from dream2real.perception.model import SceneModel
 from dream2real.scan.format import Scan, depth_name, load_scan, rgb_name
@@ -141,41 +141,102 @@ def build_scene_model(scan: Scan, cfg: PerceptionConfig | None = None) -> SceneM
                       support.plane.astype(np.float64), config, timings, to_model)
 
 
-def _cache_matches(folder: Path, scan: Scan, cfg: PerceptionConfig) -> bool:
+ALT_DIR = "scene_models"  # models of the same scan built with other options, one folder per options hash
+
+
+def _cached_meta(folder: Path) -> dict[str, Any] | None:
     try:
-        meta = json.loads((folder / "model.json").read_text())
-    except (OSError, json.JSONDecodeError):
+        return json.loads((folder / "model.json").read_text()).get("config", {})
+    except (OSError, json.JSONDecodeError, AttributeError):
+        return None
+
+
+def _matches(meta: dict[str, Any] | None, scan: Scan, cfg: PerceptionConfig | None) -> bool:
+    """A cached model is of this scan's data (and, when ``cfg`` is given, of these options)."""
+    if meta is None or meta.get("scan_fingerprint") != scan_fingerprint(scan):
         return False
-    c = meta.get("config", {})
-    return c.get("perception") == json.loads(json.dumps(cfg.cache_key())) \
-        and c.get("scan_fingerprint") == scan_fingerprint(scan)
+    return cfg is None or meta.get("perception") == json.loads(json.dumps(cfg.cache_key()))
 
 
-def load_or_build(scan_root: Path, cfg: PerceptionConfig | None = None, rebuild: bool = False) -> SceneModel:
-    """The cached SceneModel of a scan if it was built with the same config from the same data, else build it.
+def cached_config(meta: dict[str, Any] | None) -> PerceptionConfig | None:
+    """The options a cached model was built with, or None when they are not readable (an older format)."""
+    from dream2real.utils.config import from_dict
 
-    The cache (``SCAN/scene_model/``) is written through an atomic folder swap, so an
-    interrupted build leaves the previous cache (or none), never a broken one.
-    """
+    try:
+        return from_dict(PerceptionConfig, (meta or {}).get("perception"))
+    except (UserError, TypeError):
+        return None
+
+
+def _options_folder(scan_root: Path, cfg: PerceptionConfig) -> Path:
+    key = hashlib.sha256(json.dumps(cfg.cache_key(), sort_keys=True).encode()).hexdigest()[:10]
+    return scan_root / ALT_DIR / key
+
+
+def _load(folder: Path, scan_root: Path) -> SceneModel | None:
+    try:
+        model = SceneModel.load(folder, scan_root)
+    except ScanError as exc:
+        print(f"note: cached scene model in {folder} unusable ({exc}); rebuilding", file=sys.stderr)
+        return None
+    model.config["cached"] = True
+    model.config["folder"] = str(folder)
+    return model
+
+
+def _build(scan: Scan, cfg: PerceptionConfig, folder: Path) -> SceneModel:
     from dream2real.utils.io import atomic_output_dir
 
-    cfg = cfg or PerceptionConfig()
-    scan_root = Path(scan_root)
-    scan = load_scan(scan_root)
-    folder = scan_root / CACHE_DIR
-    if not rebuild and folder.is_dir() and _cache_matches(folder, scan, cfg):
-        try:
-            model = SceneModel.load(folder, scan_root)
-            model.config["cached"] = True
-            return model
-        except ScanError as exc:
-            print(f"note: cached scene model unusable ({exc}); rebuilding", file=sys.stderr)
     model = build_scene_model(scan, cfg)
+    folder.parent.mkdir(parents=True, exist_ok=True)
     with atomic_output_dir(folder, overwrite=True) as tmp:
         model.save(tmp)
         save_overview(model, scan, tmp / "overview.png")
     model.config["cached"] = False
+    model.config["folder"] = str(folder)
     return model
+
+
+def load_or_build(scan_root: Path, cfg: PerceptionConfig | None = None, rebuild: bool = False) -> SceneModel:
+    """The scan's perceived SceneModel: reused when it is there, built when it is not.
+
+    - ``cfg`` None (the user asked for no particular perception options): the scan's model in
+      ``SCAN/scene_model/``, whatever options built it; built with the defaults when there is none.
+    - ``cfg`` given: the scan's model if it was built with these options; otherwise the model of these
+      options is built (or reused) in ``SCAN/scene_models/<options hash>/``, saying so, and the scan's
+      model is kept, never overwritten without a word.
+    - ``rebuild``: build ``SCAN/scene_model/`` again (with ``cfg``, or the options it was built with).
+
+    A model of data that has since changed (other images or poses) is rebuilt in place with its options.
+    Caches are written through an atomic folder swap, so an interrupted build leaves the previous cache
+    (or none), never a broken one.
+    """
+    scan_root = Path(scan_root)
+    scan = load_scan(scan_root)
+    main = scan_root / CACHE_DIR
+    meta = _cached_meta(main) if main.is_dir() else None
+    built_with = cached_config(meta)
+    if rebuild or meta is None:
+        return _build(scan, cfg or built_with or PerceptionConfig(), main)
+    if _matches(meta, scan, cfg):
+        model = _load(main, scan_root)
+        if model is not None:
+            return model
+        return _build(scan, cfg or built_with or PerceptionConfig(), main)
+    if not _matches(meta, scan, None):  # the scan's data changed since its model was built
+        print(f"note: {scan_root} changed since its scene model was built; perceiving it again", file=sys.stderr)
+        return _build(scan, cfg or built_with or PerceptionConfig(), main)
+    assert cfg is not None  # the only case left: other options than the scan's model was built with
+    alt = _options_folder(scan_root, cfg)
+    alt_meta = _cached_meta(alt) if alt.is_dir() else None
+    if _matches(alt_meta, scan, cfg):
+        model = _load(alt, scan_root)
+        if model is not None:
+            return model
+    what = cfg.describe_changes(built_with) if built_with is not None else "other options"
+    print(f"note: perceiving {scan_root} again with {what}; the scan's model in {main} was built with other "
+          f"options and is kept (this one goes to {alt})", file=sys.stderr)
+    return _build(scan, cfg, alt)
 
 
 _PALETTE = np.array([[230, 25, 75], [60, 180, 75], [255, 225, 25], [0, 130, 200], [245, 130, 48],

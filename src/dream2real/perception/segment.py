@@ -382,7 +382,7 @@ class SamSegmenter:
             except ImportError as exc:
                 raise WeightsNotFoundError("the sam segmenter needs transformers: pip install 'dream2real[clip]'") \
                     from exc
-            name = self.cfg.sam_model
+            name = self.cfg.sam.model
             local = Path(name).expanduser()
             src = str(local) if local.is_dir() else name
             try:

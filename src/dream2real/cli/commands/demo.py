@@ -22,6 +22,9 @@ DEFAULT_INSTRUCTION = {
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from dream2real.config import Dream2RealConfig
+    from dream2real.utils.config import add_options
+
     parser.add_argument("instruction", nargs="?", default=None,
                         help=f"what to do (default for shopping: {DEFAULT_INSTRUCTION['shopping']!r})")
     parser.add_argument("--scene", default="shopping", help="built-in scene name or scene file (default shopping)")
@@ -30,33 +33,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fast", action="store_true", help="fewer, smaller views and no shadows (a quick look)")
     parser.add_argument("--no-gif", action="store_true", help="do not record motion.gif")
     parser.add_argument("--overwrite", action="store_true", help="replace a non-empty output folder")
+    add_options(parser, Dream2RealConfig, ("perception", "language", "imagination", "execution"))
 
 
 def _stage(msg: str) -> None:
     print(f"[demo] {msg}", flush=True)
-
-
-def _pipeline():
-    """Import the stages by name; a clear error if one is not installed in this build."""
-    from dream2real.errors import UserError
-
-    missing = []
-    try:
-        from dream2real.perception import PerceptionConfig, load_or_build  # type: ignore[attr-defined]
-    except ImportError as exc:
-        missing.append(f"perception ({exc})")
-    try:
-        from dream2real.language import parse_instruction
-        from dream2real.language.objects import ObjectInfo
-    except ImportError as exc:
-        missing.append(f"language ({exc})")
-    try:
-        from dream2real.imagination import ImagineConfig, imagine, write_run  # type: ignore[attr-defined]
-    except ImportError as exc:
-        missing.append(f"imagination ({exc})")
-    if missing:
-        raise UserError("the demo needs every pipeline stage, but these are not available: " + "; ".join(missing))
-    return PerceptionConfig, load_or_build, parse_instruction, ObjectInfo, ImagineConfig, imagine, write_run
 
 
 def _index_html(run_dir: Path, summary: list[str]) -> None:
@@ -81,14 +62,20 @@ def _index_html(run_dir: Path, summary: list[str]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from dream2real.config import Dream2RealConfig
     from dream2real.errors import UserError
-    from dream2real.execution import ExecutionConfig, execute_run
+    from dream2real.execution import Outcome
+    from dream2real.pipeline import Pipeline
     from dream2real.sim.scanner import ScanConfig, scan_scene
     from dream2real.sim.scene import load_scene
     from dream2real.sim.world import RenderConfig
+    from dream2real.utils.config import apply, from_args
     from dream2real.utils.io import atomic_output_dir, check_output_dir
 
     scene = load_scene(args.scene)
+    if args.instruction is not None and not args.instruction.strip():
+        raise UserError("the instruction is empty; say what to move and where, or leave it out for the scene's "
+                        "default")
     instruction = args.instruction or DEFAULT_INSTRUCTION.get(scene.name)
     if not instruction:
         raise UserError(f"scene {scene.name!r} has no default instruction; give one, e.g. "
@@ -100,8 +87,13 @@ def run(args: argparse.Namespace) -> int:
     if args.out is None:
         out.parent.mkdir(parents=True, exist_ok=True)
     check_output_dir(out, args.overwrite)
-    stages = _pipeline()  # fail before the slow scan if a stage is missing
-    PerceptionConfig, load_or_build, parse_instruction, ObjectInfo, ImagineConfig, imagine, write_run = stages
+    cfg, chosen = from_args(Dream2RealConfig, args)
+    if "perception.labels" not in chosen:
+        # a simulated scan: object names from the simulator's labels (the privileged `oracle` back-end, as the
+        # design allows for simulated scans); segmentation and geometry are still perception's own
+        cfg = apply(cfg, {"perception.labels": "oracle"})
+        chosen.add("perception.labels")
+    pipe = Pipeline(cfg, chosen)
 
     t_all = time.perf_counter()
     with atomic_output_dir(out, args.overwrite) as tmp:
@@ -113,31 +105,30 @@ def run(args: argparse.Namespace) -> int:
                                                render=RenderConfig(shadows=not args.fast)))
         _stage(f"    scan done in {time.perf_counter() - t0:.1f} s")
         t0 = time.perf_counter()
-        _stage("2/5 building the scene model (segmentation, association, geometry) ...")
-        # a simulated scan: object identities from the simulator's labels (privileged back-end, as the
-        # design allows for simulated scans); segmentation and geometry are still perception's own
-        model = load_or_build(scan_dir, PerceptionConfig(labels="oracle"))
+        labels = pipe.config.perception.labels
+        _stage(f"2/5 building the scene model (segmentation, association, geometry; labels: {labels}"
+               + (", privileged simulator names" if labels == "oracle" else "") + ") ...")
+        model = pipe.perceive(scan_dir)
         _stage(f"    {len(model.objects)} objects in {time.perf_counter() - t0:.1f} s: "
                + ", ".join(o.name for o in model.objects))
         _stage(f"3/5 parsing {instruction!r} ...")
-        objects = [ObjectInfo(o.id, o.name, o.description, tuple(float(x) for x in o.centroid),
-                              tuple(float(x) for x in o.size)) for o in model.objects]
-        task = parse_instruction(instruction, objects, parser="rules")
+        task = pipe.parse(model, instruction)
         t0 = time.perf_counter()
         _stage("4/5 imagining rearrangements and scoring them ...")
-        result = imagine(model, task, ImagineConfig())
-        write_run(result, run_dir)
+        result = pipe.imagine(model, task)
+        pipe.write(result, run_dir, out / "scan", instruction)
         _stage(f"    goal pose in {time.perf_counter() - t0:.1f} s")
         t0 = time.perf_counter()
         _stage("5/5 executing with the simulated Panda (grasp, IK, RRT-Connect, place) ...")
-        rec = execute_run(scan_dir, run_dir, ExecutionConfig(), gif=not args.no_gif)
+        rec = pipe.execute(scan_dir, run_dir, gif=not args.no_gif)
         _stage(f"    executed in {time.perf_counter() - t0:.1f} s")
         from dream2real.cli.commands.execute import add_execution_summary
 
         summary = [f"instruction: {instruction}", f"scene: {scene.name}, {views} views",
+                   f"object names: {labels}" + (" (privileged: the simulator's names)" if labels == "oracle" else ""),
                    add_execution_summary(rec), f"total time {time.perf_counter() - t_all:.0f} s"]
         _index_html(run_dir, summary)
     print("\n".join(summary))
     print(f"report: {out / 'run' / 'report.html'}")
     sys.stdout.flush()
-    return 0 if rec["outcome"] == "success" else 1
+    return 0 if rec["outcome"] == Outcome.SUCCESS else 1

@@ -14,12 +14,13 @@ ORDER = 60
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from dream2real.config import Dream2RealConfig
+    from dream2real.utils.config import add_options
+
     parser.add_argument("scan", type=Path, help="simulated scan folder (with scene.json)")
     parser.add_argument("run", type=Path, help="run folder written by `dream2real imagine`")
-    parser.add_argument("--grasp-planner", default="suction", help="grasp planner back-end (default: suction)")
-    parser.add_argument("--plan-time", type=float, default=3.0, help="RRT-Connect time limit per segment (s)")
-    parser.add_argument("--max-goals", type=int, default=50, help="goal candidates checked for reachability")
     parser.add_argument("--no-gif", action="store_true", help="do not record motion.gif (faster)")
+    add_options(parser, Dream2RealConfig, ("execution",))
 
 
 def add_execution_summary(rec: dict) -> str:
@@ -35,14 +36,14 @@ def add_execution_summary(rec: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dream2real.errors import UserError
-    from dream2real.execution import GRASP_PLANNERS, ExecutionConfig, execute_run
+    from dream2real.config import Dream2RealConfig
+    from dream2real.execution import GRASP_PLANNERS, Outcome
+    from dream2real.pipeline import CONFIG_FILE, Pipeline
+    from dream2real.utils.config import from_args
 
-    if args.plan_time <= 0 or args.max_goals < 1:
-        raise UserError("--plan-time must be > 0 and --max-goals >= 1")
-    GRASP_PLANNERS.get(args.grasp_planner)  # unknown names fail before any work
-    cfg = ExecutionConfig(grasp_planner=args.grasp_planner, plan_time_s=args.plan_time, max_goals=args.max_goals)
-    rec = execute_run(args.scan, args.run, cfg, gif=not args.no_gif)
+    cfg, chosen = from_args(Dream2RealConfig, args, base=args.run / CONFIG_FILE)  # the run's own config first
+    GRASP_PLANNERS.get(cfg.execution.grasp_planner)  # unknown names fail before any work
+    rec = Pipeline(cfg, chosen).execute(args.scan, args.run, gif=not args.no_gif)
     print(add_execution_summary(rec))
     print(f"wrote {args.run / 'execution.json'} and images to {args.run}")
-    return 0 if rec["outcome"] == "success" else 1
+    return 0 if rec["outcome"] == Outcome.SUCCESS else 1

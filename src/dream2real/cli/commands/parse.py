@@ -19,19 +19,15 @@ OBJECTS_FILE = Path("scene_model") / "objects.json"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from dream2real.config import Dream2RealConfig
+    from dream2real.utils.config import add_options
+
     parser.add_argument("scan", metavar="SCAN", help="scan folder (its scene_model/objects.json lists the objects)")
     parser.add_argument("instruction", help='what to do, e.g. "put the apple inside the bowl"')
-    parser.add_argument("--parser", default="rules", choices=["rules", "llm"],
-                        help="rules: offline, no weights (default); llm: an OpenAI-compatible endpoint")
     parser.add_argument("--objects", metavar="PATH", type=Path,
                         help="objects.json to use instead of SCAN/scene_model/objects.json")
-    parser.add_argument("--embedder", metavar="DIR",
-                        help="rules: local sentence-embedding model folder (else $DREAM2REAL_TEXT_EMBEDDER)")
-    parser.add_argument("--llm-base-url", metavar="URL", help="llm: endpoint base URL (else $DREAM2REAL_LLM_BASE_URL)")
-    parser.add_argument("--llm-model", metavar="NAME", help="llm: model name (else $DREAM2REAL_LLM_MODEL)")
-    parser.add_argument("--llm-timeout", metavar="S", type=float, help="llm: seconds per request (default 60)")
-    parser.add_argument("--no-cache", action="store_true", help="llm: neither read nor write the answer cache")
     parser.add_argument("--out", metavar="FILE", type=Path, help="also write the TaskSpec JSON to FILE")
+    add_options(parser, Dream2RealConfig, ("language",))
 
 
 def objects_path(scan: Path, override: Path | None) -> Path:
@@ -51,22 +47,14 @@ def objects_path(scan: Path, override: Path | None) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
+    from dream2real.config import Dream2RealConfig
     from dream2real.language import load_objects, parse_instruction
+    from dream2real.utils.config import from_args
     from dream2real.utils.io import write_json
 
+    lang = from_args(Dream2RealConfig, args)[0].language
     objects = load_objects(objects_path(Path(args.scan), args.objects))
-    cfg: dict = {}
-    if args.parser == "rules":
-        if args.embedder:
-            cfg["embedder"] = args.embedder
-    else:
-        for key, value in (("base_url", args.llm_base_url), ("model", args.llm_model),
-                           ("timeout_s", args.llm_timeout)):
-            if value is not None:
-                cfg[key] = value
-        if args.no_cache:
-            cfg["use_cache"] = False
-    spec = parse_instruction(args.instruction, objects, parser=args.parser, **cfg)
+    spec = parse_instruction(args.instruction, objects, parser=lang.parser, **lang.options())
     data = spec.to_dict()
     for w in spec.warnings:
         print(f"dream2real parse: warning: {w}", file=sys.stderr)

@@ -37,7 +37,7 @@ from dream2real.scan.importers import (  # noqa: E402, F401
     sevenscenes,
     tum,
 )
-from dream2real.scan.importers.common import ImportConfig, ScanImportWarning  # noqa: E402
+from dream2real.scan.importers.options import ImportConfig, ScanImportWarning  # noqa: E402
 
 
 def import_scan(fmt: str, src: str | Path, out: str | Path, cfg: ImportConfig | None = None) -> Path:

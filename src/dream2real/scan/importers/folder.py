@@ -2,7 +2,7 @@
 
 One frame, or several frames from a fixed camera: every frame gets the
 identity pose (camera at the world origin, OpenCV axes). Accepted layouts
-are those of :func:`~dream2real.scan.importers.common.find_pairs`
+are those of :func:`~dream2real.scan.importers.pairing.find_pairs`
 (``000000-color.png`` + ``000000-depth.png``, ``rgb_0000`` + ``depth_0000``,
 or ``color/`` + ``depth/`` sub-folders). Intrinsics come from ``--intrinsics``
 or the first of ``camera_params.json``, ``camera.json``, ``intrinsics.json``,
@@ -18,21 +18,12 @@ import numpy as np
 
 from dream2real.errors import ScanError, UserError
 from dream2real.scan.importers import IMPORTERS
-from dream2real.scan.importers.common import (
-    INTRINSICS_NAMES,
-    FrameSource,
-    ImportConfig,
-    ImportLog,
-    begin,
-    depth_metres,
-    find_intrinsics_file,
-    find_pairs,
-    read_depth_raw,
-    read_intrinsics,
-    require_dir,
-    select,
-    write_imported,
-)
+from dream2real.scan.importers.files import begin, require_dir, select
+from dream2real.scan.importers.images import depth_metres, read_depth_raw
+from dream2real.scan.importers.intrinsics import INTRINSICS_NAMES, find_intrinsics_file, read_intrinsics
+from dream2real.scan.importers.options import FrameSource, ImportConfig, ImportLog
+from dream2real.scan.importers.pairing import find_pairs
+from dream2real.scan.importers.writer import write_imported
 
 
 def _check_fixed_camera(sources: list[FrameSource], scale: float, log: ImportLog) -> None:

@@ -21,19 +21,13 @@ import numpy as np
 from dream2real.errors import ScanError, UserError
 from dream2real.scan.camera import CV_TO_GL
 from dream2real.scan.importers import IMPORTERS
-from dream2real.scan.importers.common import (
-    CameraSpec,
-    FrameSource,
-    ImportConfig,
-    ImportLog,
-    begin,
-    image_size,
-    parse_distortion,
-    read_intrinsics,
-    rigid_pose,
-    select,
-    write_imported,
-)
+from dream2real.scan.importers.files import begin, select
+from dream2real.scan.importers.images import image_size
+from dream2real.scan.importers.intrinsics import read_intrinsics
+from dream2real.scan.importers.lens import parse_distortion
+from dream2real.scan.importers.options import CameraSpec, FrameSource, ImportConfig, ImportLog
+from dream2real.scan.importers.poses import rigid_pose
+from dream2real.scan.importers.writer import write_imported
 from dream2real.utils.io import read_json
 
 PINHOLE_MODELS = {None, "OPENCV", "PINHOLE", "SIMPLE_PINHOLE", "RADIAL", "SIMPLE_RADIAL"}

@@ -17,7 +17,9 @@ from dream2real.errors import UserError
 from dream2real.scan.camera import Intrinsics
 from dream2real.scan.format import Frame
 from dream2real.scan.importers import IMPORTERS
-from dream2real.scan.importers.common import ImportConfig, ImportLog, begin, write_arrays
+from dream2real.scan.importers.files import begin
+from dream2real.scan.importers.options import ImportConfig, ImportLog
+from dream2real.scan.importers.writer import write_arrays
 
 ANY_DEVICE = ("", "-", ".", "any")
 

@@ -7,7 +7,7 @@ in OpenCV axes (Open3D's pinhole convention). Images come in ``color/`` (or
 ``*-depth.*`` pairs, sorted by name; frame index i is the i-th pair. Depth is
 uint16 millimetres (Open3D's default) unless --depth-scale says otherwise.
 Intrinsics: an Open3D ``intrinsic.json`` (or another file that
-:func:`~dream2real.scan.importers.common.read_intrinsics` reads) next to the
+:func:`~dream2real.scan.importers.intrinsics.read_intrinsics` reads) next to the
 images, else Open3D's PrimeSense default (525, 525, 319.5, 239.5 at 640x480).
 """
 
@@ -19,21 +19,12 @@ import numpy as np
 
 from dream2real.errors import ScanError, UserError
 from dream2real.scan.importers import IMPORTERS
-from dream2real.scan.importers.common import (
-    CameraSpec,
-    FrameSource,
-    ImportConfig,
-    ImportLog,
-    begin,
-    find_intrinsics_file,
-    find_pairs,
-    read_intrinsics,
-    read_text,
-    require_dir,
-    rigid_pose,
-    select,
-    write_imported,
-)
+from dream2real.scan.importers.files import begin, read_text, require_dir, select
+from dream2real.scan.importers.intrinsics import find_intrinsics_file, read_intrinsics
+from dream2real.scan.importers.options import CameraSpec, FrameSource, ImportConfig, ImportLog
+from dream2real.scan.importers.pairing import find_pairs
+from dream2real.scan.importers.poses import rigid_pose
+from dream2real.scan.importers.writer import write_imported
 
 PRIMESENSE_DEFAULT = CameraSpec(525.0, 525.0, 319.5, 239.5, 640, 480, where="Open3D PrimeSense default intrinsics")
 

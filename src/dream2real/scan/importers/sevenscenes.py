@@ -17,20 +17,11 @@ from pathlib import Path
 
 from dream2real.errors import ScanError
 from dream2real.scan.importers import IMPORTERS
-from dream2real.scan.importers.common import (
-    CameraSpec,
-    FrameSource,
-    ImportConfig,
-    ImportLog,
-    begin,
-    natural_key,
-    read_intrinsics,
-    read_numbers,
-    require_dir,
-    rigid_pose,
-    select,
-    write_imported,
-)
+from dream2real.scan.importers.files import begin, natural_key, read_numbers, require_dir, select
+from dream2real.scan.importers.intrinsics import read_intrinsics
+from dream2real.scan.importers.options import CameraSpec, FrameSource, ImportConfig, ImportLog
+from dream2real.scan.importers.poses import rigid_pose
+from dream2real.scan.importers.writer import write_imported
 
 SEVEN_SCENES_DEPTH = CameraSpec(585.0, 585.0, 320.0, 240.0, 640, 480, where="7-Scenes default depth intrinsics")
 INVALID_DEPTH = 65535

@@ -17,20 +17,11 @@ import numpy as np
 
 from dream2real.errors import ScanError
 from dream2real.scan.importers import IMPORTERS
-from dream2real.scan.importers.common import (
-    CameraSpec,
-    FrameSource,
-    ImportConfig,
-    ImportLog,
-    begin,
-    find_intrinsics_file,
-    quat_pose,
-    read_intrinsics,
-    read_text,
-    require_dir,
-    select,
-    write_imported,
-)
+from dream2real.scan.importers.files import begin, read_text, require_dir, select
+from dream2real.scan.importers.intrinsics import find_intrinsics_file, read_intrinsics
+from dream2real.scan.importers.options import CameraSpec, FrameSource, ImportConfig, ImportLog
+from dream2real.scan.importers.poses import quat_pose
+from dream2real.scan.importers.writer import write_imported
 
 TUM_DEPTH_SCALE = 5000.0
 # Published colour intrinsics per Kinect (TUM's "file formats" page); depth is registered to colour.

@@ -1,0 +1,47 @@
+"""Settings of one simulated pick-and-place (:class:`~dream2real.execution.pick_place.PickPlace`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from dream2real.utils.config import opt
+
+
+@dataclass
+class ExecutionConfig:
+    grasp_planner: str = opt("suction", "grasp planner back-end", flag="--grasp-planner")
+    max_grasps: int = 10  # best-ranked grasp candidates considered
+    yaws_deg: tuple[float, ...] = (0.0, 90.0, -90.0, 180.0)  # roll of the cup about the approach (free for suction)
+    max_goals: int = opt(50, "goal candidates (best first) checked for reachability", flag="--max-goals")
+    pregrasp_dist: float = 0.08  # approach this far along the normal
+    # where the rigid fingertips stop relative to the surface (+ = into it); the compliant cup bridges
+    # the gap (attach_dist). Pressing in would push round objects away before they are held.
+    contact_offset: float = -0.002
+    cup_compliance: float = 0.008  # how far the cup may be pressed into the object at the grasp (m)
+    place_clearance: float = 0.003  # release this far above the goal rather than pressing into the support
+    lift_height: float = 0.12
+    preplace_height: float = 0.10
+    ik_tol_m: float = 0.004
+    ik_tol_deg: float = 3.0
+    place_margin: float = 0.006  # penetration of the held object at the place pose tolerated (resting contact)
+    # a perceived object lacks its unseen underside, so an imagined goal can sink it into the support by about
+    # that much; the place pose is raised in place_raise_step steps, up to this, until the held object is clear
+    max_place_raise: float = 0.025
+    place_raise_step: float = 0.003
+    plan_time_s: float = opt(3.0, "RRT-Connect time limit per query, seconds", flag="--plan-time")
+    attach_dist: float = 0.005  # suction engages when the tip is this close to a surface
+    suction_force: float = 60.0  # N; a heavier or badly held object sags / slips off
+    slip_tol: float = 0.02  # held object drifting this far from the cup counts as slipped
+    max_joint_speed: float = 2.0  # rad/s while tracking a path (the Panda's limits are 2.2-2.6)
+    contact_speed: float = 0.3  # rad/s for the last centimetres to a contact (grasp, place)
+    settle_s: float = 1.5
+    success_tol_m: float = 0.03  # achieved-vs-goal position error counted as placed where asked
+    gif_every: int = 0  # record a frame every N physics steps (0: no GIF)
+    gif_size: tuple[int, int] = (160, 120)
+    time_step: float = 1.0 / 240.0
+
+    def __post_init__(self) -> None:
+        from dream2real.errors import UserError
+
+        if self.plan_time_s <= 0 or self.max_goals < 1 or self.max_grasps < 1:
+            raise UserError("execution plan time must be > 0 s, and max goals and max grasps >= 1")

@@ -1,0 +1,200 @@
+"""What a pick-and-place produced: its outcome, the result of each step, and the record they make.
+
+The steps of :class:`~dream2real.execution.pick_place.PickPlace` each return one of the dataclasses
+here (:class:`GraspChoice` -> :class:`MotionPlan` -> :class:`ExecutionTrace` -> :class:`Measurement`);
+a step that cannot be done raises :class:`StepFailed` with its :class:`Outcome`.
+:class:`ExecutionResult` is built from them and is what ``execution.json`` records.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+if TYPE_CHECKING:
+    from dream2real.execution.grasp import GraspCandidate
+    from dream2real.execution.planning import PlanResult
+
+
+class Outcome(str, Enum):
+    """How a pick-and-place ended. A ``str`` so that records and ``outcome == "success"`` keep working."""
+
+    SUCCESS = "success"
+    MISSED_GOAL = "missed_goal"
+    NO_GRASP_CANDIDATES = "no_grasp_candidates"
+    NO_REACHABLE_GRASP = "no_reachable_grasp"
+    NO_PLAN = "no_plan"
+    NO_CONTACT = "no_contact"
+    SLIPPED = "slipped"
+
+    def __str__(self) -> str:  # f-strings and print show "success", not "Outcome.SUCCESS", on every Python
+        return self.value
+
+
+def pose_dict(T: np.ndarray) -> dict[str, Any]:
+    return {"position": np.round(T[:3, 3], 5).tolist(),
+            "quaternion": np.round(Rotation.from_matrix(T[:3, :3]).as_quat(), 6).tolist()}
+
+
+def pose_error(achieved: np.ndarray, goal: np.ndarray) -> tuple[float, float]:
+    """Position (m) and orientation (deg) error between two 4x4 poses."""
+    dp = float(np.linalg.norm(achieved[:3, 3] - goal[:3, 3]))
+    dr = Rotation.from_matrix(achieved[:3, :3]) * Rotation.from_matrix(goal[:3, :3]).inv()
+    return dp, float(np.rad2deg(dr.magnitude()))
+
+
+@dataclass
+class GraspChoice:
+    """Step 1: the grasp (and cup roll) that reaches the best-ranked goal, with the poses and IK of the motion.
+
+    Tool poses are of ``panda_grasptarget``; each ``q_*`` is the IK solution of the pose of the same name.
+    """
+
+    grasp: GraspCandidate
+    yaw: float  # roll of the cup about the approach (rad)
+    body: int  # the simulated body under the grasp point, for planning; execution matches by contact
+    tool_to_object: np.ndarray  # (4, 4) the object in the tool frame while held
+    goal_index: int  # the chosen goal among the candidates (0 = imagine's best)
+    goal_pose: np.ndarray  # (4, 4) where the object should end up: goal motion @ its pose at the start
+    goals_unreachable: int  # goal candidates the chosen grasp cannot reach (removed)
+    place_raise_m: float  # how far the place pose is raised above the goal to clear the scene
+    T_pregrasp: np.ndarray
+    T_grasp: np.ndarray  # the fingertips (the cup) at the surface point
+    T_press: np.ndarray  # where the tool is commanded at the grasp (contact_offset along the approach)
+    T_lift: np.ndarray
+    T_preplace: np.ndarray
+    T_place: np.ndarray  # raised by place_raise_m; execution re-solves it from the grasp as actually held
+    q_pregrasp: np.ndarray
+    q_grasp: np.ndarray  # solves T_press
+    q_lift: np.ndarray
+    q_preplace: np.ndarray
+    q_place: np.ndarray
+
+    def record(self) -> dict[str, Any]:
+        return {**self.grasp.to_dict(), "yaw_deg": round(float(np.rad2deg(self.yaw)), 1),
+                "tool_pose": pose_dict(self.T_grasp)}
+
+
+@dataclass
+class MotionPlan:
+    """Step 2: the free-space segments, planned before the arm moves (the short ones are straight lines)."""
+
+    home_to_pregrasp: PlanResult
+    lift_to_preplace: PlanResult  # with the object held
+
+    def segments(self) -> dict[str, PlanResult]:
+        return {"home_to_pregrasp": self.home_to_pregrasp, "lift_to_preplace": self.lift_to_preplace}
+
+    def failed(self) -> tuple[str, PlanResult] | None:
+        """The first segment without a path, if any."""
+        return next(((name, pr) for name, pr in self.segments().items() if pr.path is None), None)
+
+    def record(self) -> list[dict[str, Any]]:
+        return [{"segment": name, "status": pr.status, "time_s": round(pr.time_s, 4),
+                 "waypoints": len(pr.path) if pr.path else 0, "collision_checks": pr.checks}
+                for name, pr in self.segments().items()]
+
+
+@dataclass
+class ExecutionTrace:
+    """Step 3: what happened under physics. Filled in as it goes, so a failure reports how far it got."""
+
+    contact: bool = False  # the cup found a surface at the grasp point
+    body: int | None = None  # the body it touched (and held)
+    attached: bool = False
+    released: bool = False
+    q_place: np.ndarray | None = None  # the place configuration executed
+    final_arm: str = "home"  # "home", or "above_scene" when no free path home was found
+    sim_steps: int = 0
+    rest_pose: np.ndarray | None = None  # where a slipped object came to rest
+
+
+@dataclass
+class Measurement:
+    """Step 4: the achieved pose of the object at rest against its goal."""
+
+    achieved_pose: np.ndarray
+    goal_pose: np.ndarray
+    position_error_m: float
+    orientation_error_deg: float
+    place_raise_m: float  # released this far above the goal (the error is still against the goal itself)
+    other_body: bool  # the cup attached to a different body than the planned one
+
+    def verdict(self, success_tol_m: float) -> tuple[Outcome, str]:
+        if self.position_error_m > success_tol_m:
+            return Outcome.MISSED_GOAL, (f"placed {self.position_error_m * 100:.1f} cm from the goal (tolerance "
+                                         f"{success_tol_m * 100:.0f} cm)")
+        note = "note: the cup attached to a different body than the planned one" if self.other_body else ""
+        return Outcome.SUCCESS, note or "placed at the goal"
+
+
+class StepFailed(Exception):
+    """A step that could not be done: the run's outcome, why, and the failing step's partial result."""
+
+    def __init__(self, outcome: Outcome, message: str, partial: MotionPlan | ExecutionTrace | None = None) -> None:
+        super().__init__(f"{outcome.value}: {message}")
+        self.outcome = outcome
+        self.message = message
+        self.partial = partial
+
+
+@dataclass
+class ExecutionResult:
+    outcome: Outcome
+    message: str
+    grasp: dict[str, Any] | None = None
+    goal_index: int | None = None  # index of the chosen goal among the candidates (0 = imagine's best)
+    goals_considered: int = 0
+    goals_unreachable: int = 0
+    grasps_considered: int = 0
+    place_raise_m: float = 0.0  # how far the place pose was raised above the goal to clear the scene
+    planning: list[dict[str, Any]] = field(default_factory=list)
+    timings: dict[str, float] = field(default_factory=dict)
+    goal_pose: dict[str, Any] | None = None
+    achieved_pose: dict[str, Any] | None = None
+    position_error_m: float | None = None
+    orientation_error_deg: float | None = None
+    object_body: int | None = None
+    final_arm: str = "home"
+    frames: list[np.ndarray] = field(default_factory=list, repr=False)
+
+    def __post_init__(self) -> None:
+        self.outcome = Outcome(self.outcome)  # a plain string from older callers still gets checked
+
+    @classmethod
+    def from_steps(cls, outcome: Outcome, message: str, *, goals_considered: int, grasps_considered: int,
+                   choice: GraspChoice | None = None, plan: MotionPlan | None = None,
+                   trace: ExecutionTrace | None = None, measurement: Measurement | None = None,
+                   timings: dict[str, float] | None = None,
+                   frames: list[np.ndarray] | None = None) -> ExecutionResult:
+        """The record of a run from the results of the steps it got through (None: not reached)."""
+        res = cls(outcome, message, goals_considered=goals_considered, grasps_considered=grasps_considered,
+                  timings=dict(timings or {}), frames=frames if frames is not None else [])
+        if choice is not None:
+            res.grasp = choice.record()
+            res.goal_index = choice.goal_index
+            res.goals_unreachable = choice.goals_unreachable
+            res.place_raise_m = choice.place_raise_m
+            res.goal_pose = pose_dict(choice.goal_pose)
+        if plan is not None:
+            res.planning = plan.record()
+        if trace is not None:
+            res.object_body = trace.body
+            res.final_arm = trace.final_arm
+            if trace.rest_pose is not None:
+                res.achieved_pose = pose_dict(trace.rest_pose)
+        if measurement is not None:
+            res.achieved_pose = pose_dict(measurement.achieved_pose)
+            res.position_error_m = measurement.position_error_m
+            res.orientation_error_deg = measurement.orientation_error_deg
+        return res
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {k: v for k, v in self.__dict__.items() if k != "frames"}
+        d["outcome"] = Outcome(self.outcome).value  # the plain string on disk, whatever json would make of an enum
+        d["num_frames"] = len(self.frames)
+        return d
