@@ -11,7 +11,6 @@ import pytest
 import yaml
 
 from dream2real.cli import main
-from dream2real.cli.commands import demo
 from dream2real.execution import run as run_mod
 from dream2real.sim.world import SimWorld
 from tests.execution._exec_helpers import BOWL, BOX, observed_surface, small_scene, translation
@@ -19,19 +18,22 @@ from tests.execution._exec_helpers import BOWL, BOX, observed_surface, small_sce
 pytest.importorskip("ompl")
 
 
-def test_missing_stage_is_a_clear_error(tmp_path: Path, capsys, monkeypatch):
+def test_a_failing_stage_is_a_clear_error_and_writes_nothing(tmp_path: Path, capsys, monkeypatch):
     from dream2real.errors import UserError
+    from dream2real.pipeline import Pipeline
 
-    def missing():
-        raise UserError("the demo needs every pipeline stage, but these are not available: imagination (x)")
+    def fails(self, scan, rebuild=False):
+        raise UserError("no objects found (stand-in)")
 
-    monkeypatch.setattr(demo, "_pipeline", missing)
-    assert main(["demo", "--out", str(tmp_path / "d")]) == 2
-    assert "not available" in capsys.readouterr().err
-    assert not (tmp_path / "d").exists()
+    monkeypatch.setattr(Pipeline, "perceive", fails)
+    assert main(["demo", "--out", str(tmp_path / "d"), "--fast", "--views", "2"]) == 2
+    assert "no objects found" in capsys.readouterr().err
+    assert not (tmp_path / "d").exists() and not list(tmp_path.glob(".d*"))
 
 
 def test_demo_end_to_end_with_stand_in_stages(tmp_path: Path, capsys, monkeypatch):
+    from dream2real.pipeline import Pipeline
+
     scene_file = tmp_path / "small.yaml"
     scene_file.write_text(yaml.safe_dump({"name": "small", "objects": [BOX, BOWL],
                                           "scan": {"radius": 0.5, "elevations_deg": [60]}}))
@@ -39,32 +41,28 @@ def test_demo_end_to_end_with_stand_in_stages(tmp_path: Path, capsys, monkeypatc
         surface = observed_surface(world, "box")
     seen = {}
 
-    class Cfg:
-        def __init__(self, **kw):
-            seen.setdefault("cfg", []).append(kw)
-
-    def load_or_build(scan_dir, cfg):
-        seen["scan"] = Path(scan_dir)
+    def perceive(self, scan_dir, rebuild=False):
+        seen["scan"], seen["labels"] = Path(scan_dir), self.config.perception.labels
         obj = SimpleNamespace(id=1, name="box", description="a small box", centroid=surface[0].mean(0),
                               size=np.ptp(surface[0], 0))
         return SimpleNamespace(objects=[obj])
 
-    def parse_instruction(text, objects, parser):
-        seen["parse"] = (text, [o.name for o in objects], parser)
-        return SimpleNamespace(movable=objects[0])
+    def parse(self, model, text):
+        seen["parse"] = (text, [o.name for o in model.objects], self.config.language.parser)
+        return SimpleNamespace(movable=1)
 
-    def imagine(model, task, cfg):
+    def imagine(self, model, task, predictor=None, show_progress=None):
         return translation([-0.05, 0.3, 0.0])
 
-    def write_run(result, out):
+    def write(self, result, out, scan, instruction, overwrite=False):
         out.mkdir()
         (out / "result.json").write_text(json.dumps({
-            "instruction": "put the box beside the bowl", "goal": {"transform": result.tolist()},
+            "instruction": instruction, "goal": {"transform": result.tolist()},
             "movable": {"id": 1, "name": "box"}, "topk": [result.tolist()]}))
         (out / "heatmap.png").write_bytes(b"\x89PNG\r\n\x1a\n")
 
-    monkeypatch.setattr(demo, "_pipeline", lambda: (Cfg, load_or_build, parse_instruction,
-                                                    lambda *a: SimpleNamespace(name=a[1]), Cfg, imagine, write_run))
+    for name, fn in (("perceive", perceive), ("parse", parse), ("imagine", imagine), ("write", write)):
+        monkeypatch.setattr(Pipeline, name, fn)
     monkeypatch.setattr(run_mod, "load_movable_surface", lambda *a: surface)
     out = tmp_path / "demo"
     rc = main(["demo", "--scene", str(scene_file), "put the box beside the bowl", "--out", str(out), "--fast",
@@ -72,7 +70,8 @@ def test_demo_end_to_end_with_stand_in_stages(tmp_path: Path, capsys, monkeypatc
     text = capsys.readouterr().out
     assert rc == 0, text
     assert seen["parse"] == ("put the box beside the bowl", ["box"], "rules")
-    assert seen["cfg"][0] == {"labels": "oracle"}  # simulated scan: the simulator's labels name the objects
+    assert seen["labels"] == "oracle"  # simulated scan: the simulator's labels name the objects, and it says so
+    assert "privileged" in text
     assert (out / "scan" / "scene.json").is_file()
     rec = json.loads((out / "run" / "execution.json").read_text())
     assert rec["outcome"] == "success"

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
+from dream2real.benchmark.judge import judge
 from dream2real.execution import ExecutionConfig, ExecutionResult, Outcome, PickPlace
-from dream2real.execution.evaluate import evaluate_region, success_region
 from dream2real.sim.world import PANDA_HOME, SimWorld
 from tests.execution._exec_helpers import BOX, WALL, observed_surface, small_scene, translation
 
@@ -42,18 +42,19 @@ def test_pick_and_place_on_table_reaches_goal():
 
 def test_place_inside_bowl_is_in_success_region():
     with SimWorld(small_scene()) as world:
-        bowl = world.objects["bowl"]
+        gt = world.ground_truth()  # as scanned, before the robot moves anything
         lo, _ = world.object_aabb("bowl")
         p0, _ = world.object_pose("box")
         # the bowl's inner floor is a few mm above its base: aim the box's bottom 1.5 cm above the table
         goal = np.array([0.12, 0.12, p0[2] + 0.015])
         res = run(world, [translation(goal - p0)])
         assert res.outcome is Outcome.SUCCESS, res.message
-        region = evaluate_region(world, res.object_body, "put the box inside the blue and white bowl",
-                                 {"objects": [{"name": "bowl", "description": bowl.spec.description},
-                                              {"name": "box", "description": "a small box"}]})
-        assert region is not None and region["inside"], region
+        # the benchmark's own region (benchmark/success.py), as `dream2real execute` applies it
+        region = judge("put the box inside the blue and white bowl", gt, "box", *world.object_pose("box"))
+        assert region is not None and region["inside"] and region["region"] == "inside bowl", region
         assert lo[2] < 0.01
+        far = judge("put the box inside the blue and white bowl", gt, "box", p0 + [0.3, 0, 0], np.array([0, 0, 0, 1.0]))
+        assert far is not None and not far["inside"]
 
 
 def test_goal_sunk_into_the_table_is_released_above_it():
@@ -120,10 +121,3 @@ def test_outcome_is_a_str_enum_and_records_hold_the_plain_string():
         ExecutionResult("exploded", "")
 
 
-def test_success_region_hook():
-    gt = {"objects": [{"name": "bowl", "description": "a blue and white bowl"},
-                      {"name": "apple", "description": "a red apple"}]}
-    assert success_region("put the apple inside the blue and white bowl", gt) is not None
-    assert success_region("put the apple beside that bowl", gt) is not None
-    assert success_region("dance", gt) is None
-    assert success_region("anything") is None

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 
 import numpy as np
@@ -88,19 +87,10 @@ def fake_perception(monkeypatch, scene):
 
     calls = {}
 
-    @dataclasses.dataclass
-    class PerceptionConfig:  # stands in for the perception stage's config
-        segmenter: str = "geometric"
-        labels: str = "oracle"
-
-        def __post_init__(self):
-            calls["cfg"] = dataclasses.asdict(self)
-
     def load_or_build(scan_root, cfg=None, rebuild=False):
-        calls["scan"] = scan_root
+        calls["scan"], calls["cfg"] = scan_root, cfg
         return scene
 
-    monkeypatch.setattr(perception, "PerceptionConfig", PerceptionConfig, raising=False)
     monkeypatch.setattr(perception, "load_or_build", load_or_build, raising=False)
     return calls
 
@@ -114,7 +104,7 @@ def test_cli_imagine(tmp_path, fake_perception, capsys):
     assert rc == 0, capsys.readouterr().err
     d = json.loads((out / "result.json").read_text())
     assert d["movable"]["name"] == "ball" and d["scorer"] == "relations"
-    assert "parse" in d["timings"] and fake_perception["cfg"] == {"segmenter": "sam", "labels": "oracle"}
+    assert "parse" in d["timings"] and fake_perception["cfg"].segmenter == "sam"
     assert (out / "report.html").is_file()
 
 

@@ -119,10 +119,11 @@ def _lattice_reference(scene, mov, g, cfg, res, idx):
     sx, sy = np.rint(np.array(res.effective["stability_shift"]) / v[:2]).astype(int)
     out = {k: np.zeros(len(idx), bool) for k in ("colliding", "unsupported", "unstable")}
     for n, (i, j, k, o) in enumerate(zip(*g.unravel(idx), strict=True)):
-        kern = _object_kernel(mov, g.rotations[o], g.ext_lo[o], g.ext_hi[o], g.low[o], tuple(v), a, cfg.support_band)
+        kern = _object_kernel(mov, g.rotations[o], g.ext_lo[o], g.ext_hi[o], g.low[o], tuple(v), a,
+                              cfg.validity.support_band)
         (x0, y0), _ = _kernel_box(g.ext_lo[o], g.ext_hi[o], g.low[o], tuple(v))
         base = np.array([g.xs[i] + x0, g.ys[j] + y0, g.zs[k] + 0.5 * v[2]])
-        tol = cfg.collision_tolerance
+        tol = cfg.validity.collision_tolerance
         out["colliding"][n] = bool((sd(base + np.argwhere(kern.near) * v) < -tol + 0.5 * a).any()
                                    or (sd(base + np.argwhere(kern.deep) * v) < -tol + 1.25 * a).any())
         bottom = np.array([[ci, cj, lay] for (f0, f1), cols in kern.runs.items() for ci, cj in cols
@@ -154,7 +155,7 @@ def test_fft_matches_its_lattice_definition(scene, monkeypatch, path, obj_id, gr
     ref = _lattice_reference(scene, mov, g, cfg, r, idx)
     for key, want in ref.items():
         assert (getattr(r, key).reshape(-1)[idx] != want).sum() <= 1, key
-    assert r.effective["support_gap"] == pytest.approx(round(cfg.support_gap / r.voxel[2]) * r.voxel[2])
+    assert r.effective["support_gap"] == pytest.approx(round(cfg.validity.support_gap / r.voxel[2]) * r.voxel[2])
 
 
 def test_exact_check_supports_a_bottom_resting_inside_a_post_top(scene):

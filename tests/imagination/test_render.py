@@ -123,6 +123,6 @@ def test_cli_visual_model_option(scene, tmp_path, monkeypatch, capsys):
     rc = main(["imagine", str(tmp_path), "put the ball next to the block", "--out", str(out), "--scorer",
                "relations", "--grid", "11x11x1", "--visual-model", "points"])
     assert rc == 0, capsys.readouterr().err
-    assert json.loads((out / "result.json").read_text())["config"]["visual_model"] == "points"
+    assert json.loads((out / "result.json").read_text())["config"]["render"]["visual_model"] == "points"
     with pytest.raises(SystemExit):
         main(["imagine", str(tmp_path), "x", "--out", str(tmp_path / "r2"), "--visual-model", "voxels"])

@@ -74,7 +74,7 @@ def test_grid_heights_put_the_solid_on_the_support(seen_from_above):
     flat = np.ravel_multi_index((i, j, np.full_like(i, k), np.zeros_like(i)), g.shape)
     low = _true_lowest(g.motions(flat))
     # the real ball rests on the table (within the collision tolerance below it, a lattice layer above it)
-    assert low.min() >= -cfg.collision_tolerance - 1e-4 and low.max() <= 0.005
+    assert low.min() >= -cfg.validity.collision_tolerance - 1e-4 and low.max() <= 0.005
     # lower, the solid would sink into the table: colliding, although every observed point is still above it
     flat = flat[::max(1, len(flat) // 40)]  # the per-point checks are slower: a sample
     pts, R = g.translations(flat), g.rotation_of(flat)

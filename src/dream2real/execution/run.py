@@ -169,7 +169,7 @@ def _gif(frames: list[np.ndarray], fps: int = 12) -> bytes:
 def execute_run(scan_root: Path, run_dir: Path, cfg: ExecutionConfig | None = None,
                 gif: bool = True) -> dict[str, Any]:
     """Run pick-and-place for RUN's goal in the world of SCAN; write the outputs into RUN."""
-    from dream2real.execution.evaluate import evaluate_region
+    from dream2real.benchmark.judge import judge
     from dream2real.scan.format import load_scan
     from dream2real.sim.scene import scene_from_ground_truth
     from dream2real.sim.world import SimWorld
@@ -196,9 +196,11 @@ def execute_run(scan_root: Path, run_dir: Path, cfg: ExecutionConfig | None = No
         before = world.render(intr, cam)[0]
         result = PickPlace(world, cfg).run(points, normals, inp.goals)
         after = world.render(intr, cam)[0]
-        # EVALUATION (privileged ground truth): the success region of the task, if one is defined
-        region = evaluate_region(world, result.object_body, inp.task_name, gt) \
-            if result.object_body is not None else None
+        # EVALUATION (privileged ground truth): the task's success region (benchmark/success.py), if one is defined;
+        # the simulated bodies are the true meshes, so the moved body's pose is the true achieved pose
+        moved = [n for n, o in world.objects.items() if o.body == result.object_body]
+        region = judge(inp.instruction or inp.task_name, gt, moved[0], *world.object_pose(moved[0])) \
+            if moved else None
     record = build_record(result, inp, region)
     _replace_file(run_dir / "before.png", _png(before))
     _replace_file(run_dir / "after.png", _png(after))

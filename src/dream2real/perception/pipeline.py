@@ -162,8 +162,10 @@ def cached_config(meta: dict[str, Any] | None) -> PerceptionConfig | None:
     """The options a cached model was built with, or None when they are not readable (an older format)."""
     from dream2real.utils.config import from_dict
 
+    if not isinstance((meta or {}).get("perception"), dict):
+        return None
     try:
-        return from_dict(PerceptionConfig, (meta or {}).get("perception"))
+        return from_dict(PerceptionConfig, meta["perception"])
     except (UserError, TypeError):
         return None
 

@@ -171,21 +171,23 @@ def from_dict(cls: type[C], data: dict[str, Any] | None, where: str = "config", 
     return cls(**kw)
 
 
-def set_path(cfg: C, path: str, value: Any) -> C:
+def set_path(cfg: C, path: str, value: Any, _done: str = "") -> C:
     """A copy of ``cfg`` with the leaf at dotted ``path`` set (coerced to its type); re-validated."""
     head, _, rest = path.partition(".")
+    full = _done + path
     names = {f.name: f for f in dataclasses.fields(cfg)}
     if head not in names:
-        raise UserError(f"unknown config key {path!r}; known keys here: {', '.join(sorted(names))}")
+        raise UserError(f"unknown config key {full!r}; known keys in {_done.rstrip('.') or 'the config'}: "
+                        f"{', '.join(sorted(names))}")
     t = _hints(type(cfg))[head]
     if rest:
         child = getattr(cfg, head)
         if not dataclasses.is_dataclass(child):
-            raise UserError(f"config key {head!r} is a value, not a section (got {path!r})")
-        return dataclasses.replace(cfg, **{head: set_path(child, rest, value)})
+            raise UserError(f"config key {_done + head!r} is a value, not a section (got {full!r})")
+        return dataclasses.replace(cfg, **{head: set_path(child, rest, value, f"{_done}{head}.")})
     if dataclasses.is_dataclass(t):
-        raise UserError(f"config key {path!r} is a section; set one of its keys, e.g. {path}.<key>=...")
-    return dataclasses.replace(cfg, **{head: coerce(value, t, path)})
+        raise UserError(f"config key {full!r} is a section; set one of its keys, e.g. {full}.<key>=...")
+    return dataclasses.replace(cfg, **{head: coerce(value, t, full)})
 
 
 def apply(cfg: C, changes: dict[str, Any]) -> C:

@@ -56,12 +56,34 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="CLIP weights (local folder or hub id in the local cache) for the clip scorer and labels")
     parser.add_argument("--sam-model", metavar="PATH", default=None,
                         help="Segment Anything weights (local folder or cached hub id) for --perception learned")
+    parser.add_argument("--set", dest="cfg_set", action="append", default=[], metavar="KEY=VALUE",
+                        help="set a perception.* or imagination.* config key for every run, e.g. "
+                             "imagination.search.fraction=0.02 (repeatable)")
     parser.add_argument("--rerun", action="store_true", help="recompute rows already in the store")
     parser.add_argument("--report-only", action="store_true", help="only rebuild the tables from the store")
     parser.add_argument("--reevaluate", action="store_true",
                         help="re-judge the stored goal poses against the task files' regions (no method is rerun), "
                              "then rebuild the tables")
     parser.add_argument("--list", action="store_true", help="list tasks, methods, perception and scorers, then exit")
+
+
+def _given(args: argparse.Namespace) -> dict:
+    """--set KEY=VALUE options, checked against the config tree (only perception and imagination keys)."""
+    from dream2real.config import Dream2RealConfig
+    from dream2real.errors import UserError
+    from dream2real.utils.config import apply, options_given
+
+    given = options_given(args)
+    bad = [k for k in given if not k.startswith(("perception.", "imagination."))]
+    if bad:
+        raise UserError(f"--set {bad[0]}: the benchmark takes perception.* and imagination.* keys (the parser is "
+                        "the rules parser, execution its defaults)")
+    apply(Dream2RealConfig(), given)  # unknown keys and bad values fail now, not in every run
+    return given
+
+
+def _section(given: dict, name: str) -> dict:
+    return {k[len(name) + 1:]: v for k, v in given.items() if k.startswith(name + ".")}
 
 
 def _list() -> None:
@@ -96,6 +118,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--workers must be at least 1")
     if args.views < 1 or args.width < 16 or args.height < 16:
         raise UserError("--views must be >= 1 and --width/--height >= 16")
+    given = _given(args)
     tasks = select_tasks(args.tasks)
     variants = make_variants(args.methods, args.perception, args.scorers)
     if args.grid != "paper":
@@ -111,9 +134,11 @@ def run(args: argparse.Namespace) -> int:
                       backend=args.backend, ray_address=args.ray_address, execute=args.execute,
                       scan=ScanSettings(args.views, args.width, args.height, args.camera), grid=args.grid,
                       rerun=args.rerun,
-                      imagine_overrides={"clip_model": args.clip_model} if args.clip_model else {},
-                      perception_overrides={k: v for k, v in (("clip_model", args.clip_model),
-                                                              ("sam_model", args.sam_model)) if v})
+                      imagine_overrides={**({"clip.model": args.clip_model} if args.clip_model else {}),
+                                         **_section(given, "imagination")},
+                      perception_overrides={**{k: v for k, v in (("clip.model", args.clip_model),
+                                                                 ("sam.model", args.sam_model)) if v},
+                                            **_section(given, "perception")})
     wall = None
     if args.reevaluate:
         if not (out / "results.sqlite").is_file():
