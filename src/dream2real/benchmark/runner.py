@@ -374,7 +374,7 @@ def run_one(job: GroupJob, spec: RunSpec, scan_root: Path, gt: dict[str, Any], m
         if job.execute:
             stage = "execution"
             t0 = time.perf_counter()
-            exec_success, exec_detail = _execute(scan_root, Path(job.out) / run_rel, task, gt)
+            exec_success, exec_detail = _execute(pipe, scan_root, Path(job.out) / run_rel, task, gt)
             timings["execute"] = time.perf_counter() - t0
             detail["execution"] = exec_detail
         timings["total"] = time.perf_counter() - t_start + scan_s
@@ -417,14 +417,10 @@ def _write_artefacts(folder: Path, pipe: Any, result: Any, scan_root: Path, inst
     pipe.write(result, folder, scan_root, instruction)
 
 
-def _execute(scan_root: Path, run_dir: Path, task: TaskDef, gt: dict[str, Any]) -> tuple[bool, dict[str, Any]]:
+def _execute(pipe: Any, scan_root: Path, run_dir: Path, task: TaskDef,
+             gt: dict[str, Any]) -> tuple[bool, dict[str, Any]]:
     """Pick and place in the simulator rebuilt from scene.json; judge the achieved pose by the same region."""
-    try:
-        from dream2real.execution import execute_run
-    except ImportError:
-        raise UserError("--execute needs the execution stage (dream2real.execution.execute_run), "
-                        "which is not available in this installation") from None
-    rec = execute_run(scan_root, run_dir, gif=False)
+    rec = pipe.execute(scan_root, run_dir, gif=False)
     rec = rec if isinstance(rec, dict) else getattr(rec, "to_dict", lambda: {})()
     achieved = rec.get("achieved_pose")
     info = {"outcome": rec.get("outcome", "unknown"), "message": rec.get("message", "")}
