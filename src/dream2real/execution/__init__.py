@@ -12,11 +12,22 @@ Grasp planners are registered in :data:`dream2real.execution.grasp.GRASP_PLANNER
 
 from __future__ import annotations
 
+import importlib
+from typing import Any
+
 from dream2real.execution.config import ExecutionConfig
-from dream2real.execution.grasp import GRASP_PLANNERS, GraspCandidate, GraspPlanner, SuctionGraspPlanner
-from dream2real.execution.pick_place import PickPlace
-from dream2real.execution.result import ExecutionResult, Outcome, pose_error
-from dream2real.execution.run import execute_run, read_result
+
+# the rest loads on first use (PyBullet, scipy): the config tree imports ExecutionConfig for every command's --help
+_LAZY = {"GRASP_PLANNERS": "grasp", "GraspCandidate": "grasp", "GraspPlanner": "grasp", "SuctionGraspPlanner": "grasp",
+         "PickPlace": "pick_place", "ExecutionResult": "result", "Outcome": "result", "pose_error": "result",
+         "execute_run": "run", "read_result": "run"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = ["GRASP_PLANNERS", "ExecutionConfig", "ExecutionResult", "GraspCandidate", "GraspPlanner", "Outcome",
            "PickPlace", "SuctionGraspPlanner", "execute_run", "pose_error", "read_result"]

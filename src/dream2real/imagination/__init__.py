@@ -8,10 +8,21 @@ renders. See docs/IMAGINATION.md.
 
 from __future__ import annotations
 
+import importlib
+from typing import Any
+
 from dream2real.imagination.config import GRID_PRESETS, ImagineConfig, parse_grid
-from dream2real.imagination.output import write_run
-from dream2real.imagination.pipeline import ImagineResult, NoValidPoseError, imagine
-from dream2real.imagination.scorers import SCORERS
+
+# the rest loads on first use (torch, scipy): the config tree imports ImagineConfig for every command's --help
+_LAZY = {"write_run": "output", "ImagineResult": "pipeline", "NoValidPoseError": "pipeline", "imagine": "pipeline",
+         "SCORERS": "scorers"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = ["GRID_PRESETS", "SCORERS", "ImagineConfig", "ImagineResult", "NoValidPoseError", "imagine",
            "parse_grid", "write_run"]
