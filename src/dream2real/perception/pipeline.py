@@ -151,9 +151,9 @@ def _cached_meta(folder: Path) -> dict[str, Any] | None:
         return None
 
 
-def _matches(meta: dict[str, Any] | None, scan: Scan, cfg: PerceptionConfig | None) -> bool:
+def _matches(meta: dict[str, Any] | None, fingerprint: str, cfg: PerceptionConfig | None) -> bool:
     """A cached model is of this scan's data (and, when ``cfg`` is given, of these options)."""
-    if meta is None or meta.get("scan_fingerprint") != scan_fingerprint(scan):
+    if meta is None or meta.get("scan_fingerprint") != fingerprint:
         return False
     return cfg is None or meta.get("perception") == json.loads(json.dumps(cfg.cache_key()))
 
@@ -218,20 +218,21 @@ def load_or_build(scan_root: Path, cfg: PerceptionConfig | None = None, rebuild:
     main = scan_root / CACHE_DIR
     meta = _cached_meta(main) if main.is_dir() else None
     built_with = cached_config(meta)
+    fingerprint = scan_fingerprint(scan)  # stats every image: once per call
     if rebuild or meta is None:
         return _build(scan, cfg or built_with or PerceptionConfig(), main)
-    if _matches(meta, scan, cfg):
+    if _matches(meta, fingerprint, cfg):
         model = _load(main, scan_root)
         if model is not None:
             return model
         return _build(scan, cfg or built_with or PerceptionConfig(), main)
-    if not _matches(meta, scan, None):  # the scan's data changed since its model was built
+    if not _matches(meta, fingerprint, None):  # the scan's data changed since its model was built
         print(f"note: {scan_root} changed since its scene model was built; perceiving it again", file=sys.stderr)
         return _build(scan, cfg or built_with or PerceptionConfig(), main)
     assert cfg is not None  # the only case left: other options than the scan's model was built with
     alt = _options_folder(scan_root, cfg)
     alt_meta = _cached_meta(alt) if alt.is_dir() else None
-    if _matches(alt_meta, scan, cfg):
+    if _matches(alt_meta, fingerprint, cfg):
         model = _load(alt, scan_root)
         if model is not None:
             return model
