@@ -1,0 +1,1 @@
+"""Household object generators (placeholder: filled in by the household-assets work)."""
