@@ -101,7 +101,14 @@ def markdown_report(rows: list[RunRow], tasks: list[TaskDef], wall_s: float | No
         parts += [f"Command: `{command}`", ""]
     if wall_s is not None:
         parts += [f"Wall time of this invocation: {wall_s / 60:.1f} min ({len(rows)} runs in the tables).", ""]
-    parts += ["Success rate of goal-pose prediction per task (successes / repeats).", ""]
+    if any(t.category for t in tasks):
+        from dream2real.benchmark.open.report import open_report
+
+        parts += open_report(rows, [t for t in tasks if t.category])
+        t1 = [t for t in t1 if not t.category]
+        t2 = [t for t in t2 if not t.category]
+    if t1 or t2:
+        parts += ["Success rate of goal-pose prediction per task (successes / repeats).", ""]
     if t1:
         parts += [_table("Table I: tabletop tasks (shopping, pool)", t1, summary), ""]
     if t2:

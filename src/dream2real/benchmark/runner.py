@@ -45,6 +45,7 @@ class ScanSettings:
     shadows: bool = True
     # gap kept between shuffled objects' footprints; 3 cm keeps geometric segmentation from merging neighbours
     shuffle_margin: float = 0.03
+    sensor: str = "ideal"  # ideal | realistic (dream2real.sim.sensor): depth noise, holes and camera pose error
 
 
 @dataclass
@@ -241,6 +242,8 @@ def reevaluate(cfg: BenchConfig) -> int:
 def scan_dir(out: str | Path, scene: str, seed: int, settings: ScanSettings) -> Path:
     s = settings
     name = f"{Path(scene).stem}-seed{seed}-{s.camera}-{s.views}v-{s.width}x{s.height}-m{round(s.shuffle_margin * 1000)}"
+    if s.sensor != "ideal":
+        name += f"-{s.sensor}"
     return Path(out) / "scans" / name
 
 
@@ -263,8 +266,10 @@ def ensure_scan(job: GroupJob) -> tuple[Path, float]:
     t0 = time.perf_counter()
     scene = shuffle_scene(load_scene(job.scene), seed=job.seed, margin=job.scan.shuffle_margin)
     s = job.scan
+    from dream2real.sim.sensor import SensorConfig
+
     cfg = ScanConfig(views=s.views, width=s.width, height=s.height, camera=s.camera, seed=job.seed,
-                     render=RenderConfig(shadows=s.shadows))
+                     render=RenderConfig(shadows=s.shadows), sensor=SensorConfig.preset(s.sensor))
     scan_scene(scene, root, cfg, overwrite=True)
     return root, time.perf_counter() - t0
 
@@ -290,9 +295,13 @@ def run_group(job: GroupJob, store_path: str | None = None) -> list[RunRow]:
 
         gt = load_scan(scan_root, check_images=False).ground_truth()
         models: dict[str, Any] = {}
-        for spec in job.runs:
-            emit(run_one(job, spec, scan_root, gt, models, scan_s))
-            scan_s = 0.0  # counted once, on the group's first run
+        try:
+            for spec in job.runs:
+                emit(run_one(job, spec, scan_root, gt, models, scan_s))
+                scan_s = 0.0  # counted once, on the group's first run
+        finally:
+            if SETTLER in models:
+                models[SETTLER].close()
     finally:
         if store is not None:
             store.close()
@@ -333,6 +342,17 @@ def _model_for(pipe: Any, scan_root: Path, models: dict[str, Any]) -> tuple[Any,
     return model, time.perf_counter() - t0
 
 
+SETTLER = "__settler__"  # the group's physics world for judging, kept beside its scene models
+
+
+def _settler(models: dict[str, Any], gt: dict[str, Any]) -> Any:
+    if SETTLER not in models:
+        from dream2real.benchmark.open.physics import Settler
+
+        models[SETTLER] = Settler(gt)
+    return models[SETTLER]
+
+
 def run_one(job: GroupJob, spec: RunSpec, scan_root: Path, gt: dict[str, Any], models: dict[str, Any],
             scan_s: float = 0.0) -> RunRow:
     from dream2real.pipeline import Pipeline
@@ -361,6 +381,18 @@ def run_one(job: GroupJob, spec: RunSpec, scan_root: Path, gt: dict[str, Any], m
         timings["imagine"] = time.perf_counter() - t0
         stage = "evaluation"
         G = world_motion(result)
+        run_rel = Path("runs") / task.name / variant.slug / f"r{spec.repeat:02d}-seed{spec.seed}"
+        if task.category:  # an open-benchmark episode: judged on the settled pose of the object moved
+            from dream2real.benchmark.open.judge import judge_episode
+
+            ok, detail = judge_episode(task, gt, model, taskspec.movable, G, _settler(models, gt))
+            _write_artefacts(Path(job.out) / run_rel, pipe, result, scan_root, task.instruction)
+            timings["total"] = time.perf_counter() - t_start + scan_s
+            settled = detail.get("settled_position"), detail.get("settled_quaternion")
+            return RunRow(*spec.key[:4], spec.repeat, spec.seed, job.scene, status="ok", success=ok,
+                          goal_position=settled[0], goal_quaternion=settled[1],
+                          goal_motion=np.round(G, 8).tolist(), detail=detail, timings=timings,
+                          settings=_settings(job, spec, extra), artefacts=str(run_rel))
         movable = gt_object(gt, task.movable)
         pos, quat = predicted_true_pose(movable, G)
         outcome = evaluate(task.success, gt, task.movable, pos, quat)
@@ -368,7 +400,6 @@ def run_one(job: GroupJob, spec: RunSpec, scan_root: Path, gt: dict[str, Any], m
                           np.asarray(movable["quaternion"]))
         detail = {**outcome.to_dict(), "already_satisfied": before.success,
                   "moved_object": taskspec.name(taskspec.movable)}
-        run_rel = Path("runs") / task.name / variant.slug / f"r{spec.repeat:02d}-seed{spec.seed}"
         _write_artefacts(Path(job.out) / run_rel, pipe, result, scan_root, task.instruction)
         exec_success = None
         if job.execute:
@@ -389,6 +420,14 @@ def run_one(job: GroupJob, spec: RunSpec, scan_root: Path, gt: dict[str, Any], m
         row = _error_row(job, spec, stage, exc)
         row.timings = timings
         row.settings = _settings(job, spec, extra)
+        if task.category:
+            from dream2real.benchmark.open.judge import cause_of_error
+
+            # a refusal (or a stage's clear error) is a failed episode, not a broken benchmark; a crash stays an
+            # error row (retried on a rerun) and counts as a failure in the tables either way
+            if isinstance(exc, UserError):
+                row.status, row.success = "ok", False
+            row.detail = {"cause": cause_of_error(stage, row.message or ""), "stage": stage}
         return row
 
 

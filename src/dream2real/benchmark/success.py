@@ -127,10 +127,27 @@ def pose_matrix(position: np.ndarray, quat: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------- inside
+def _catalogue_kind(type_name: Any):
+    """The catalogue's :class:`~dream2real.sim.catalogue.Kind` for a shape type, or None if it has none."""
+    from dream2real.sim.catalogue import kind as catalogue_kind
+
+    try:
+        return catalogue_kind(str(type_name))
+    except KeyError:
+        return None
+
+
 def container_interior(o: dict[str, Any]) -> tuple[str, tuple[float, ...]]:
-    """('round', (r,)) or ('rect', (half_x, half_y)) of the container's interior, in its frame."""
+    """('round', (r,)) or ('rect', (half_x, half_y)) of the container's interior, in its frame.
+
+    The catalogue's ``interior`` of the object's kind when it has one, else a fallback by shape type.
+    """
     shape, size = o["shape"], np.asarray(o["size"], float)
     kind = shape.get("type")
+    cat = _catalogue_kind(kind)
+    if cat is not None and cat.interior is not None:
+        form, dims = cat.interior(shape)
+        return str(form), tuple(float(d) for d in dims)
     if kind == "bowl":
         return "round", (float(shape.get("radius", 0.09)) - float(shape.get("thickness", 0.006)),)
     if kind in ("metal_box", "basket"):
@@ -198,9 +215,57 @@ def _beside(p: dict[str, Any], gt: dict[str, Any], movable: str, pos: np.ndarray
 
 
 # ---------------------------------------------------------------------------- pattern gap
+def _tpl_int(t: dict[str, Any], key: str, default: int, lo: int) -> int:
+    v = t.get(key, default)
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer, float)) or int(v) != v or int(v) < lo:
+        raise TaskError(f"template kind {t.get('kind')!r}: {key!r} must be an integer >= {lo}, got {v!r}")
+    return int(v)
+
+
+def _tpl_len(t: dict[str, Any], key: str, default: Any) -> tuple[float, float]:
+    """A positive length, or (for ``grid`` spacing) a pair of them, as (x, y)."""
+    v = t.get(key, default)
+    try:
+        arr = np.asarray(v, float).reshape(-1)
+    except (TypeError, ValueError):
+        arr = np.array([np.nan])
+    if arr.size not in (1, 2) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise TaskError(f"template kind {t.get('kind')!r}: {key!r} must be a positive length, got {v!r}")
+    return (float(arr[0]), float(arr[-1]))
+
+
 def pattern_template(t: dict[str, Any]) -> np.ndarray:
-    """Lattice points (x-y) of a pattern template: triangle_outline, x, or explicit points."""
+    """Lattice points (x-y) of a pattern template.
+
+    Kinds: ``triangle_outline`` {side, spacing}, ``x`` {arm, spacing}, ``points`` {points},
+    ``line`` {n, spacing}, ``triangle`` (filled triangular lattice, rows of 1..side) {side, spacing},
+    ``square_outline`` {side, spacing}, ``grid`` {rows, cols, spacing (scalar or [sx, sy])},
+    ``circle`` {n, radius}.
+    """
+    if not isinstance(t, dict):
+        raise TaskError(f"a pattern template must be a mapping with a 'kind', got {t!r}")
     kind = t.get("kind")
+    if kind == "line":
+        n, s = _tpl_int(t, "n", 5, 3), _tpl_len(t, "spacing", 0.05)[0]
+        return np.stack([np.arange(n) * s, np.zeros(n)], 1)
+    if kind == "triangle":
+        n, s = _tpl_int(t, "side", 3, 2), _tpl_len(t, "spacing", 0.05)[0]
+        pts = [[(j - r / 2) * s, -r * s * np.sqrt(3) / 2] for r in range(n) for j in range(r + 1)]
+        return np.array(pts)
+    if kind == "square_outline":
+        n, s = _tpl_int(t, "side", 3, 2), _tpl_len(t, "spacing", 0.05)[0]
+        pts = [[i * s, j * s] for i in range(n) for j in range(n) if i in (0, n - 1) or j in (0, n - 1)]
+        return np.array(pts, float)
+    if kind == "grid":
+        rows, cols = _tpl_int(t, "rows", 3, 1), _tpl_int(t, "cols", 3, 1)
+        if rows * cols < 3:
+            raise TaskError("template kind 'grid' needs at least 3 positions (rows * cols >= 3)")
+        sx, sy = _tpl_len(t, "spacing", 0.05)
+        return np.array([[c * sx, r * sy] for r in range(rows) for c in range(cols)], float)
+    if kind == "circle":
+        n, r = _tpl_int(t, "n", 6, 3), _tpl_len(t, "radius", 0.1)[0]
+        a = 2 * np.pi * np.arange(n) / n
+        return np.stack([r * np.cos(a), r * np.sin(a)], 1)
     if kind == "triangle_outline":
         n, s = int(t.get("side", 5)), float(t.get("spacing", 0.045))
         L = (n - 1) * s
@@ -218,7 +283,8 @@ def pattern_template(t: dict[str, Any]) -> np.ndarray:
         if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 3:
             raise TaskError("template kind 'points' needs 'points': a list of at least 3 [x, y] pairs")
         return pts
-    raise TaskError(f"unknown pattern template kind {kind!r}; use triangle_outline, x or points")
+    raise TaskError(f"unknown pattern template kind {kind!r}; use triangle_outline, x, points, line, triangle, "
+                    "square_outline, grid or circle")
 
 
 def lattice_gaps(observed: np.ndarray, template: np.ndarray, tol: float = 0.01) -> np.ndarray:
@@ -276,10 +342,30 @@ def _pattern_gap(p: dict[str, Any], gt: dict[str, Any], movable: str, pos: np.nd
 
 # ---------------------------------------------------------------------------- upright on a support
 def support_levels(o: dict[str, Any]) -> list[tuple[float, Any]]:
-    """(top z, x-y polygon) of each surface an object offers to stand on (shelf levels or its top)."""
+    """(top z, x-y polygon) of each surface an object offers to stand on, bottom level first.
+
+    A kind with catalogue ``levels`` (furniture) offers those: each level's rectangle, given in
+    the object's frame (x-y about its bounding-box centre, height above its base), placed by the
+    object's pose; the level's z is its height above the base plus the base's z (position z minus
+    half the size in z, for an upright object). Any other object offers its top.
+    """
     from shapely.geometry import Polygon
 
     shape = o["shape"]
+    # The shelf keeps its original rectangle (the full depth, back panel included; the catalogue's stops
+    # t / 2 short of the back) so that its levels, and judged results, are unchanged.
+    if shape.get("type") != "shelf":
+        cat = _catalogue_kind(shape.get("type"))
+        if cat is not None and cat.levels is not None:
+            R = Rotation.from_quat(o["quaternion"]).as_matrix()
+            c = np.asarray(o["position"], float)
+            base = -float(o["size"][2]) / 2  # the base, in the bounding-box-centred frame
+            out = []
+            for h, (x0, y0, x1, y1) in cat.levels(shape):
+                z = base + float(h)
+                corners = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], float) @ R.T + c
+                out.append((float(corners[:, 2].mean()), Polygon(corners[:, :2])))
+            return out
     if shape.get("type") == "shelf":
         D, W, H = (float(shape.get(k, d)) for k, d in (("depth", 0.2), ("width", 0.6), ("height", 0.42)))
         t = float(shape.get("board", 0.02))
@@ -385,3 +471,6 @@ def predicted_true_pose(gt_movable: dict[str, Any], motion: np.ndarray) -> tuple
     T = np.asarray(motion, float) @ pose_matrix(np.asarray(gt_movable["position"]),
                                                         np.asarray(gt_movable["quaternion"]))
     return T[:3, 3].copy(), Rotation.from_matrix(T[:3, :3]).as_quat()
+
+
+from dream2real.benchmark import predicates  # noqa: E402,F401  (registers its region types)

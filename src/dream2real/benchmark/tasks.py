@@ -19,7 +19,7 @@ import yaml
 from dream2real.benchmark.success import OBJECT_PARAMS, PARAMS, RELATIONS, TaskError, pattern_template
 
 _FILE_KEYS = {"scene", "repeats", "tasks", "description"}
-_TASK_KEYS = {"name", "scene", "repeats", "instruction", "movable", "success", "description"}
+_TASK_KEYS = {"name", "scene", "repeats", "instruction", "movable", "success", "description", "category", "meta"}
 
 
 @dataclass(frozen=True)
@@ -31,10 +31,15 @@ class TaskDef:
     success: dict[str, Any] = field(hash=False)
     repeats: int = 5  # default number of repeats (the paper's: 7 shopping, 5 pool, 10 shelf)
     source: str = ""
+    # the open benchmark's episodes: their category (reported separately) and what the generator recorded;
+    # an episode with a category is judged on the settled pose of the object the method moved
+    category: str = ""
+    meta: dict[str, Any] = field(default_factory=dict, hash=False, compare=False)
 
     def to_dict(self) -> dict[str, Any]:
         return {"name": self.name, "scene": self.scene, "instruction": self.instruction, "movable": self.movable,
-                "success": self.success, "repeats": self.repeats, "source": self.source}
+                "success": self.success, "repeats": self.repeats, "source": self.source, "category": self.category,
+                "meta": self.meta}
 
 
 def _validate_task(t: dict[str, Any], defaults: dict[str, Any], source: str, i: int) -> TaskDef:
@@ -64,7 +69,7 @@ def _validate_task(t: dict[str, Any], defaults: dict[str, Any], source: str, i: 
     if repeats < 1:
         raise TaskError(f"{where}: repeats must be at least 1")
     return TaskDef(name, str(merged["scene"]), str(merged["instruction"]), str(merged["movable"]), dict(succ),
-                   repeats, source)
+                   repeats, source, str(merged.get("category", "")), dict(merged.get("meta") or {}))
 
 
 def check_against_scene(task: TaskDef) -> None:

@@ -605,3 +605,6 @@ def asset_cache_dir() -> Path:
 
 def asset_key(shape: dict[str, Any], scale: float) -> str:
     return hashlib.sha1(json.dumps([shape, scale], sort_keys=True).encode()).hexdigest()[:16]
+
+
+from dream2real.sim import household  # noqa: E402,F401  (registers the household generators)

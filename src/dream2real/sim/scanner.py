@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +13,7 @@ from dream2real.scan.camera import Intrinsics, look_at
 from dream2real.scan.format import Frame, write_scan
 from dream2real.sim.robot import CAMERA_IN_TOOL
 from dream2real.sim.scene import ScanSpec, SceneSpec
+from dream2real.sim.sensor import SensorConfig, apply_depth_model, perturb_pose
 from dream2real.sim.world import RenderConfig, SimWorld
 from dream2real.utils.progress import progress
 
@@ -29,6 +30,7 @@ class ScanConfig:
     ik_tol_m: float = 0.01
     ik_tol_deg: float = 5.0
     render: RenderConfig = field(default_factory=RenderConfig)
+    sensor: SensorConfig = field(default_factory=SensorConfig)  # ideal by default: exact depth and poses
 
     @property
     def intrinsics(self) -> Intrinsics:
@@ -94,6 +96,8 @@ def capture(world: SimWorld, cfg: ScanConfig) -> tuple[list[Frame], ScanReport]:
     if cfg.camera == "arm" and world.robot is None:
         raise UserError("camera 'arm' needs a world with the robot loaded")
     rng = np.random.default_rng(cfg.seed)
+    # the sensor's own streams, so that the trajectory (and an ideal scan) do not depend on the sensor model
+    depth_rng, pose_rng = np.random.default_rng([cfg.seed, 7]), np.random.default_rng([cfg.seed, 8])
     intr = cfg.intrinsics
     targets = hemisphere_trajectory(world.scene.scan, cfg.views, rng, cfg.jitter_deg)
     frames: list[Frame] = []
@@ -122,8 +126,9 @@ def capture(world: SimWorld, cfg: ScanConfig) -> tuple[list[Frame], ScanReport]:
             cam = robot.camera_pose()  # record the pose the arm actually reached
         else:
             cam = target
-        rgb, depth, mask = world.render(intr, cam)
-        frames.append(Frame(rgb, depth, cam, mask))
+        rgb, depth, mask = world.render(intr, cam)  # rendered from the true pose
+        depth = apply_depth_model(depth, rgb, intr.fx, cfg.sensor, depth_rng)
+        frames.append(Frame(rgb, depth, perturb_pose(cam, cfg.sensor, pose_rng), mask))  # the pose it believes
     if robot is not None:
         from dream2real.sim.world import PANDA_HOME
 
@@ -143,7 +148,8 @@ def scan_scene(scene: SceneSpec, out: Path, cfg: ScanConfig, overwrite: bool = F
         frames, report = capture(world, cfg)
         gt = world.ground_truth()
     write_scan(out, frames, cfg.intrinsics, overwrite=overwrite, scene=gt,
-               extra_meta={"source": f"dream2real simulator, scene {scene.name}", "camera_mode": cfg.camera})
+               extra_meta={"source": f"dream2real simulator, scene {scene.name}", "camera_mode": cfg.camera,
+                           "sensor": asdict(cfg.sensor)})
     for line in report.skipped:
         print(f"note: {line}", file=sys.stderr)
     return report

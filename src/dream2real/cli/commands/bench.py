@@ -26,8 +26,18 @@ def _csv(text: str) -> list[str]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--tasks", type=_csv, default=["all"],
-                        help="comma-separated task names, scene names, 'all', or task files (.yaml); default all")
+    parser.add_argument("--suite", choices=["open", "paper"], default="open",
+                        help="open: generated scenes and instructions across the spatial vocabulary (default); "
+                             "paper: the paper's 10 tasks")
+    parser.add_argument("--split", default="dev",
+                        help="open suite: dev (look at it while working, default) or test (run only to report)")
+    parser.add_argument("--scenes", type=int, default=None, metavar="N",
+                        help="open suite: only the split's first N scenes (a quick slice)")
+    parser.add_argument("--sensor", default="ideal",
+                        help="scan with the ideal depth camera (default) or a realistic one (noise, holes, pose error)")
+    parser.add_argument("--tasks", type=_csv, default=None,
+                        help="paper suite: comma-separated task names, scene names, 'all', or task files (.yaml); "
+                             "open suite: episode names or scene names (open-XXXX) of the split; default all")
     parser.add_argument("--methods", type=_csv, default=["d2r", "physics-only"],
                         help="comma-separated methods (see --list); default d2r,physics-only")
     parser.add_argument("--perception", type=_csv, default=["oracle-labels"],
@@ -119,7 +129,9 @@ def run(args: argparse.Namespace) -> int:
     if args.views < 1 or args.width < 16 or args.height < 16:
         raise UserError("--views must be >= 1 and --width/--height >= 16")
     given = _given(args)
-    tasks = select_tasks(args.tasks)
+    from dream2real.sim.sensor import SensorConfig
+
+    SensorConfig.preset(args.sensor)  # an unknown sensor fails now
     variants = make_variants(args.methods, args.perception, args.scorers)
     if args.grid != "paper":
         from dream2real.imagination.config import parse_grid
@@ -130,9 +142,18 @@ def run(args: argparse.Namespace) -> int:
         check_output_dir(out, False)
     if not out.resolve().parent.is_dir():
         raise UserError(f"parent folder {out.resolve().parent} of --out does not exist; create it first")
+    if args.suite == "open":
+        from dream2real.benchmark.open.suite import build_suite, select_episodes
+
+        if args.scenes is not None and args.scenes < 1:
+            raise UserError("--scenes must be at least 1")
+        tasks = select_episodes(build_suite(args.split, args.out / "suite" / args.split, args.scenes), args.tasks)
+    else:
+        tasks = select_tasks(args.tasks)
     cfg = BenchConfig(tasks, variants, out, repeats=args.repeats, seed=args.seed, workers=args.workers,
                       backend=args.backend, ray_address=args.ray_address, execute=args.execute,
-                      scan=ScanSettings(args.views, args.width, args.height, args.camera), grid=args.grid,
+                      scan=ScanSettings(args.views, args.width, args.height, args.camera, sensor=args.sensor),
+                      grid=args.grid,
                       rerun=args.rerun,
                       imagine_overrides={**({"clip.model": args.clip_model} if args.clip_model else {}),
                                          **_section(given, "imagination")},

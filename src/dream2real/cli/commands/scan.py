@@ -23,6 +23,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--shuffle", action="store_true",
                         help="re-sample object positions with --seed before scanning (benchmark repeats)")
     parser.add_argument("--no-shadows", action="store_true", help="render without shadows (faster)")
+    parser.add_argument("--sensor", default="ideal", metavar="ideal|realistic",
+                        help="ideal: exact depth and poses (default); realistic: RealSense-like depth noise, "
+                        "quantisation and dropout, and recorded poses off by about 3 mm / 0.3 deg (docs/SCENES.md)")
+    parser.add_argument("--pose-error-mm", type=float, default=None, metavar="MM",
+                        help="override the sensor's recorded-position error (std per axis, mm)")
+    parser.add_argument("--pose-error-deg", type=float, default=None, metavar="DEG",
+                        help="override the sensor's recorded-rotation error (std per axis, degrees)")
     parser.add_argument("--overwrite", action="store_true", help="replace a non-empty output folder")
 
 
@@ -31,18 +38,23 @@ def run(args: argparse.Namespace) -> int:
     from dream2real.scan.format import load_scan
     from dream2real.sim.scanner import ScanConfig, scan_scene
     from dream2real.sim.scene import load_scene
+    from dream2real.sim.sensor import SensorConfig
     from dream2real.sim.shuffle import shuffle_scene
     from dream2real.sim.world import RenderConfig
     from dream2real.utils.io import check_output_dir
 
     if args.views < 1 or args.width < 16 or args.height < 16:
         raise UserError("--views must be >= 1 and --width/--height >= 16")
+    for flag, value in (("--pose-error-mm", args.pose_error_mm), ("--pose-error-deg", args.pose_error_deg)):
+        if value is not None and not value >= 0:
+            raise UserError(f"{flag} must be a non-negative number, got {value}")
+    sensor = SensorConfig.preset(args.sensor).with_pose_error(args.pose_error_mm, args.pose_error_deg)
     scene = load_scene(args.scene)
     check_output_dir(args.out, args.overwrite)
     if args.shuffle:
         scene = shuffle_scene(scene, seed=args.seed)
     cfg = ScanConfig(views=args.views, width=args.width, height=args.height, camera=args.camera, seed=args.seed,
-                     render=RenderConfig(shadows=not args.no_shadows))
+                     render=RenderConfig(shadows=not args.no_shadows), sensor=sensor)
     t0 = time.perf_counter()
     report = scan_scene(scene, args.out, cfg, overwrite=args.overwrite)
     scan = load_scan(args.out)
