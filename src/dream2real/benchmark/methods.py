@@ -75,6 +75,8 @@ PERCEPTIONS: dict[str, dict[str, Any]] = {
     "oracle-labels": {"segmenter": "geometric", "labels": "oracle"},
     "learned": {"segmenter": "sam", "labels": "clip"},
     "clip-labels": {"segmenter": "geometric", "labels": "clip"},
+    # no simulator ground truth anywhere before judging, no weights: geometric masks, colour-and-shape names
+    "basic-labels": {"segmenter": "geometric", "labels": "basic"},
 }
 SCORERS = ("relations", "clip")
 

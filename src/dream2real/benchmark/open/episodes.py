@@ -89,6 +89,12 @@ class Episode:
     witness: dict[str, Any] = field(default_factory=dict)
 
     def to_task(self, scene_path: str) -> dict[str, Any]:
+        import json
+
+        # through JSON: numpy scalars become plain numbers and strings, as a YAML task file needs
+        return json.loads(json.dumps(self._task(scene_path), default=lambda v: v.item()))
+
+    def _task(self, scene_path: str) -> dict[str, Any]:
         return {"name": self.name, "scene": scene_path, "instruction": self.instruction, "movable": self.movable,
                 "success": self.success, "category": self.category, "repeats": 1,
                 "meta": {"relation": self.relation, "refer": self.refer, "phrasing": self.phrasing,

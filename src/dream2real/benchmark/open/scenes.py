@@ -191,8 +191,8 @@ def generate_scene(seed: int, options: SceneOptions | None = None) -> tuple[dict
                 c = _colour(rng, k)
                 shape = k.sample(rng, c)
                 e = generate(shape).mesh.extents
-                if e[2] > clearance - 0.02:
-                    continue
+                if e[2] > clearance - 0.02 or e[0] > (x1 - x0) - 0.02 or e[1] > (y1 - y0) - 0.02:
+                    continue  # does not fit under the board above, or on the level
                 lx = float(rng.uniform(x0 + e[0] / 2 + 0.01, max(x0 + e[0] / 2 + 0.011, x1 - e[0] / 2 - 0.01)))
                 ly = float(rng.uniform(y0 + e[1] / 2 + 0.01, max(y0 + e[1] / 2 + 0.011, y1 - e[1] / 2 - 0.01)))
                 R = Rotation.from_euler("z", yaw, degrees=True).as_matrix()[:2, :2]

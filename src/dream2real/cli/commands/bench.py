@@ -42,6 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="comma-separated methods (see --list); default d2r,physics-only")
     parser.add_argument("--perception", type=_csv, default=["oracle-labels"],
                         help="comma-separated: oracle-labels (geometric masks + simulator labels, offline), "
+                             "basic-labels (geometric masks + colour/shape names: no ground truth, offline), "
                              "learned (SAM + CLIP, needs weights), clip-labels (geometric + CLIP); "
                              "default oracle-labels")
     parser.add_argument("--scorers", type=_csv, default=["relations"],
