@@ -212,29 +212,68 @@ def reevaluate(cfg: BenchConfig) -> int:
 
     Uses each row's stored world motion and its repeat's scan ground truth; returns the rows updated.
     """
-    from dream2real.scan.format import load_scan
-
     by_key = {RunSpec(t, v, r, cfg.seed + r).key: t for t in cfg.tasks for r in range(cfg.repeats or t.repeats)
               for v in cfg.variants}
     n = 0
     gts: dict[Path, dict[str, Any]] = {}
-    with ResultsStore(Path(cfg.out) / STORE_NAME) as store:
-        for row in store.rows(by_key):
-            if row.status != "ok" or row.goal_motion is None:
-                continue
-            task = by_key[row.key]
-            root = scan_dir(cfg.out, row.scene, row.seed, cfg.scan)
-            if root not in gts:
-                gts[root] = load_scan(root, check_images=False).ground_truth()
-            gt = gts[root]
-            movable = gt_object(gt, task.movable)
-            pos, quat = predicted_true_pose(movable, np.asarray(row.goal_motion))
-            outcome = evaluate(task.success, gt, task.movable, pos, quat)
-            keep = {k: row.detail[k] for k in ("already_satisfied", "moved_object", "execution") if k in row.detail}
-            row.success, row.detail = outcome.success, {**outcome.to_dict(), **keep}
+    settlers: dict[Path, Any] = {}
+    try:
+        with ResultsStore(Path(cfg.out) / STORE_NAME) as store:
+            n = _reevaluate_rows(cfg, store, by_key, gts, settlers)
+    finally:
+        for s in settlers.values():
+            s.close()
+    return n
+
+
+def _rejudge_episode(task: TaskDef, gt: dict[str, Any], row: RunRow, settlers: dict[Path, Any],
+                     root: Path) -> tuple[bool, dict[str, Any]]:
+    from dream2real.benchmark.open.physics import Settler
+
+    moved = row.detail.get("moved_object")
+    if moved != task.movable:
+        return False, {**row.detail, "cause": "wrong object"}
+    if root not in settlers:
+        settlers[root] = Settler(gt)
+    pos, quat = predicted_true_pose(gt_object(gt, moved), np.asarray(row.goal_motion))
+    settled = settlers[root].settle(moved, pos, quat)
+    outcome = evaluate(task.success, gt, moved, settled.position, settled.quaternion)
+    asked = evaluate(task.success, gt, moved, pos, quat)
+    keep = {k: row.detail[k] for k in ("moved_object", "match_fraction", "expected", "already_satisfied")
+            if k in row.detail}
+    detail = {**keep, **outcome.to_dict(), **settled.to_dict(), "asked_success": bool(asked.success)}
+    if not outcome.success:
+        detail["cause"] = "unstable" if asked.success else "wrong pose"
+    return bool(outcome.success), detail
+
+
+def _reevaluate_rows(cfg: BenchConfig, store: ResultsStore, by_key: dict[tuple[Any, ...], TaskDef],
+                     gts: dict[Path, dict[str, Any]], settlers: dict[Path, Any]) -> int:
+    from dream2real.scan.format import load_scan
+
+    n = 0
+    for row in store.rows(by_key):
+        if row.status != "ok" or row.goal_motion is None:
+            continue
+        task = by_key[row.key]
+        root = scan_dir(cfg.out, row.scene, row.seed, cfg.scan)
+        if root not in gts:
+            gts[root] = load_scan(root, check_images=False).ground_truth()
+        gt = gts[root]
+        if task.category:  # an open episode: settle the moved object again and test the (edited) predicate
+            row.success, row.detail = _rejudge_episode(task, gt, row, settlers, root)
             row.settings = {**row.settings, "task": task.to_dict()}
             store.put(row)
             n += 1
+            continue
+        movable = gt_object(gt, task.movable)
+        pos, quat = predicted_true_pose(movable, np.asarray(row.goal_motion))
+        outcome = evaluate(task.success, gt, task.movable, pos, quat)
+        keep = {k: row.detail[k] for k in ("already_satisfied", "moved_object", "execution") if k in row.detail}
+        row.success, row.detail = outcome.success, {**outcome.to_dict(), **keep}
+        row.settings = {**row.settings, "task": task.to_dict()}
+        store.put(row)
+        n += 1
     return n
 
 

@@ -83,9 +83,13 @@ def check_against_scene(task: TaskDef) -> None:
         raise TaskError(f"{where}: scene {scene.name!r} has no object {task.movable!r} (movable); "
                         f"objects: {', '.join(sorted(names))}")
     s = task.success
-    for key in OBJECT_PARAMS:
-        if key in s and s[key] not in names:
-            raise TaskError(f"{where}: success.{key} {s[key]!r} is not an object of scene {scene.name!r}")
+    for region in _regions(s, where):
+        for key in OBJECT_PARAMS:
+            if key in region and region[key] not in names and not (key == "support" and region[key] == "table"):
+                raise TaskError(f"{where}: success.{key} {region[key]!r} is not an object of scene {scene.name!r}")
+        for ref in region.get("references", []) if isinstance(region.get("references"), list) else []:
+            if ref not in names:
+                raise TaskError(f"{where}: success.references names {ref!r}, not an object of scene {scene.name!r}")
     required = {"inside": ["container"], "beside": ["reference"], "pattern_gap": ["tag", "template"],
                 "upright_on": ["support"]}.get(s["type"], [])
     for key in required:
@@ -103,6 +107,19 @@ def check_against_scene(task: TaskDef) -> None:
             raise TaskError(f"{where}: relation {rel!r} is unknown; use one of {', '.join(RELATIONS)}")
         if rel != "none" and "reference" not in s and "reference_tag" not in s:
             raise TaskError(f"{where}: relation {rel!r} needs 'reference' or 'reference_tag'")
+
+
+def _regions(success: dict[str, Any], where: str) -> list[dict[str, Any]]:
+    """The region and, for an ``all`` region, every sub-region (checked to be known types with known parameters)."""
+    if success.get("type") != "all":
+        return [success]
+    from dream2real.benchmark.predicates import check_subpredicates
+
+    try:
+        subs = check_subpredicates(success)
+    except TaskError as exc:
+        raise TaskError(f"{where}: {exc}") from None
+    return [success] + [r for sub in subs for r in _regions(sub, where)]
 
 
 def parse_task_file(data: Any, source: str) -> list[TaskDef]:

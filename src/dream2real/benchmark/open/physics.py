@@ -17,6 +17,7 @@ from scipy.spatial.transform import Rotation
 
 SETTLE_SECONDS = 1.0
 TIME_STEP = 1.0 / 240.0
+MAX_STATIC_DEPTH = 0.03
 
 
 @dataclass
@@ -51,6 +52,7 @@ class Settler:
         self._start = {o["name"]: (np.asarray(o["position"], float), np.asarray(o["quaternion"], float))
                        for o in gt["objects"]}
         self._baseline: dict[str, np.ndarray] | None = None
+        self._scenes: list[tuple[str, Any]] | None = None  # Open3D raycasting scenes of the fixed bodies
 
     def baseline(self) -> dict[str, np.ndarray]:
         """Where every object is after a second with nothing placed (a scanned scene need not be at rest)."""
@@ -70,6 +72,42 @@ class Settler:
     def __exit__(self, *exc: Any) -> None:
         self.close()
 
+    def _static_depth(self, name: str, pos: np.ndarray, quat: np.ndarray) -> float:
+        """How deep the object's vertices go inside the fixed (concave) bodies.
+
+        PyBullet's contact query against a static triangle mesh sees only crossing triangles, so an object
+        sunk wholly inside a shelf board reports no contact; Open3D's signed distance to the true mesh does.
+        """
+        import open3d as o3d
+
+        from dream2real.benchmark.success import local_vertices, obj_vertices
+
+        if self._scenes is None:
+            self._scenes = []
+            from dream2real.sim.assets import generate
+
+            for o in self.gt["objects"]:
+                if not o.get("fixed"):
+                    continue
+                mesh = generate(o["shape"]).mesh
+                verts = obj_vertices(o)  # the same vertex order, placed
+                scene = o3d.t.geometry.RaycastingScene()
+                scene.add_triangles(o3d.core.Tensor(verts.astype(np.float32)),
+                                    o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)))
+                self._scenes.append((o["name"], scene))
+        v = local_vertices(next(o for o in self.gt["objects"] if o["name"] == name)["shape"])
+        v = v[:: max(1, len(v) // 800)] @ Rotation.from_quat(quat).as_matrix().T + pos
+        depth = 0.0
+        for other, scene in self._scenes:
+            if other == name:
+                continue
+            sd = scene.compute_signed_distance(o3d.core.Tensor(v.astype(np.float32)), nsamples=5).numpy()
+            # the sign comes from ray parity, which generated meshes made of overlapping parts can fool far from
+            # the surface: only points within a few centimetres of it count
+            inside = sd[(sd < 0) & (sd > -MAX_STATIC_DEPTH)]
+            depth = max(depth, float(-inside.min()) if inside.size else 0.0)
+        return depth
+
     def _reset(self) -> None:
         p, c = self.world.p, self.world.client
         for name, (pos, quat) in self._start.items():
@@ -87,7 +125,7 @@ class Settler:
         pos, quat = np.asarray(position, float), np.asarray(quaternion, float)
         p.resetBasePositionAndOrientation(body, pos.tolist(), quat.tolist(), physicsClientId=c)
         others = [o.body for n, o in w.objects.items() if n != name] + [w._table]
-        depth = 0.0
+        depth = self._static_depth(name, pos, quat)
         for other in others:
             for pt in p.getClosestPoints(body, other, 0.0, physicsClientId=c):
                 depth = max(depth, -float(pt[8]))

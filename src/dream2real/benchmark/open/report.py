@@ -39,6 +39,27 @@ def _grouped(rows: list[RunRow], tasks: dict[str, Any], key: Any, title: str, ke
     return "\n".join(lines)
 
 
+def _by_key(rows: list[RunRow], tasks: dict[str, Any], key: Any, title: str) -> str:
+    """One row per key (relation, way of naming), one column per variant: stays readable with many keys."""
+    counts: dict[str, dict[str, list[int]]] = defaultdict(lambda: defaultdict(lambda: [0, 0]))
+    variants: list[str] = []
+    for r in rows:
+        t = tasks.get(r.task)
+        if t is None:
+            continue
+        v = _variant(r)
+        if v not in variants:
+            variants.append(v)
+        c = counts[key(t)][v]
+        c[1] += 1
+        c[0] += int(bool(r.status == "ok" and r.success))
+    lines = ["| " + " | ".join([title, *variants]) + " |", "|" + "---|" * (len(variants) + 1)]
+    for k in sorted(counts):
+        lines.append("| " + " | ".join([k, *(_cell(*counts[k][v]) if v in counts[k] else "–" for v in variants)])
+                     + " |")
+    return "\n".join(lines)
+
+
 def causes_table(rows: list[RunRow]) -> str:
     by: dict[str, Counter] = defaultdict(Counter)
     for r in rows:
@@ -76,9 +97,9 @@ def open_report(rows: list[RunRow], tasks: list[Any]) -> list[str]:
              "**Success per category**", "",
              _grouped(rows, by_name, lambda t: t.category, "method (perception, scorer)", list(CATEGORIES)), "",
              "**Success per relation**", "",
-             _grouped(rows, by_name, lambda t: str(t.meta.get("relation", "?")).split(":")[0], "relation"), "",
+             _by_key(rows, by_name, lambda t: str(t.meta.get("relation", "?")).split(":")[0], "relation"), "",
              "**Success per way of naming the moved object**", "",
-             _grouped(rows, by_name, lambda t: str(t.meta.get("refer", "?")), "named by"), "",
+             _by_key(rows, by_name, lambda t: str(t.meta.get("refer", "?")), "named by"), "",
              causes_table(rows), "", physics_table(rows), ""]
     if times:
         parts += [f"Mean time per episode (its share of the scan and perception included): {mean(times):.1f} s.", ""]

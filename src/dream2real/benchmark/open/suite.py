@@ -25,9 +25,10 @@ SPLITS: dict[str, range] = {"dev": range(0, 35), "test": range(1000, 1035)}
 
 
 def scene_seeds(split: str, limit: int | None = None) -> list[int]:
-    if split not in SPLITS:
-        raise UserError(f"unknown split {split!r}; choose one of: {', '.join(SPLITS)}")
-    seeds = list(SPLITS[split])
+    """The split's scene seeds; ``all`` is the full suite (dev then test), for timing it as a whole."""
+    if split not in SPLITS and split != "all":
+        raise UserError(f"unknown split {split!r}; choose one of: {', '.join(SPLITS)}, all")
+    seeds = [s for part in SPLITS.values() for s in part] if split == "all" else list(SPLITS[split])
     return seeds[:limit] if limit else seeds
 
 

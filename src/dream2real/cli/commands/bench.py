@@ -26,11 +26,11 @@ def _csv(text: str) -> list[str]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--suite", choices=["open", "paper"], default="open",
-                        help="open: generated scenes and instructions across the spatial vocabulary (default); "
-                             "paper: the paper's 10 tasks")
+    parser.add_argument("--suite", choices=["open", "paper"], default=None,
+                        help="open: generated scenes and instructions across the spatial vocabulary (the default); "
+                             "paper: the paper's 10 tasks (the default when --tasks names paper tasks or files)")
     parser.add_argument("--split", default="dev",
-                        help="open suite: dev (look at it while working, default) or test (run only to report)")
+                        help="open suite: dev (look at it while working, default), test (run only to report) or all")
     parser.add_argument("--scenes", type=int, default=None, metavar="N",
                         help="open suite: only the split's first N scenes (a quick slice)")
     parser.add_argument("--sensor", default="ideal",
@@ -143,7 +143,8 @@ def run(args: argparse.Namespace) -> int:
         check_output_dir(out, False)
     if not out.resolve().parent.is_dir():
         raise UserError(f"parent folder {out.resolve().parent} of --out does not exist; create it first")
-    if args.suite == "open":
+    suite = args.suite or ("paper" if args.tasks and not all(t.startswith("open-") for t in args.tasks) else "open")
+    if suite == "open":
         from dream2real.benchmark.open.suite import build_suite, select_episodes
 
         if args.scenes is not None and args.scenes < 1:
