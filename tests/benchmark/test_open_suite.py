@@ -105,7 +105,7 @@ def _fake_model(gt: dict, name: str) -> SimpleNamespace:
 
 
 def test_judge_applies_the_goal_to_the_object_actually_moved(scenes, episodes) -> None:
-    seed = next(s for s, eps in episodes.items() if eps)
+    seed = next(s for s, eps in episodes.items() if eps and sum(not o["fixed"] for o in scenes[s][2]["objects"]) > 1)
     gt, e = scenes[seed][2], episodes[seed][0]
     task = SimpleNamespace(movable=e.movable, success=e.success)
     m = gt_object(gt, e.movable)

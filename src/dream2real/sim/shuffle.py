@@ -14,7 +14,7 @@ import numpy as np
 from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 from shapely import affinity
-from shapely.geometry import Polygon, box
+from shapely.geometry import Polygon
 
 from dream2real.errors import SceneError
 from dream2real.sim.assets import generate
@@ -85,14 +85,14 @@ def shuffle_scene(scene: SceneSpec, seed: int, margin: float = 0.01, max_restart
     # place big things first: they are the hardest to fit
     units.sort(key=lambda u: -u.footprint.area)
     xmin, ymin, xmax, ymax = scene.workspace
-    area = box(xmin, ymin, xmax, ymax)
     static = [(prints[i][0].buffer(margin / 2), prints[i][1], _is_support(out.objects[i])) for i in fixed_idx]
+    padded_prints = [u.footprint.buffer(margin / 2) for u in units]
 
     for _ in range(max_restarts):
         placed: list[tuple[Polygon, float, bool]] = list(static)
         choice: list[tuple[np.ndarray, float]] = []
         ok = True
-        for u in units:
+        for u, padded in zip(units, padded_prints, strict=True):
             level = prints[u.members[0]][1]
             support = any(_is_support(out.objects[i]) for i in u.members)
             for _ in range(tries_per_object):
@@ -102,10 +102,10 @@ def shuffle_scene(scene: SceneSpec, seed: int, margin: float = 0.01, max_restart
                 if bx1 - bx0 > xmax - xmin or by1 - by0 > ymax - ymin:
                     raise SceneError(f"object(s) {[out.objects[i].name for i in u.members]} do not fit in the "
                                      f"workspace {list(scene.workspace)}")
+                # t keeps the footprint's bounds inside the (rectangular) workspace, so it is inside it
                 t = np.array([rng.uniform(xmin - bx0, xmax - bx1), rng.uniform(ymin - by0, ymax - by1)])
-                cand = affinity.translate(fp, t[0], t[1]).buffer(margin / 2)
-                if not area.buffer(1e-9).contains(cand.buffer(-margin / 2)):
-                    continue
+                # buffering is the slow step of this loop: the padded footprint is buffered once, then moved
+                cand = affinity.translate(affinity.rotate(padded, yaw, origin=(0, 0)), t[0], t[1])
                 if any(_conflict(level, support, lv, sp) and cand.intersects(p) for p, lv, sp in placed):
                     continue
                 placed.append((cand, level, support))

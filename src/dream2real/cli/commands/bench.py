@@ -143,6 +143,8 @@ def run(args: argparse.Namespace) -> int:
         check_output_dir(out, False)
     if not out.resolve().parent.is_dir():
         raise UserError(f"parent folder {out.resolve().parent} of --out does not exist; create it first")
+    if (args.report_only or args.reevaluate) and not (out / "results.sqlite").is_file():
+        raise UserError(f"no results store in {out}; run the benchmark first (without --report-only/--reevaluate)")
     suite = args.suite or ("paper" if args.tasks and not all(t.startswith("open-") for t in args.tasks) else "open")
     if suite == "open":
         from dream2real.benchmark.open.suite import build_suite, select_episodes
