@@ -73,6 +73,30 @@ def causes_table(rows: list[RunRow]) -> str:
     return "\n".join(lines)
 
 
+REFUSALS = (  # the parser's own messages, by what went wrong (dream2real.language)
+    ("no object in the scene matches", "a named object was not found (not perceived, or not a word it knows)"),
+    ("is ambiguous", "a name fits several objects (e.g. an unparsed 'leftmost', 'small')"),
+    ("lists no objects", "perception found no objects"),
+    ("no goal in", "no goal understood (e.g. an orientation)"),
+)
+
+
+def refusals_table(rows: list[RunRow]) -> str:
+    by: dict[str, Counter] = defaultdict(Counter)
+    for r in rows:
+        if r.detail.get("cause") == "refused":
+            kind = next((label for needle, label in REFUSALS if needle in (r.message or "")), "other")
+            by[_variant(r)][kind] += 1
+    kinds = [label for _, label in REFUSALS] + ["other"]
+    kinds = [k for k in kinds if any(k in v for v in by.values())]
+    if not kinds:
+        return ""
+    lines = ["| refusals by kind | " + " | ".join(kinds) + " |", "|" + "---|" * (len(kinds) + 1)]
+    for v, c in by.items():
+        lines.append(f"| {v} | " + " | ".join(str(c.get(k, 0)) for k in kinds) + " |")
+    return "\n".join(lines)
+
+
 def physics_table(rows: list[RunRow]) -> str:
     by: dict[str, list[RunRow]] = defaultdict(list)
     for r in rows:
@@ -100,7 +124,7 @@ def open_report(rows: list[RunRow], tasks: list[Any]) -> list[str]:
              _by_key(rows, by_name, lambda t: str(t.meta.get("relation", "?")).split(":")[0], "relation"), "",
              "**Success per way of naming the moved object**", "",
              _by_key(rows, by_name, lambda t: str(t.meta.get("refer", "?")), "named by"), "",
-             causes_table(rows), "", physics_table(rows), ""]
+             causes_table(rows), "", refusals_table(rows), "", physics_table(rows), ""]
     if times:
         parts += [f"Mean time per episode (its share of the scan and perception included): {mean(times):.1f} s.", ""]
     return parts

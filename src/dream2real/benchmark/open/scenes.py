@@ -276,22 +276,25 @@ def _height(k: Kind, rng: np.random.Generator) -> float:
     return float(generate(k.sample(np.random.default_rng(0), k.colours[0])).mesh.extents[2]) * 1.1
 
 
-def scan_for(scene: Any, furniture: bool) -> dict[str, Any]:
-    """A scan trajectory that sees the whole scene: centred on its objects, radius from its extent."""
+def scan_for(scene: Any, furniture: bool, vfov_deg: float = 45.0) -> dict[str, Any]:
+    """A scan trajectory that sees the whole scene: aimed at the centre of its objects' bounding sphere, from
+    far enough that the sphere fits the camera's vertical field of view (the benchmark's cameras: 45 degrees)."""
     from dream2real.sim.assets import generate
 
-    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    corners = []
     for o in scene.objects:
         ext = generate(o.shape).mesh.extents
         c = np.array([*o.position[:2], o.support_z + ext[2] / 2])
         half = np.array([max(ext[0], ext[1]) / 2] * 2 + [ext[2] / 2])
-        lo, hi = np.minimum(lo, c - half), np.maximum(hi, c + half)
+        corners += [c - half, c + half]
+    lo, hi = np.min(corners, axis=0), np.max(corners, axis=0)
     centre = (lo + hi) / 2
-    span = float(np.linalg.norm((hi - lo)[:2]))
-    radius = round(float(np.clip(0.45 + 0.45 * span, 0.55, 0.8)), 3)
+    reach = float(np.linalg.norm(hi - lo) / 2)  # the bounding sphere of the objects' boxes
+    # 0.75: a bounding sphere overstates a flat tabletop scene; the frame still holds every object
+    radius = round(float(np.clip(reach / np.sin(np.deg2rad(vfov_deg / 2)) * 0.75, 0.5, 1.1)), 3)
+    target = [round(float(centre[0]), 3), round(float(centre[1]), 3), round(float(centre[2]), 3)]
     if furniture:
-        return {"center": [round(float(centre[0]), 3), round(float(centre[1]), 3), round(float(hi[2] * 0.4), 3)],
-                "radius": radius, "first_view": "front", "first_elevation_deg": 30,
+        return {"center": target, "radius": radius, "first_view": "front", "first_elevation_deg": 30,
                 "elevations_deg": [15, 35, 55], "azimuth_center_deg": 180, "azimuth_span_deg": 120}
-    return {"center": [round(float(centre[0]), 3), round(float(centre[1]), 3), 0.04], "radius": radius,
-            "first_view": "top", "elevations_deg": [70, 55, 40], "azimuth_center_deg": 180, "azimuth_span_deg": 160}
+    return {"center": target, "radius": radius, "first_view": "top", "elevations_deg": [70, 55, 40],
+            "azimuth_center_deg": 180, "azimuth_span_deg": 160}
