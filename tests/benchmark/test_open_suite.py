@@ -171,3 +171,23 @@ def test_bench_refuses_bad_suite_options(capsys, tmp_path) -> None:
     code, _, err = run_cli(capsys, "bench", "--sensor", "lidar", "--out", tmp_path / "b")
     assert_one_line_error(code, err, "unknown sensor")
     assert not (tmp_path / "b").exists()
+
+
+def test_the_scan_sees_the_whole_scene(scenes) -> None:
+    """Every object lies wholly inside the first (scoring) view, which looks from the robot's side."""
+    from dream2real.scan.camera import Intrinsics, project
+    from dream2real.sim.scanner import hemisphere_trajectory
+
+    intr = Intrinsics.from_fov(480, 360, 45.0)  # the benchmark's scans
+    for data, _, gt in scenes.values():
+        spec = parse_scene(data, data["name"])
+        first = hemisphere_trajectory(spec.scan, 16, np.random.default_rng(0), 3.0)[0]
+        assert first[0, 3] < spec.scan.center[0]  # the camera is on the robot's (-x) side
+        for o in gt["objects"]:
+            corners = np.array([[x, y, z] for x in (o["aabb_min"][0], o["aabb_max"][0])
+                                for y in (o["aabb_min"][1], o["aabb_max"][1])
+                                for z in (o["aabb_min"][2], o["aabb_max"][2])])
+            uv, depth = project(corners, intr, first)
+            assert (depth > 0).all()
+            assert (uv[:, 0] >= -2).all() and (uv[:, 0] <= intr.width + 2).all(), (data["name"], o["name"])
+            assert (uv[:, 1] >= -2).all() and (uv[:, 1] <= intr.height + 2).all(), (data["name"], o["name"])

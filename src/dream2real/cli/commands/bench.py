@@ -9,14 +9,17 @@ import time
 from pathlib import Path
 
 NAME = "bench"
-HELP = "run the benchmark (tasks x methods x repeats) and write success tables, a chart and a results store"
+HELP = "run the benchmark (open suite or the paper's tasks) and write success tables and a results store"
 DESCRIPTION = (
-    "Run the benchmark grid: each task (default: the paper's 10) x each method (Dream2Real, its ablations) x "
-    "perception x scorer, for N repeats (default: the paper's 7 shopping, 5 pool, 10 shelf), each repeat a "
-    "seeded shuffle and a fresh scan. Success is judged by ground-truth 3D regions from the simulator. Rows go "
-    "to OUT/results.sqlite; a rerun skips rows already done, so an interrupted benchmark resumes. Writes "
-    "OUT/results.md (tables like the paper's Tables I and II), OUT/results.csv, OUT/success.png and per-run "
-    "artefacts in OUT/runs/."
+    "Run the benchmark grid. The open suite (default) generates scenes and instructions from seeds across the "
+    "spatial vocabulary (positions, supports, orientations, patterns, referring expressions; --split dev to "
+    "work, --split test only to report) and judges each on the settled pose, in PyBullet, of the object the "
+    "method moved; OUT/results.md has success per category, relation and way of naming, and failures by "
+    "cause. The paper suite (--suite paper) runs the paper's 10 tasks x repeats (7 shopping, 5 pool, 10 "
+    "shelf), each repeat a seeded shuffle and a fresh scan, judged by ground-truth 3D regions, with tables "
+    "like the paper's Tables I and II. Every variant is method (Dream2Real, its ablations) x perception x "
+    "scorer. Rows go to OUT/results.sqlite; a rerun skips rows already done, so an interrupted benchmark "
+    "resumes. Also writes OUT/results.csv, OUT/success.png and per-run artefacts in OUT/runs/."
 )
 ORDER = 90
 
@@ -99,9 +102,13 @@ def _section(given: dict, name: str) -> dict:
 
 def _list() -> None:
     from dream2real.benchmark.methods import METHODS, PERCEPTIONS, SCORERS
+    from dream2real.benchmark.open.episodes import CATEGORIES
+    from dream2real.benchmark.open.suite import SPLITS
     from dream2real.benchmark.tasks import builtin_tasks
 
-    print("tasks:")
+    print("open suite (--suite open, the default): categories " + ", ".join(CATEGORIES) + "; splits "
+          + ", ".join(f"{k} (scene seeds {v.start}-{v.stop - 1})" for k, v in SPLITS.items()))
+    print("paper suite (--suite paper) tasks:")
     for t in builtin_tasks():
         print(f"  {t.name:22s} {t.scene:9s} x{t.repeats:<3d} {t.instruction}")
     print("methods:")
