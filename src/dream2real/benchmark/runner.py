@@ -269,8 +269,11 @@ def _reevaluate_rows(cfg: BenchConfig, store: ResultsStore, by_key: dict[tuple[A
         movable = gt_object(gt, task.movable)
         pos, quat = predicted_true_pose(movable, np.asarray(row.goal_motion))
         outcome = evaluate(task.success, gt, task.movable, pos, quat)
-        keep = {k: row.detail[k] for k in ("already_satisfied", "moved_object", "execution") if k in row.detail}
+        keep = {k: row.detail[k] for k in ("already_satisfied", "moved_object", "moved_true", "execution")
+                if k in row.detail}
         row.success, row.detail = outcome.success, {**outcome.to_dict(), **keep}
+        if row.detail.get("moved_true", task.movable) != task.movable:
+            row.success, row.detail["cause"] = False, "wrong object"
         row.settings = {**row.settings, "task": task.to_dict()}
         store.put(row)
         n += 1
@@ -432,13 +435,19 @@ def run_one(job: GroupJob, spec: RunSpec, scan_root: Path, gt: dict[str, Any], m
                           goal_position=settled[0], goal_quaternion=settled[1],
                           goal_motion=np.round(G, 8).tolist(), detail=detail, timings=timings,
                           settings=_settings(job, spec, extra), artefacts=str(run_rel))
+        from dream2real.benchmark.open.judge import moved_object
+
         movable = gt_object(gt, task.movable)
         pos, quat = predicted_true_pose(movable, G)
         outcome = evaluate(task.success, gt, task.movable, pos, quat)
         before = evaluate(task.success, gt, task.movable, np.asarray(movable["position"]),
                           np.asarray(movable["quaternion"]))
+        moved = moved_object(model, taskspec.movable, gt)[0]
         detail = {**outcome.to_dict(), "already_satisfied": before.success,
-                  "moved_object": taskspec.name(taskspec.movable)}
+                  "moved_object": taskspec.name(taskspec.movable), "moved_true": moved}
+        if moved != task.movable:  # the goal was for another object: a failure, whatever the pose
+            outcome.success = False
+            detail.update(success=False, cause="wrong object")
         _write_artefacts(Path(job.out) / run_rel, pipe, result, scan_root, task.instruction)
         exec_success = None
         if job.execute:

@@ -55,13 +55,18 @@ def match_object(points: np.ndarray, gt: dict[str, Any]) -> tuple[str | None, fl
     return best, frac
 
 
+def moved_object(model: Any, movable_id: int, gt: dict[str, Any]) -> tuple[str | None, float]:
+    """The ground-truth object that the method's chosen (perceived) object is, and the fraction of its points on it."""
+    obj = next((o for o in model.objects if o.id == movable_id), None)
+    return match_object(obj.points if obj is not None else np.zeros((0, 3)), gt)
+
+
 def judge_episode(task: Any, gt: dict[str, Any], model: Any, movable_id: int, motion: np.ndarray,
                   settler: Any) -> tuple[bool, dict[str, Any]]:
     """(success, detail) of one episode whose method moved perceived object ``movable_id`` by ``motion``."""
     from dream2real.benchmark.success import evaluate, gt_object, predicted_true_pose
 
-    obj = next((o for o in model.objects if o.id == movable_id), None)
-    moved, frac = match_object(obj.points if obj is not None else np.zeros((0, 3)), gt)
+    moved, frac = moved_object(model, movable_id, gt)
     detail: dict[str, Any] = {"moved_object": moved, "match_fraction": round(frac, 3), "expected": task.movable}
     if moved != task.movable:
         return False, {**detail, "cause": "wrong object"}
