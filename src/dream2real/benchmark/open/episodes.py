@@ -156,8 +156,12 @@ class Generator:
         i = int(self.rng.integers(len(options)))
         return options[i].format(**words), i
 
+    def choose(self, options: Any) -> str:
+        """One of several equivalent wordings of a name, drawn from the scene's stream."""
+        return str(options[int(self.rng.integers(len(options)))])
+
     def named(self, t: Thing) -> tuple[str, str] | None:
-        return simplest(t, self.scene)
+        return simplest(t, self.scene, self.choose)
 
     def surface(self, t: Thing) -> float:
         return self.bottom[t.name]
@@ -457,7 +461,8 @@ class Generator:
                                 for m, w in sorted(movers(), key=lambda mw: "spare" not in mw[0].gt.get("tags", []))],
             "referring": lambda: [(lambda m=m, w=w, r=r, rel=rel: self.level0(m, r, rel, w, "referring"))
                                   for mode in rng.permutation(["colour", "size", "place", "order"])
-                                  for m in self.movables for w in [(refer(m, self.scene, str(mode)), str(mode))]
+                                  for m in self.movables
+                                  for w in [(refer(m, self.scene, str(mode), self.choose), str(mode))]
                                   if w[0] for rel in rng.permutation(l0)[:2]
                                   for r in [self.scene[j] for j in rng.permutation(len(self.scene))][:2]],
         }

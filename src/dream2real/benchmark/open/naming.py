@@ -9,6 +9,7 @@ robot's (``dream2real.benchmark.frame``).
 from __future__ import annotations
 
 import re
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -74,16 +75,24 @@ def things(gt: dict[str, Any]) -> list[Thing]:
     return out
 
 
-def refer(t: Thing, scene: list[Thing], mode: str) -> str | None:
-    """A phrase that names ``t`` uniquely in the scene in the given way, or None when that way cannot."""
+def _first(options: Sequence[str]) -> str:
+    return options[0]
+
+
+def refer(t: Thing, scene: list[Thing], mode: str, choose: Callable[[Sequence[str]], str] = _first) -> str | None:
+    """A phrase that names ``t`` uniquely in the scene in the given way, or None when that way cannot.
+
+    ``choose`` picks one of the equivalent wordings (the generator draws one at random; the default is the first).
+    """
     same = [s for s in scene if s.noun == t.noun and not s.furniture]
+    n = t.noun
     if mode == "name":
-        return t.noun if len(same) == 1 else None
+        return n if len(same) == 1 else None
     if len(same) < 2:
         return None
     if mode == "colour":
         if t.colour and sum(s.colour == t.colour for s in same) == 1:
-            return f"{t.colour} {t.noun}"
+            return choose([f"{t.colour} {n}", f"{n} that is {t.colour}"])
         return None
     if mode == "size":
         peers = [s for s in same if s.colour == t.colour]
@@ -91,55 +100,52 @@ def refer(t: Thing, scene: list[Thing], mode: str) -> str | None:
             return None
         other = peers[0] if peers[1] is t else peers[1]
         ratio = t.volume / other.volume
-        colour = f"{t.colour} " if t.colour and len(peers) < len(same) else ""
+        c = f"{t.colour} " if t.colour and len(peers) < len(same) else ""
         if ratio > 1.6:
-            return f"big {colour}{t.noun}"
+            return choose([f"big {c}{n}", f"bigger {c}{n}", f"large {c}{n}"])
         if ratio < 1 / 1.6:
-            return f"small {colour}{t.noun}"
+            return choose([f"small {c}{n}", f"smaller {c}{n}", f"little {c}{n}"])
         return None
     if mode == "place":
         on = [s for s in same if s.support == t.support]
         if len(on) == 1 and t.support != "other":
             where = "table" if t.support == "table" else t.support.split(" level ")[0]
-            return f"{t.noun} on the {where}"
-        tables = [s for s in same if s.support == t.support]
-        ys = sorted(((s.xy[1], s) for s in tables), key=lambda v: -v[0])
-        if len(ys) >= 2 and ys[0][1] is t and ys[0][0] - ys[1][0] > 0.04:
-            return f"leftmost {t.noun}"
-        if len(ys) >= 2 and ys[-1][1] is t and ys[-2][0] - ys[-1][0] > 0.04:
-            return f"rightmost {t.noun}"
+            return choose([f"{n} on the {where}", f"{n} that is on the {where}"])
+        ys = sorted(((s.xy[1], s) for s in same), key=lambda v: -v[0])  # left (+y) first, among all of them
+        if ys[0][1] is t and ys[0][0] - ys[1][0] > 0.04:
+            return choose([f"leftmost {n}", f"{n} furthest to the left", f"{n} on the far left"])
+        if ys[-1][1] is t and ys[-2][0] - ys[-1][0] > 0.04:
+            return choose([f"rightmost {n}", f"{n} furthest to the right", f"{n} on the far right"])
         for r in scene:
-            rn = refer(r, scene, "name") if r.noun != t.noun else None
+            rn = refer(r, scene, "name") if r.noun != n else None
             if rn is None:
                 continue
             d = sorted((float(np.linalg.norm(s.xy - r.xy)), id(s), s) for s in same)
             if d[0][2] is t and d[1][0] - d[0][0] > 0.05:
-                return f"{t.noun} closest to the {rn}"
+                return choose([f"{n} closest to the {rn}", f"{n} nearest the {rn}", f"{n} nearest to the {rn}"])
         return None
     if mode == "order":
-        row = [s for s in same if s.support == t.support]
-        if len(row) < 3:
+        if len(same) < 3:
             return None
-        ys = sorted(row, key=lambda s: -s.xy[1])
-        gaps = np.diff([-s.xy[1] for s in ys])
-        if gaps.min() < 0.04:
+        ys = sorted(same, key=lambda s: -s.xy[1])
+        if np.diff([-s.xy[1] for s in ys]).min() < 0.04:
             return None
         i = ys.index(t)
         if i == 1 and len(ys) == 3:
-            return f"{t.noun} in the middle"
+            return choose([f"{n} in the middle", f"middle {n}"])
         ordinal = ("first", "second", "third", "fourth")
-        if i < len(ordinal) and 0 < i:
-            return f"{ordinal[i]} {t.noun} from the left"
+        if 0 < i < len(ordinal):
+            return choose([f"{ordinal[i]} {n} from the left", f"{n} {ordinal[i]} from the left"])
         j = len(ys) - 1 - i
         if 0 < j < len(ordinal):
-            return f"{ordinal[j]} {t.noun} from the right"
+            return choose([f"{ordinal[j]} {n} from the right", f"{n} {ordinal[j]} from the right"])
         return None
     raise ValueError(mode)
 
 
-def simplest(t: Thing, scene: list[Thing]) -> tuple[str, str] | None:
+def simplest(t: Thing, scene: list[Thing], choose: Callable[[Sequence[str]], str] = _first) -> tuple[str, str] | None:
     for mode in ("name", "colour", "size", "place"):
-        phrase = refer(t, scene, mode)
+        phrase = refer(t, scene, mode, choose)
         if phrase:
             return phrase, mode
     return None

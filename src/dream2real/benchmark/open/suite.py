@@ -20,7 +20,7 @@ import yaml
 
 from dream2real.errors import UserError
 
-VERSION = 2  # bump when the generators change what they write for a seed
+VERSION = 3  # bump when the generators change what they write for a seed
 SPLITS: dict[str, range] = {"dev": range(0, 35), "test": range(1000, 1035)}
 
 
