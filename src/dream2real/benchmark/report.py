@@ -115,8 +115,9 @@ def markdown_report(rows: list[RunRow], tasks: list[TaskDef], wall_s: float | No
         parts += [_table("Table II: 6-DoF shelf tasks", t2, summary), ""]
     if t1 and t2:
         parts += [_table("All tasks", tasks, summary), ""]
-    if any(r.exec_success is not None for r in rows):
-        parts += [execution_table(rows, tasks), ""]
+    paper = [t for t in tasks if not t.category]
+    if paper and any(r.exec_success is not None for r in rows):
+        parts += [execution_table(rows, paper), ""]
     parts += ["**Timings**", "", timing_table(rows), ""]
     errors = [r for r in rows if r.status != "ok"]
     if errors:

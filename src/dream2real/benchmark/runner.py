@@ -429,10 +429,17 @@ def run_one(job: GroupJob, spec: RunSpec, scan_root: Path, gt: dict[str, Any], m
 
             ok, detail = judge_episode(task, gt, model, taskspec.movable, G, _settler(models, gt))
             _write_artefacts(Path(job.out) / run_rel, pipe, result, scan_root, task.instruction)
+            exec_ok = None
+            if job.execute:  # the achieved pose of the object the robot moved, judged by the same predicate
+                stage = "execution"
+                t0 = time.perf_counter()
+                exec_ok, detail["execution"] = _execute(pipe, scan_root, Path(job.out) / run_rel, task, gt)
+                exec_ok = exec_ok and detail.get("moved_object") == task.movable
+                timings["execute"] = time.perf_counter() - t0
             timings["total"] = time.perf_counter() - t_start + scan_s
             settled = detail.get("settled_position"), detail.get("settled_quaternion")
             return RunRow(*spec.key[:4], spec.repeat, spec.seed, job.scene, status="ok", success=ok,
-                          goal_position=settled[0], goal_quaternion=settled[1],
+                          exec_success=exec_ok, goal_position=settled[0], goal_quaternion=settled[1],
                           goal_motion=np.round(G, 8).tolist(), detail=detail, timings=timings,
                           settings=_settings(job, spec, extra), artefacts=str(run_rel))
         from dream2real.benchmark.open.judge import moved_object

@@ -125,6 +125,12 @@ def open_report(rows: list[RunRow], tasks: list[Any]) -> list[str]:
              "**Success per way of naming the moved object**", "",
              _by_key(rows, by_name, lambda t: str(t.meta.get("refer", "?")), "named by"), "",
              causes_table(rows), "", refusals_table(rows), "", physics_table(rows), ""]
+    executed = [r for r in rows if r.exec_success is not None]
+    if executed:
+        as_exec = [RunRow(**{**r.__dict__, "success": r.exec_success}) for r in executed]
+        parts += ["**With execution** (the achieved pose after pick and place, the same predicates)", "",
+                  _grouped(as_exec, by_name, lambda t: t.category, "method (perception, scorer)", list(CATEGORIES)),
+                  ""]
     if times:
         parts += [f"Mean time per episode (its share of the scan and perception included): {mean(times):.1f} s.", ""]
     return parts
