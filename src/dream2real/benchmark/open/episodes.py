@@ -438,12 +438,11 @@ class Generator:
         rng = self.rng
         nameable = [(m, self.named(m)) for m in self.movables]
         nameable = [(m, w) for m, w in nameable if w]
-        order = list(rng.permutation(len(nameable)))
+        rng.permutation(len(nameable))  # unused, but drawn: the splits' files were generated with it in the stream
 
         def movers() -> list[tuple[Thing, tuple[str, str]]]:
             return [nameable[j] for j in rng.permutation(len(nameable))] if nameable else []
 
-        del order
         l0 = ["left_of", "right_of", "in_front_of", "behind", "on_top_of", "inside"]
         l1 = ["between", "centre_of", "near", "next_to", "away_from", "offset", "displaced", "on_support"]
         attempts = {
