@@ -228,23 +228,13 @@ def reevaluate(cfg: BenchConfig) -> int:
 
 def _rejudge_episode(task: TaskDef, gt: dict[str, Any], row: RunRow, settlers: dict[Path, Any],
                      root: Path) -> tuple[bool, dict[str, Any]]:
+    from dream2real.benchmark.open.judge import judge_motion
     from dream2real.benchmark.open.physics import Settler
 
-    moved = row.detail.get("moved_object")
-    if moved != task.movable:
-        return False, {**row.detail, "cause": "wrong object"}
     if root not in settlers:
         settlers[root] = Settler(gt)
-    pos, quat = predicted_true_pose(gt_object(gt, moved), np.asarray(row.goal_motion))
-    settled = settlers[root].settle(moved, pos, quat)
-    outcome = evaluate(task.success, gt, moved, settled.position, settled.quaternion)
-    asked = evaluate(task.success, gt, moved, pos, quat)
-    keep = {k: row.detail[k] for k in ("moved_object", "match_fraction", "expected", "already_satisfied")
-            if k in row.detail}
-    detail = {**keep, **outcome.to_dict(), **settled.to_dict(), "asked_success": bool(asked.success)}
-    if not outcome.success:
-        detail["cause"] = "unstable" if asked.success else "wrong pose"
-    return bool(outcome.success), detail
+    keep = {k: row.detail[k] for k in ("moved_object", "match_fraction", "expected") if k in row.detail}
+    return judge_motion(task, gt, row.detail.get("moved_object"), np.asarray(row.goal_motion), settlers[root], keep)
 
 
 def _reevaluate_rows(cfg: BenchConfig, store: ResultsStore, by_key: dict[tuple[Any, ...], TaskDef],

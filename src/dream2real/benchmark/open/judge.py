@@ -64,20 +64,27 @@ def moved_object(model: Any, movable_id: int, gt: dict[str, Any]) -> tuple[str |
 def judge_episode(task: Any, gt: dict[str, Any], model: Any, movable_id: int, motion: np.ndarray,
                   settler: Any) -> tuple[bool, dict[str, Any]]:
     """(success, detail) of one episode whose method moved perceived object ``movable_id`` by ``motion``."""
-    from dream2real.benchmark.success import evaluate, gt_object, predicted_true_pose
-
     moved, frac = moved_object(model, movable_id, gt)
     detail: dict[str, Any] = {"moved_object": moved, "match_fraction": round(frac, 3), "expected": task.movable}
+    return judge_motion(task, gt, moved, motion, settler, detail)
+
+
+def judge_motion(task: Any, gt: dict[str, Any], moved: str | None, motion: np.ndarray, settler: Any,
+                 detail: dict[str, Any]) -> tuple[bool, dict[str, Any]]:
+    """Apply ``motion`` to ground-truth object ``moved``, settle it and test the predicate (also for re-judging)."""
+    from dream2real.benchmark.success import evaluate, gt_object, predicted_true_pose
+
     if moved != task.movable:
         return False, {**detail, "cause": "wrong object"}
-    pos, quat = predicted_true_pose(gt_object(gt, moved), motion)
+    start = gt_object(gt, moved)
+    pos, quat = predicted_true_pose(start, motion)
     asked = evaluate(task.success, gt, moved, pos, quat)
-    before = evaluate(task.success, gt, moved, np.asarray(gt_object(gt, moved)["position"], float),
-                      np.asarray(gt_object(gt, moved)["quaternion"], float))
+    before = evaluate(task.success, gt, moved, np.asarray(start["position"], float),
+                      np.asarray(start["quaternion"], float))
     settled = settler.settle(moved, pos, quat)
     outcome = evaluate(task.success, gt, moved, settled.position, settled.quaternion)
-    detail.update(outcome.to_dict(), **settled.to_dict(), asked_success=bool(asked.success),
-                  already_satisfied=bool(before.success), goal_position=np.round(pos, 5).tolist())
+    detail = {**detail, **outcome.to_dict(), **settled.to_dict(), "asked_success": bool(asked.success),
+              "already_satisfied": bool(before.success), "goal_position": np.round(pos, 5).tolist()}
     if not outcome.success:
         detail["cause"] = "unstable" if asked.success else "wrong pose"
     return bool(outcome.success), detail

@@ -18,16 +18,22 @@ def _cell(ok: int, n: int) -> str:
     return f"{100.0 * ok / n:.1f}% ({ok}/{n})" if n else "–"
 
 
-def _grouped(rows: list[RunRow], tasks: dict[str, Any], key: Any, title: str, keys: list[str] | None = None) -> str:
+def _counts(rows: list[RunRow], tasks: dict[str, Any], key: Any) -> dict[str, dict[str, list[int]]]:
+    """[successes, runs] per variant (in the rows' order) and per ``key(task)``."""
     counts: dict[str, dict[str, list[int]]] = defaultdict(lambda: defaultdict(lambda: [0, 0]))
     for r in rows:
         t = tasks.get(r.task)
         if t is None:
             continue
-        k = key(t)
-        c = counts[_variant(r)][k]
+        c = counts[_variant(r)][key(t)]
         c[1] += 1
         c[0] += int(bool(r.status == "ok" and r.success))
+    return counts
+
+
+def _grouped(rows: list[RunRow], tasks: dict[str, Any], key: Any, title: str, keys: list[str] | None = None) -> str:
+    """One row per variant, one column per key, and the total."""
+    counts = _counts(rows, tasks, key)
     cols = keys or sorted({k for v in counts.values() for k in v})
     cols = [c for c in cols if any(c in v for v in counts.values())]
     head = [title, *cols, "all"]
@@ -41,21 +47,12 @@ def _grouped(rows: list[RunRow], tasks: dict[str, Any], key: Any, title: str, ke
 
 def _by_key(rows: list[RunRow], tasks: dict[str, Any], key: Any, title: str) -> str:
     """One row per key (relation, way of naming), one column per variant: stays readable with many keys."""
-    counts: dict[str, dict[str, list[int]]] = defaultdict(lambda: defaultdict(lambda: [0, 0]))
-    variants: list[str] = []
-    for r in rows:
-        t = tasks.get(r.task)
-        if t is None:
-            continue
-        v = _variant(r)
-        if v not in variants:
-            variants.append(v)
-        c = counts[key(t)][v]
-        c[1] += 1
-        c[0] += int(bool(r.status == "ok" and r.success))
+    counts = _counts(rows, tasks, key)
+    variants = list(counts)
+    keys = sorted({k for per in counts.values() for k in per})
     lines = ["| " + " | ".join([title, *variants]) + " |", "|" + "---|" * (len(variants) + 1)]
-    for k in sorted(counts):
-        lines.append("| " + " | ".join([k, *(_cell(*counts[k][v]) if v in counts[k] else "–" for v in variants)])
+    for k in keys:
+        lines.append("| " + " | ".join([k, *(_cell(*counts[v][k]) if k in counts[v] else "–" for v in variants)])
                      + " |")
     return "\n".join(lines)
 
