@@ -81,8 +81,11 @@ class Pipeline:
     def parse(self, model: SceneModel, instruction: str) -> TaskSpec:
         from dream2real.language import parse_instruction
 
+        from dream2real.frame import ViewFrame
+
         lang = self.config.language
-        return parse_instruction(instruction, scene_objects(model), parser=lang.parser, **lang.options())
+        return parse_instruction(instruction, scene_objects(model), parser=lang.parser,
+                                 view=ViewFrame.from_poses(model.poses), **lang.options())
 
     def imagine(self, model: SceneModel, task: TaskSpec, predictor: Callable[..., Any] | None = None,
                 show_progress: bool | None = None) -> ImagineResult:

@@ -10,7 +10,7 @@ from dream2real.errors import UserError
 from dream2real.utils import config as config_tree
 from dream2real.utils.config import opt, sub
 
-ORIENTATIONS = ("none", "yaw4", "yaw8", "axis24")
+ORIENTATIONS = ("auto", "none", "yaw4", "yaw8", "axis24")
 VISUAL_MODELS = ("mesh", "points", "one_view", "nerf")  # see dream2real.visual.points
 
 
@@ -24,7 +24,7 @@ class GridPreset:
 # The paper's grids. Shelf: 60 positions along the shelf's length (world y in our shelf scene),
 # 16 along its depth (world x), 36 heights, times the 24 axis-aligned orientations = 829,440 poses.
 GRID_PRESETS: dict[str, GridPreset] = {
-    "default": GridPreset((60, 60, 5), "yaw8", "a quick tabletop grid, 8 yaws"),
+    "default": GridPreset((60, 60, 5), "auto", "a quick tabletop grid: 8 yaws, or the rotations the goal asks for"),
     "shopping": GridPreset((100, 100, 7), "yaw8", "paper: 100x100x7 = 70,000 positions x 8 yaws"),
     "pool": GridPreset((150, 150, 5), "none", "paper: 150x150x5 = 112,500 poses"),
     "shelf": GridPreset((16, 60, 36), "axis24", "paper: 60x16x36 positions x 24 orientations = 829,440"),
@@ -138,9 +138,10 @@ class ImagineConfig:
     """
 
     grid: tuple[int, int, int] = opt((60, 60, 5), "positions along x, y and heights")
+    # "auto" (from the TaskSpec: the rotations that achieve the orientation it asks for, else 8 yaws) |
     # "none" (keep the scanned orientation) | "yaw4" / "yaw8" (tabletop: turns about the world z) |
     # "axis24" (6-DoF: the 24 ways of aligning the object's principal axes with the world's)
-    orientations: str = opt("none", "candidate orientations", flag="--orientations", choices=ORIENTATIONS)
+    orientations: str = opt("auto", "candidate orientations", flag="--orientations", choices=ORIENTATIONS)
     # x-y rectangle [xmin, ymin, xmax, ymax] (optionally + [zmin, zmax] of the object's lowest point);
     # None: model.config["workspace"] if present, else the support surfaces' bounds around the objects
     workspace: tuple[float, ...] | None = opt(None, "candidate region xmin,ymin,xmax,ymax[,zmin,zmax] (default: the "
@@ -174,7 +175,7 @@ class ImagineConfig:
     def preset(cls, name: str, **overrides: Any) -> ImagineConfig:
         """A grid preset with dotted-path overrides (``{"render.show_distractors": True}``)."""
         shape, ori = parse_grid(name)
-        ori = ori or overrides.pop("orientations", "none")
+        ori = ori or overrides.pop("orientations", "auto")
         return config_tree.apply(cls(grid=shape, orientations=ori), overrides)
 
     def replace(self, **changes: Any) -> ImagineConfig:

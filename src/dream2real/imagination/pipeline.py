@@ -158,10 +158,11 @@ def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool |
     except KeyError:
         raise UserError(f"the task's movable object id {task.movable} is not in the scene model "
                         f"(objects: {', '.join(f'{o.id} {o.name}' for o in model.objects)})") from None
-    for i in [*task.relevant, *(task.relation.references if task.relation else [])]:
+    for i in [*task.relevant, *(r for c in (getattr(task, "constraints", None) or []) for r in c.references),
+              *(task.relation.references if task.relation else [])]:
         if i != task.movable and all(o.id != i for o in model.objects):
             raise UserError(f"the task refers to object id {i} which is not in the scene model")
-    grid = build_grid(model, movable, cfg)
+    grid = build_grid(model, movable, cfg, task)
     timings["grid"] = time.perf_counter() - t
 
     t = time.perf_counter()

@@ -122,6 +122,7 @@ class CandidateGrid:
     centroid: np.ndarray  # (3,) original centroid = object-frame origin
     workspace: Workspace
     axes: np.ndarray | None = None  # (3, 3) the object's principal axes (columns, longest first), scanned pose
+    goal_oriented: bool = False  # the rotations are those that achieve the task's orientation goal
 
     @property
     def shape(self) -> tuple[int, int, int, int]:
@@ -243,18 +244,37 @@ def _axis(lo: float, hi: float, n: int) -> np.ndarray:
     return np.array([0.5 * (lo + hi)]) if n == 1 else np.linspace(lo, hi, n)
 
 
-def build_grid(model: SceneModel, movable: ObjectModel, cfg: ImagineConfig) -> CandidateGrid:
+def task_rotations(model: SceneModel, movable: ObjectModel, task) -> np.ndarray | None:
+    """The rotations that achieve the task's orientation goal (``orientations: auto``), or None without one."""
+    from dream2real.frame import ViewFrame
+    from dream2real.imagination.orientation import goal_rotations
+
+    goal = getattr(task, "orientation", None) if task is not None else None
+    if goal is None:
+        return None
+    try:
+        return goal_rotations(goal.type, dict(goal.params), movable.points, ViewFrame.from_poses(model.poses))
+    except ValueError:
+        part = goal.params.get("part", "part")
+        raise UserError(f"perception found no {part} on the {movable.name} to turn toward "
+                        f"{goal.params.get('direction')}; ask for another orientation") from None
+
+
+def build_grid(model: SceneModel, movable: ObjectModel, cfg: ImagineConfig, task=None) -> CandidateGrid:
     if not len(movable.points):
         raise UserError(f"movable object {movable.name!r} has no points in the scene model; rebuild it")
     ws = default_workspace(model, movable, cfg)
     c = movable.centroid.astype(np.float64)
     q = movable.points.astype(np.float64) - c
-    rots = axis_rotations(cfg.orientations)
+    goal_rots = task_rotations(model, movable, task) if cfg.orientations == "auto" else None
+    rots = axis_rotations("yaw8" if cfg.orientations == "auto" else cfg.orientations)
     axes = principal_axes(q)
-    if cfg.orientations == "axis24":
+    if goal_rots is not None:
+        rots = goal_rots
+    elif cfg.orientations == "axis24":
         # 6-DoF: align the object's own principal axes with the world's in each of the 24 ways
         rots = np.einsum("oij,kj->oik", rots, axes)
-    elif cfg.orientations.startswith("yaw"):
+    elif cfg.orientations.startswith("yaw") or cfg.orientations == "auto":
         rots = _with_aligned_yaws(rots, q)
     rq = np.einsum("oij,nj->oni", rots, solid_points(movable).astype(np.float64) - c)
     ext_lo, ext_hi = rq.min(1), rq.max(1)
@@ -271,7 +291,7 @@ def build_grid(model: SceneModel, movable: ObjectModel, cfg: ImagineConfig) -> C
         nz = max(nz, int(np.ceil((ws.hi[2] - ws.lo[2]) / cfg.validity.max_height_step - 1e-9)) + 1)
     return CandidateGrid(_axis(ws.lo[0], ws.hi[0], nx), _axis(ws.lo[1], ws.hi[1], ny),
                          np.array([ws.lo[2]]) if nz == 1 else np.linspace(ws.lo[2], ws.hi[2], nz),
-                         rots, ext_lo[:, 2].copy(), ext_lo, ext_hi, c, ws, axes)
+                         rots, ext_lo[:, 2].copy(), ext_lo, ext_hi, c, ws, axes, goal_rots is not None)
 
 
 def quaternion_xyzw(R: np.ndarray) -> np.ndarray:

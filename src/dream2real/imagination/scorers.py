@@ -63,27 +63,35 @@ class RelationsScorer:
     input_size = 0
 
     def __init__(self, ctx: ScoringContext) -> None:
-        from dream2real.imagination.relations import RelationGeometry
+        from dream2real.imagination.relations import RelationGeometry, upright_preference
 
-        rel = ctx.task.relation
-        if rel is None:
+        task = ctx.task
+        constraints = list(getattr(task, "constraints", None) or ([task.relation] if task.relation else []))
+        places = [c for c in constraints if not c.is_orientation]
+        if not constraints:
             raise UserError("the instruction has no spatial relation the offline relations scorer understands "
                             "(inside, on, beside, near, in front of, behind, left/right of, under, between, row, "
                             "triangle, X); rephrase it or use --scorer clip")
-        from dream2real.imagination.relations import upright_preference
-
-        self.geom = RelationGeometry(ctx.model, rel.type, list(rel.references))
-        self.geom.score(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)))  # fail early on unknown types
-        # orientation cue: the instruction asks for upright / standing, or the row's references stand
-        self.upright = bool(getattr(ctx.task, "upright", False)) or self.geom.references_stand()
+        movable = ctx.model.object(task.movable)
+        if not places:  # only turned: it stays about where it is
+            self.geoms = [RelationGeometry(ctx.model, "stay", [], {}, movable)]
+        else:
+            self.geoms = [RelationGeometry(ctx.model, c.type, list(c.references), dict(c.params), movable)
+                          for c in places]
+        for geom in self.geoms:  # fail early on unknown types
+            geom.score(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)))
+        self.geom = self.geoms[0]
+        # orientation cue: the instruction asks for upright / standing, or the row's references stand; a grid
+        # of the goal's own rotations (orientations "auto") already achieves the orientation asked
+        self.upright = (bool(getattr(task, "upright", False)) or self.geom.references_stand()) \
+            and not getattr(ctx.grid, "goal_oriented", False)
         g = ctx.grid
         self.orient = None
         self.offset = None  # per orientation: moved centroid -> whole-object centre (rows)
-        if rel.type == "row":
+        if self.geom.type == "row":
             from dream2real.imagination.relations import amodal_offset
 
-            mov = ctx.model.object(ctx.task.movable)
-            d = amodal_offset(mov.points, self.geom.cameras)
+            d = amodal_offset(movable.points, self.geom.cameras)
             if np.any(d):
                 self.offset = np.einsum("oij,j->oi", g.rotations, d)
         # centre of mass over the support: the background is right below the moved centroid's column
@@ -102,7 +110,10 @@ class RelationsScorer:
         t = g.translations(flat)
         o = g.unravel(flat)[3]
         c = t if self.offset is None else t + self.offset[o]
-        out = self.geom.score(c, t + g.ext_lo[o], t + g.ext_hi[o])
+        lo, hi = t + g.ext_lo[o], t + g.ext_hi[o]
+        out = self.geom.score(c, lo, hi)
+        for geom in self.geoms[1:]:  # every constraint of the goal holds: the product of their scores
+            out = out * geom.score(t, lo, hi)
         if self.orient is not None:
             out = out * self.orient[o]
         if self.bg is not None and len(t):

@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import Protocol
 
 from dream2real.errors import UserError
+from dream2real.frame import ViewFrame
 from dream2real.language.errors import AmbiguityError, GroundingError, InstructionError
 from dream2real.language.llm import LLMConfig, LLMParser
 from dream2real.language.objects import ObjectInfo, load_objects, objects_from_data
@@ -22,7 +23,7 @@ from dream2real.registry import Registry
 class InstructionParser(Protocol):
     name: str
 
-    def parse(self, instruction: str, objects: list[ObjectInfo]) -> TaskSpec: ...
+    def parse(self, instruction: str, objects: list[ObjectInfo], view: ViewFrame | None = None) -> TaskSpec: ...
 
 
 PARSERS: Registry[InstructionParser] = Registry("instruction parser")
@@ -38,17 +39,19 @@ def _llm(**cfg) -> InstructionParser:
     return LLMParser(LLMConfig.make(**cfg))
 
 
-def parse_instruction(instruction: str, objects: list[ObjectInfo], parser: str = "rules", **cfg) -> TaskSpec:
+def parse_instruction(instruction: str, objects: list[ObjectInfo], parser: str = "rules",
+                      view: ViewFrame | None = None, **cfg) -> TaskSpec:
     """Interpret ``instruction`` against the scene's ``objects`` with the named back-end.
 
-    ``cfg`` fills the back-end's config dataclass (``RulesConfig`` / ``LLMConfig``).
+    ``view`` says which way left and front are (:class:`~dream2real.frame.ViewFrame`; default: a robot at -x
+    looking along +x). ``cfg`` fills the back-end's config dataclass (``RulesConfig`` / ``LLMConfig``).
     """
     if not isinstance(instruction, str) or not instruction.strip():
         raise UserError("the instruction is empty; say what to move and where, "
                         'e.g. "put the apple inside the bowl"')
     if not objects:
         raise UserError("the scene has no objects to rearrange")
-    return PARSERS.create(parser, **cfg).parse(instruction, list(objects))
+    return PARSERS.create(parser, **cfg).parse(instruction, list(objects), view)
 
 
 __all__ = [

@@ -12,11 +12,12 @@ import re
 from dream2real.language.objects import ObjectInfo
 from dream2real.language.text import count_word, plural, with_article
 
-RELATION_WORDS = {"inside": "inside", "on": "on", "beside": "beside", "near": "near",
+RELATION_WORDS = {"left": "to the left of", "right": "to the right of", "front": "in front of",
+                  "behind": "behind", "inside": "inside", "on": "on", "beside": "beside", "near": "near",
                   "in_front_of": "in front of", "behind": "behind", "left_of": "to the left of",
                   "right_of": "to the right of", "under": "under"}
 PATTERN_GOALS = {"row": "{group} in a neat row", "triangle": "{group} arranged in a triangle",
-                 "x_shape": "{group} arranged in an X shape"}
+                 "x_shape": "{group} arranged in an X shape", "pattern": "{group} arranged in a symmetric pattern"}
 
 # The movable's current state is not part of the goal: "a green bottle lying on its side" -> "a green bottle".
 _STATE_RE = re.compile(r"\s+(?:that is |which is |that has been )?(?:lying|laying|standing|sitting|resting|"
@@ -91,3 +92,43 @@ def relation_captions(movable: ObjectInfo, relation: str, refs: list[ObjectInfo]
         return f"{m} between {ref_phrases[0]} and {ref_phrases[1]}", join([m, *ref_phrases])
     ref_text = group_phrase(refs, strip_state=False) if len(refs) > 1 else ref_phrases[0]
     return f"{m} {RELATION_WORDS.get(relation, relation.replace('_', ' '))} {ref_text}", join([m, ref_text])
+
+
+ORIENTATION_WORDS = {"upright": "standing upright", "upside_down": "upside down", "on_side": "lying on its side",
+                     "flat": "lying flat"}
+DIRECTION_TEXT = {"left": "the left", "right": "the right", "front": "the front", "behind": "the back", "up": "up",
+                  "down": "down"}
+
+
+def goal_captions(movable: ObjectInfo, constraints: list, by_id: dict[int, ObjectInfo]) -> tuple[str, str]:
+    """Captions for a goal of several constraints: "a mug upside down on a shelf next to a box"."""
+    m = noun_phrase(movable, strip_state=True)
+    first = constraints[0]
+    if first.type in PATTERN_GOALS:
+        return relation_captions(movable, first.type, [by_id[i] for i in first.references])
+    parts: list[str] = []
+    named: list[str] = []
+    for c in constraints:
+        refs = [noun_phrase(by_id[i]) for i in c.references if i in by_id]
+        named += [r for r in refs if r not in named]
+        p = c.params
+        if c.type in ORIENTATION_WORDS:
+            parts.append(ORIENTATION_WORDS[c.type])
+        elif c.type == "facing":
+            parts.append(f"with its {p.get('part', 'front')} facing {DIRECTION_TEXT.get(p.get('direction'), '')}")
+        elif c.type == "on_support":
+            parts.append("on the table" if not refs else f"on {refs[0]}")
+        elif c.type == "offset":
+            parts.append(f"{round(100 * p['distance'])} cm {RELATION_WORDS.get(p['direction'] + '_of', p['direction'])}"
+                         f" {refs[0] if refs else ''}".strip())
+        elif c.type == "displaced":
+            parts.append(f"moved {round(100 * p['distance'])} cm to {DIRECTION_TEXT.get(p['direction'], '')}")
+        elif c.type == "between" and len(refs) == 2:
+            parts.append(f"between {refs[0]} and {refs[1]}")
+        elif c.type == "centre_of":
+            parts.append(f"in the middle of {join(refs)}")
+        elif c.type == "away_from":
+            parts.append(f"far from {refs[0]}")
+        else:
+            parts.append(f"{RELATION_WORDS.get(c.type, c.type.replace('_', ' '))} {join(refs)}".strip())
+    return f"{m} {' '.join(parts)}", join([m, *named])

@@ -128,8 +128,9 @@ def word_similarity(p: str, t: str) -> tuple[float, str]:
             d = edit_distance(q, t)
             if d <= budget:
                 return 0.95 - 0.1 * d, "spelling"
-    short, long_ = sorted((p, t), key=len)
-    if len(short) >= 4 and short in long_:  # "bookshelf" / "shelf"
+    # "shelf" names a bookshelf (a compound ending in the word said), but "pineapple" is no apple: a word
+    # said that merely contains the object's word names something else
+    if len(p) >= 4 and len(p) < len(t) and t.endswith(p):
         return 0.75, "compound"
     return 0.0, ""
 
@@ -222,6 +223,10 @@ class Grounder:
         """Every object's match to ``words`` (content words), best first."""
         if not words:
             return []
+        resolved = {int(w[1:]) for w in words if w.startswith("@") and w[1:].isdigit()}
+        if resolved:  # a referring expression already resolved to one object (see language.referring)
+            out = [Match(o, 1.0 if o.info.id in resolved else 0.0, 1.0, 1.0) for o in self.objects]
+            return sorted(out, key=lambda m: -m.score)
         heads = [self._head_match(words, o) for o in self.objects]
         # A phrase naming no kind of object ("the red one") is judged on its modifiers alone.
         headless = max(heads, default=0.0) < 0.5

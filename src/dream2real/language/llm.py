@@ -351,7 +351,7 @@ class LLMParser(LLMClient):
                               goal_caption=goal.strip() or None, normalising_caption=norm.strip() or None,
                               relation_references=[r for r in refs if r != movable] or None)
 
-    def parse(self, instruction: str, objects: list[ObjectInfo]) -> TaskSpec:
+    def parse(self, instruction: str, objects: list[ObjectInfo], view: object = None) -> TaskSpec:
         return self.chat(build_messages(instruction, objects),
                          lambda content: self._interpret(content, instruction, objects), schema=SCHEMA)
 

@@ -22,11 +22,19 @@ class ObjectInfo:
     description: str
     centroid: tuple[float, float, float] | None = None  # world frame, metres
     size: tuple[float, float, float] | None = None  # axis-aligned extent, metres
+    # surfaces it offers to stand on, lowest first: (height, covered by a higher one (a shelf board, not the
+    # top), x-y bounds (xmin, ymin, xmax, ymax))
+    levels: tuple[tuple[float, bool, tuple[float, float, float, float]], ...] = ()
+
+    @property
+    def bottom(self) -> float | None:
+        return None if self.centroid is None or self.size is None else self.centroid[2] - self.size[2] / 2
 
     def to_dict(self) -> dict[str, Any]:
         return {"id": self.id, "name": self.name, "description": self.description,
                 "centroid": list(self.centroid) if self.centroid is not None else None,
-                "size": list(self.size) if self.size is not None else None}
+                "size": list(self.size) if self.size is not None else None,
+                "levels": [{"z": z, "covered": c, "bounds": list(b)} for z, c, b in self.levels]}
 
 
 def _vec3(value: Any, what: str) -> tuple[float, float, float] | None:
@@ -39,6 +47,18 @@ def _vec3(value: Any, what: str) -> tuple[float, float, float] | None:
     if len(vec) != 3 or not all(math.isfinite(v) for v in vec):
         raise UserError(f"{what} must be a list of 3 finite numbers, got {value!r}")
     return vec  # type: ignore[return-value]
+
+
+def _levels(value: Any, at: str) -> tuple[tuple[float, bool, tuple[float, float, float, float]], ...]:
+    if not value:
+        return ()
+    try:
+        out = tuple((float(v["z"]), bool(v.get("covered", False)),
+                     tuple(float(b) for b in (v.get("bounds") or (-1e9, -1e9, 1e9, 1e9))))
+                    for v in value)
+    except (TypeError, KeyError, ValueError):
+        raise UserError(f'{at}: "levels" must be a list of {{"z": height, "covered": bool}}') from None
+    return tuple(sorted(out))
 
 
 def objects_from_data(data: Any, where: str = "objects") -> list[ObjectInfo]:
@@ -69,7 +89,7 @@ def objects_from_data(data: Any, where: str = "objects") -> list[ObjectInfo]:
             raise UserError(f"{at}: \"description\" must be a string")
         out.append(ObjectInfo(obj_id, name.strip(), desc.strip() or name.strip(),
                               _vec3(entry.get("centroid"), f"{at} centroid"),
-                              _vec3(entry.get("size"), f"{at} size")))
+                              _vec3(entry.get("size"), f"{at} size"), _levels(entry.get("levels"), at)))
     names = [o.name.lower() for o in out]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:

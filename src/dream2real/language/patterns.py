@@ -6,7 +6,7 @@ import numpy as np
 
 from dream2real.language.objects import ObjectInfo
 
-_KIND_TEXT = {"row": "row", "triangle": "triangle", "x_shape": "X"}
+_KIND_TEXT = {"row": "row", "triangle": "triangle", "x_shape": "X", "pattern": "pattern"}
 
 
 def pattern_members(objs: list[ObjectInfo], link: float = 1.6, bridge: float = 2.2) -> list[int]:

@@ -20,13 +20,17 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 
 from dream2real.errors import UserError
+from dream2real.frame import ViewFrame
 from dream2real.language.build import build_taskspec
+from dream2real.language.clauses import read_clauses
+from dream2real.language.goal import _named, goal_constraints
 from dream2real.language.cues import RESULTATIVE
 from dream2real.language.embed import get_embedder
 from dream2real.language.errors import AmbiguityError, GroundingError, InstructionError
 from dream2real.language.grounding import GROUND_STOP, Grounded, Grounder
 from dream2real.language.objects import ObjectInfo
 from dream2real.language.patterns import _KIND_TEXT, pattern_members
+from dream2real.language.referring import Resolver
 from dream2real.language.spans import (
     _CONJ,
     _MOVABLE_LEADS,
@@ -40,7 +44,7 @@ from dream2real.language.spans import (
     _split,
     relation_spans,
 )
-from dream2real.language.taskspec import TaskSpec
+from dream2real.language.taskspec import Relation, TaskSpec
 from dream2real.language.text import (
     CONTAINERS,
     GROUP_MARKERS,
@@ -86,6 +90,7 @@ class _Parsed:
     warnings: list[str] = field(default_factory=list)
     fit: float = 1.0  # how well this reading of the sentence fits, to choose between readings
     pattern_refs: list[int] | None = None  # for patterns: the members that form it (subset of references)
+    constraints: list[Relation] = field(default_factory=list)  # the goal's other constraints (clauses)
 
 
 @dataclass
@@ -107,7 +112,7 @@ class RulesParser:
                         weak_score=c.weak_score, ambiguity_margin=c.ambiguity_margin,
                         close_margin=c.close_margin)
 
-    def parse(self, instruction: str, objects: list[ObjectInfo]) -> TaskSpec:
+    def parse(self, instruction: str, objects: list[ObjectInfo], view: ViewFrame | None = None) -> TaskSpec:
         if not objects:
             raise UserError("the scene has no objects to rearrange")
         g = self._grounder(objects)
@@ -117,14 +122,14 @@ class RulesParser:
                                    f"{g.scene()}")
         fixed, fixes = fix_typos(tokens, g.vocabulary) if self.config.fix_typos else (tokens, [])
         try:
-            parsed = self._parse_tokens(fixed, g, instruction)
+            parsed = self._parse_goal(fixed, g, objects, view, instruction)
         except InstructionError as first:
             if not fixes:
                 raise
             # a "correction" may have turned an unknown object word into a function word
             # ("pear" -> "near"): try the words as typed before giving up
             try:
-                parsed = self._parse_tokens(tokens, g, instruction)
+                parsed = self._parse_goal(tokens, g, objects, view, instruction)
                 fixes = []
             except InstructionError as second:
                 if any(f'"{new}' in str(first) or f'{new}"' in str(first) for _, new in fixes):
@@ -134,7 +139,39 @@ class RulesParser:
         return build_taskspec(instruction, objects, parsed.movable, parsed.references, parsed.relation,
                               parser=self.name, confidence=parsed.score,
                               warnings=list(dict.fromkeys(parsed.warnings)),
-                              relation_references=parsed.pattern_refs)
+                              relation_references=parsed.pattern_refs, constraints=parsed.constraints)
+
+    # --- the goal: referring expressions, clauses, then the relation ----------------------------
+
+    def _parse_goal(self, tokens: list[str], g: Grounder, objects: list[ObjectInfo], view: ViewFrame | None,
+                    instruction: str) -> _Parsed:
+        vocab = {w for o in g.objects for w in o.words}
+
+        def has_goal(toks: list[str]) -> bool:
+            return bool(relation_spans(toks)) or bool(read_clauses(toks, vocab).clauses) \
+                or self._pattern_type(toks, g) is not None
+
+        try:
+            tokens = Resolver(g, objects, view, has_goal).rewrite(tokens)
+            read = read_clauses(tokens, vocab)
+        except InstructionError as e:
+            raise type(e)(_named(str(e), g)) from None
+        rest = read.text.split()
+        try:
+            if self._pattern_type(rest, g) or relation_spans(rest) or not read.clauses:
+                parsed = self._parse_tokens(rest, g, instruction)
+            else:  # "turn the mug upside down": the clauses are the whole goal
+                try:
+                    moved = self._ground_movable(rest, g, 1.0)
+                except _Failure as f:
+                    raise f.error from None
+                parsed = _Parsed(moved.ids[0], [], "", moved.score, moved.warnings)
+            parsed.constraints = goal_constraints(parsed, read.clauses, g, objects)
+        except InstructionError as e:
+            raise type(e)(_named(str(e), g)) from None
+        if not parsed.relation:
+            parsed.relation = parsed.constraints[0].type
+        return parsed
 
     # --- sentence forms --------------------------------------------------------
 

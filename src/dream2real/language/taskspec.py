@@ -12,19 +12,47 @@ from typing import Any
 
 from dream2real.errors import UserError
 
-RELATION_TYPES = ("inside", "on", "beside", "near", "in_front_of", "behind", "left_of", "right_of",
-                  "under", "between", "row", "triangle", "x_shape")
-PATTERN_TYPES = ("row", "triangle", "x_shape")  # the movable completes a pattern with its references
+PLACE_TYPES = ("inside", "on", "beside", "near", "in_front_of", "behind", "left_of", "right_of",
+               "under", "between", "centre_of", "away_from", "offset", "displaced", "on_support")
+PATTERN_TYPES = ("row", "triangle", "x_shape", "pattern")  # the movable completes a pattern with its references
+ORIENTATION_TYPES = ("upright", "upside_down", "on_side", "flat", "facing")  # how the object ends up turned
+RELATION_TYPES = PLACE_TYPES + PATTERN_TYPES + ORIENTATION_TYPES
+DIRECTION_WORDS = ("left", "right", "front", "behind", "up", "down")  # the robot's view (see docs/LANGUAGE.md)
+TABLE = -1  # ``on_support``'s ``support`` parameter for the table (the scene model's support plane)
 
 
 @dataclass
 class Relation:
+    """One constraint of a goal: a place, a pattern or an orientation.
+
+    ``params`` carry what a type needs beyond its references: ``direction`` (a DIRECTION_WORDS word) and
+    ``distance`` (metres) for ``offset`` / ``displaced``; ``support`` (an object id, or TABLE) and ``level``
+    (an index from the bottom, negative from the top; None: any) for ``on_support``; ``part`` ("handle",
+    "opening") and ``direction`` for ``facing``.
+    """
+
     type: str  # one of RELATION_TYPES
     references: list[int]  # object ids the relation is measured against
+    params: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.type not in RELATION_TYPES:
             raise UserError(f"unknown relation {self.type!r}; choose one of: {', '.join(RELATION_TYPES)}")
+        d = self.params.get("direction")
+        if d is not None and d not in DIRECTION_WORDS:
+            raise UserError(f"relation {self.type!r}: unknown direction {d!r}; use one of {', '.join(DIRECTION_WORDS)}")
+
+    @property
+    def is_orientation(self) -> bool:
+        return self.type in ORIENTATION_TYPES
+
+    def to_dict(self, name: Any = str) -> dict[str, Any]:
+        return {"type": self.type, "references": [name(i) for i in self.references],
+                "reference_ids": list(self.references), **({"params": dict(self.params)} if self.params else {})}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Relation:
+        return cls(str(data["type"]), [int(i) for i in data.get("reference_ids", [])], dict(data.get("params") or {}))
 
 
 @dataclass
@@ -41,16 +69,23 @@ class TaskSpec:
     confidence: float = 1.0  # 0..1; below ~0.8 some phrase matched only weakly
     warnings: list[str] = field(default_factory=list)
     upright: bool = False  # the instruction asks for the object to stand upright ("stand ...", "upright")
+    # every constraint of the goal, the main ``relation`` first (places, a pattern, an orientation): all are scored
+    constraints: list[Relation] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if not self.constraints and self.relation is not None:
+            self.constraints = [self.relation]
+
+    @property
+    def orientation(self) -> Relation | None:
+        """The orientation the goal asks for, if any."""
+        return next((c for c in self.constraints if c.is_orientation), None)
 
     def name(self, obj_id: int) -> str:
         return self.names.get(obj_id, str(obj_id))
 
     def to_dict(self) -> dict[str, Any]:
-        rel = None
-        if self.relation is not None:
-            rel = {"type": self.relation.type,
-                   "references": [self.name(i) for i in self.relation.references],
-                   "reference_ids": list(self.relation.references)}
+        rel = self.relation.to_dict(self.name) if self.relation is not None else None
         return {
             "instruction": self.instruction,
             "movable": self.name(self.movable),
@@ -66,6 +101,7 @@ class TaskSpec:
             "confidence": round(float(self.confidence), 4),
             "warnings": list(self.warnings),
             "upright": bool(self.upright),
+            "constraints": [c.to_dict(self.name) for c in self.constraints],
             "names": {str(k): v for k, v in sorted(self.names.items())},
         }
 
@@ -85,17 +121,15 @@ class TaskSpec:
             if not distractors and names:
                 distractors = sorted(set(names) - {movable} - set(relevant))
             rel_data = data.get("relation")
-            relation = None
-            if rel_data:
-                refs = [int(i) for i in rel_data.get("reference_ids", [])]
-                relation = Relation(str(rel_data["type"]), refs)
+            relation = Relation.from_dict(rel_data) if rel_data else None
+            constraints = [Relation.from_dict(c) for c in data.get("constraints") or []]
             return cls(
                 instruction=str(data.get("instruction", "")), movable=movable, relevant=relevant,
                 distractors=distractors, goal_caption=str(data["goal_caption"]),
                 normalising_caption=str(data["normalising_caption"]), relation=relation, names=names,
                 parser=str(data.get("parser", "")), confidence=float(data.get("confidence", 1.0)),
                 warnings=[str(w) for w in data.get("warnings", [])],
-                upright=bool(data.get("upright", False)),
+                upright=bool(data.get("upright", False)), constraints=constraints,
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise UserError(f"not a valid TaskSpec: missing or bad field {exc}") from None

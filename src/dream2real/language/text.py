@@ -282,6 +282,14 @@ def _relation_phrases() -> list[tuple[tuple[str, ...], str, float]]:
         ("halfway between", "between", 1.0), ("in the middle of", "between", 0.9),
         ("in the gap between", "between", 1.0), ("in the space between", "between", 1.0),
         ("betwixt", "between", 1.0),
+        ("far from", "away_from", 1.0), ("far away from", "away_from", 1.0), ("away from", "away_from", 1.0),
+        ("well away from", "away_from", 1.0), ("a long way from", "away_from", 1.0),
+        ("as far as possible from", "away_from", 1.0), ("far apart from", "away_from", 1.0),
+        ("in the centre of", "centre_of", 1.0), ("at the centre of", "centre_of", 1.0),
+        ("to the centre of", "centre_of", 1.0), ("in the center of", "centre_of", 1.0),
+        ("at the center of", "centre_of", 1.0), ("to the center of", "centre_of", 1.0),
+        ("into the centre of", "centre_of", 1.0), ("into the center of", "centre_of", 1.0),
+        ("to the middle of", "centre_of", 0.95), ("at the middle of", "centre_of", 0.95),
         ("to", "to", 0.9), ("over to", "to", 0.95), ("back to", "to", 0.95), ("across to", "to", 0.95),
     ]
     for side, rel in (("left", "left_of"), ("right", "right_of")):
@@ -303,7 +311,12 @@ RELATION_WORDS = {w for toks, _, _ in RELATION_PHRASES for w in toks}
 PATTERN_WORDS = {"row": "row", "rows": "row", "line": "row", "lines": "row", "column": "row",
                  "queue": "row", "triangle": "triangle", "triangles": "triangle",
                  "triangular": "triangle", "pyramid": "triangle", "rack": "triangle", "x": "x_shape",
-                 "cross": "x_shape", "saltire": "x_shape"}
+                 "cross": "x_shape", "saltire": "x_shape",
+                 # any other symmetric arrangement: completed by symmetry (imagination.relations.symmetry)
+                 "square": "pattern", "squares": "pattern", "grid": "pattern", "grids": "pattern",
+                 "circle": "pattern", "circles": "pattern", "ring": "pattern", "rectangle": "pattern",
+                 "hexagon": "pattern", "pentagon": "pattern", "octagon": "pattern", "lattice": "pattern",
+                 "array": "pattern", "diamond": "pattern", "star": "pattern", "pattern": "pattern"}
 SHAPE_WORDS = {"shape", "shaped", "formation", "pattern", "arrangement", "configuration", "layout",
                "order", "straight", "neat", "perfect", "proper", "full", "complete", "single", "tidy",
                "nice", "up", "upright", "standing", "all", "together", "letter", "x", "cross"}
@@ -321,7 +334,17 @@ TYPO_TARGETS = sorted(
        "next", "near", "left", "right", "line", "make", "form", "shape", "bottles", "with", "using",
        "square", "put", "the"}
 )
-KNOWN_WORDS = (STOPWORDS | VERBS | RELATION_WORDS | set(PATTERN_WORDS) | SHAPE_WORDS | COLOURS
+# words of goal clauses and referring expressions (language.clauses, language.referring): never "corrected"
+GOAL_WORDS = {
+    "upside", "down", "sideways", "flat", "upright", "way", "handle", "opening", "mouth", "points", "pointing",
+    "faces", "facing", "face", "turned", "towards", "toward", "forward", "forwards", "backward", "backwards",
+    "shelf", "shelves", "level", "tier", "layer", "top", "upper", "uppermost", "highest", "bottom", "lower",
+    "lowest", "middle", "centre", "center", "cm", "mm", "centimetres", "centimeters", "metres", "meters",
+    "inches", "leftmost", "rightmost", "frontmost", "closest", "nearest", "furthest", "farthest", "biggest",
+    "largest", "bigger", "larger", "smallest", "smaller", "little", "tallest", "taller", "shortest", "far",
+    "away", "table", "side", "its", "lay", "flip", "tip", "turn", "rotate", "stand", "slide", "shift",
+}
+KNOWN_WORDS = (GOAL_WORDS | STOPWORDS | VERBS | RELATION_WORDS | set(PATTERN_WORDS) | SHAPE_WORDS | COLOURS
                | GROUP_MARKERS | set(NUMBER_WORDS) | set(ORDINALS) | DISPLACED_WORDS | UPRIGHT_WORDS
                | PATTERN_GENERIC | set(SYNONYMS) | {w for s in SYNONYMS.values() for w in s}
                | CONTAINERS | SURFACES | {"tell", "ask", "between", "then", "first", "x", "lift", "up",

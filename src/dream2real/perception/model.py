@@ -252,7 +252,10 @@ class SceneModel:
         return union_fields(fields)
 
     def summaries(self) -> list[dict[str, Any]]:
-        return [o.summary() for o in self.objects]
+        from dream2real.perception.supports import scene_levels
+
+        levels = scene_levels(self)
+        return [{**o.summary(), "levels": [lv.to_dict() for lv in levels.get(o.id, [])]} for o in self.objects]
 
     # ------------------------------------------------------------- persistence
     def save(self, folder: Path) -> None:

@@ -49,6 +49,9 @@ class RelationFn(Protocol):
 RELATIONS: Registry[np.ndarray] = Registry("relation")
 """Relation name (a TaskSpec ``Relation.type``) -> :class:`RelationFn`."""
 
+NO_REFERENCE: set[str] = {"displaced", "stay", "on_support"}
+"""Relations measured against a place or the object's own start rather than a reference object."""
+
 PATTERN_RELATIONS: set[str] = set()
 """Relations the moved object completes with its references (no single reference object needed;
 with more than two references only the largest group at the typical spacing counts)."""

@@ -8,7 +8,7 @@ from typing import Any, TypeVar
 import numpy as np
 
 from dream2real.errors import UserError
-from dream2real.imagination.relations.base import PATTERN_RELATIONS, RELATIONS, RelationContext
+from dream2real.imagination.relations.base import NO_REFERENCE, PATTERN_RELATIONS, RELATIONS, RelationContext
 from dream2real.imagination.relations.geometry import RefBox, amodal_offset, footprint, horizontal, pattern_members
 from dream2real.imagination.relations.pattern import lattice_gaps
 from dream2real.perception.model import SceneModel
@@ -19,14 +19,21 @@ V = TypeVar("V")
 class RelationGeometry:
     """Precomputed references and camera directions for one task."""
 
-    def __init__(self, model: SceneModel, relation_type: str, references: list[int]) -> None:
+    def __init__(self, model: SceneModel, relation_type: str, references: list[int],
+                 params: dict[str, Any] | None = None, movable: Any = None) -> None:
+        from dream2real.frame import ViewFrame
+
         self.type = relation_type
+        self.params = dict(params or {})
+        self.model = model
+        self.movable = movable  # the moved ObjectModel (for goals relative to where it is: displaced)
+        self.view = ViewFrame.from_poses(model.poses)
         try:
             objs = [model.object(i) for i in references]
         except KeyError as exc:
             raise UserError(f"the relation refers to object id {exc} which is not in the scene model") from None
         pattern = relation_type in PATTERN_RELATIONS
-        if not objs and not pattern:
+        if not objs and not pattern and relation_type not in NO_REFERENCE:
             raise UserError(f"relation {relation_type!r} needs a reference object")
         self.refs = [RefBox(o.centroid.astype(np.float64), *(b.astype(np.float64) for b in o.bbox)) for o in objs]
         self.cameras = np.array([p[:3, 3] for p in model.poses], np.float64).reshape(-1, 3)
@@ -52,6 +59,14 @@ class RelationGeometry:
             return False
         ext = np.mean([r.hi - r.lo for r in self.refs], axis=0)
         return bool(ext[2] > 1.2 * ext[:2].max())
+
+    def direction(self, word: str, ref: RefBox | None = None) -> np.ndarray:
+        """Unit x-y vector of left | right | front | behind (front of ``ref``: toward the camera)."""
+        if word in ("front", "behind") and ref is not None:
+            f = self.front_dir(ref)
+            return f if word == "front" else -f
+        return -self.right if word == "left" else self.right if word == "right" else \
+            self.image_down if word == "front" else -self.image_down
 
     def front_dir(self, ref: RefBox) -> np.ndarray:
         """Horizontal unit direction of *in front of* ``ref``: toward the first camera (for a near-overhead

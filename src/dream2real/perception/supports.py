@@ -1,0 +1,132 @@
+"""Support levels: the horizontal, upward-facing surfaces of an object that something could stand on.
+
+A shelf's boards, a cabinet's levels and top, a tray's floor, a box's lid: found from the fused surface
+points alone (no labels), so "the top shelf" or "the bottom level of the cabinet" can be grounded in any
+scene. A level is a height where many points face up over an area, with free space right above them
+(a vertical panel's points have more of the panel above; a board's top face does not).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+CELL = 0.01  # metres: the x-y raster the area is counted on
+MIN_AREA = 0.008  # square metres: smaller flat patches (a rim, a handle's top) are not somewhere to stand
+UP_NORMAL = 0.85  # a point faces up when its normal's z is above this
+
+
+@dataclass(frozen=True)
+class Level:
+    z: float  # height of the surface (world z, metres)
+    hull: np.ndarray  # (M, 2) counter-clockwise convex hull of the surface in x-y
+    area: float  # square metres of occupied cells
+    covered: bool = False  # another level of the same furniture lies above it (a shelf board, not the top)
+
+    @property
+    def centre(self) -> np.ndarray:
+        return self.hull.mean(0)
+
+    def to_dict(self) -> dict:
+        lo, hi = self.hull.min(0), self.hull.max(0)
+        return {"z": round(self.z, 4), "area": round(self.area, 4), "covered": self.covered,
+                "bounds": [round(float(v), 4) for v in (*lo, *hi)]}
+
+    def contains(self, xy: np.ndarray, margin: float = 0.0) -> np.ndarray:
+        """(N,) whether points (N, 2) lie inside the hull grown by ``margin``."""
+        from dream2real.imagination.relations.geometry import rim_distance
+
+        return rim_distance(np.atleast_2d(np.asarray(xy, float)), self.hull, None) <= margin  # type: ignore[arg-type]
+
+
+def support_levels(points: np.ndarray, normals: np.ndarray | None, floor: float = 0.0,
+                   bin_size: float = 0.006, min_area: float = MIN_AREA) -> list[Level]:
+    """The object's levels, lowest first (heights within ``bin_size`` x 2 merge; none at the ``floor``)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    P = np.asarray(points, np.float64)
+    if len(P) < 20:
+        return []
+    up = np.ones(len(P), bool) if normals is None or len(normals) != len(P) else \
+        np.asarray(normals, np.float64)[:, 2] > UP_NORMAL
+    if up.sum() < 10:
+        return []
+    z = P[:, 2]
+    zb = np.floor((z - z.min()) / bin_size).astype(np.int64)
+    counts = np.bincount(zb[up], minlength=int(zb.max()) + 1)
+    # candidate heights: local peaks of the up-facing points' histogram
+    peaks = [k for k in range(len(counts)) if counts[k] >= 15 and counts[k] == counts[max(0, k - 2):k + 3].max()]
+    cells = np.floor(P[:, :2] / CELL).astype(np.int64)
+    code = (cells[:, 0] - cells[:, 0].min()) * 100_003 + (cells[:, 1] - cells[:, 1].min())
+    out: list[Level] = []
+    for k in peaks:
+        band = up & (np.abs(zb - k) <= 1)
+        zk = float(np.median(z[band]))
+        if zk - floor < 0.01:  # the part resting on the table is no level of the object
+            continue
+        above = (z > zk + 0.01) & (z < zk + 0.04)  # free space right above a level
+        keep = ~np.isin(code[band], code[above])
+        pts = P[band][keep][:, :2]
+        area = len(np.unique(code[band][keep])) * CELL * CELL
+        if area < min_area or len(pts) < 10:
+            continue
+        try:
+            hull = pts[ConvexHull(pts).vertices]
+        except (QhullError, ValueError):
+            continue
+        if out and zk - out[-1].z < 2 * bin_size:
+            if area > out[-1].area:
+                out[-1] = Level(zk, hull, area)
+            continue
+        out.append(Level(zk, hull, area))
+    return out
+
+
+def mark_covered(levels: list[Level], overlap: float = 0.5) -> list[Level]:
+    """The levels with ``covered`` set where a higher one overlaps at least ``overlap`` of their x-y box."""
+    out = []
+    for i, lv in enumerate(levels):
+        lo, hi = lv.hull.min(0), lv.hull.max(0)
+        area = float(np.prod(np.maximum(hi - lo, 1e-9)))
+        cov = False
+        for other in levels[i + 1:]:
+            if other.z - lv.z < 0.03:
+                continue
+            olo, ohi = other.hull.min(0), other.hull.max(0)
+            inter = np.maximum(np.minimum(hi, ohi) - np.maximum(lo, olo), 0.0)
+            cov = cov or float(np.prod(inter)) >= overlap * area
+        out.append(Level(lv.z, lv.hull, lv.area, cov))
+    return out
+
+
+def scene_levels(model) -> dict[int, list[Level]]:
+    """Per object id: the levels it offers, lowest first: its own (a box's lid, a tray's floor) and, for
+    furniture segmented into the background (a shelf's boards), the background's raised levels under its
+    footprint. Deterministic, so the language and imagination stages see the same levels."""
+    cache = getattr(model, "_levels_cache", None)
+    if cache is not None:
+        return cache
+    from dream2real.imagination.poses import support_height
+
+    floor = support_height(model)
+    bg = support_levels(model.support.points, model.support.normals, floor) if len(model.support.points) else []
+    out: dict[int, list[Level]] = {}
+    for o in model.objects:
+        own = support_levels(o.points, o.normals, floor) if len(o.points) else []
+        xy = np.asarray(o.centroid[:2], float)
+        under = [lv for lv in bg if bool(lv.contains(xy[None], 0.02)[0]) and lv.z <= float(o.points[:, 2].min()) + 0.01]
+        levels = sorted(own + under, key=lambda lv: lv.z)
+        merged: list[Level] = []
+        for lv in levels:
+            if merged and lv.z - merged[-1].z < 0.012:
+                if lv.area > merged[-1].area:
+                    merged[-1] = lv
+                continue
+            merged.append(lv)
+        out[o.id] = mark_covered(merged)
+    try:
+        model._levels_cache = out
+    except AttributeError:
+        pass
+    return out
