@@ -36,7 +36,7 @@ def test_parse_grid_custom_and_bad():
 
 
 def test_grid_geometry(scene):
-    cfg = ImagineConfig(grid=(11, 11, 3)).replace(**{"validity.max_height_step": 0.0})
+    cfg = ImagineConfig(grid=(11, 11, 3), orientations="none").replace(**{"validity.max_height_step": 0.0})
     g = build_grid(scene, scene.object(1), cfg)
     assert g.shape == (11, 11, 3, 1)
     # by default more heights where three would be further apart than max_height_step, same range

@@ -7,7 +7,7 @@ import pytest
 
 from dream2real.errors import UserError
 from dream2real.imagination.relations import PATTERN_RELATIONS, RELATIONS, RelationGeometry
-from dream2real.language.taskspec import PATTERN_TYPES, RELATION_TYPES
+from dream2real.language.taskspec import ORIENTATION_TYPES, PATTERN_TYPES, PLACE_TYPES, RELATION_TYPES
 from dream2real.language.text import PATTERN_WORDS, RELATION_PHRASES
 
 
@@ -26,7 +26,10 @@ def test_every_parser_relation_is_registered():
 
 
 def test_every_taskspec_relation_is_registered():
-    assert set(RELATIONS.names()) == set(RELATION_TYPES)
+    # places and patterns are scored here; orientations by the candidate rotations (imagination.orientation);
+    # "stay" is the scorer's own place for a goal that only turns the object
+    assert set(RELATIONS.names()) == set(PLACE_TYPES + PATTERN_TYPES) | {"stay"}
+    assert not set(ORIENTATION_TYPES) & set(RELATIONS.names())
     assert PATTERN_RELATIONS == set(PATTERN_TYPES)
 
 
@@ -35,10 +38,10 @@ def test_unknown_relation_is_a_user_error_listing_the_known_ones(scene):
         RELATIONS.get("on_top_of_the_world")
     msg = str(exc.value)
     assert "on_top_of_the_world" in msg and "\n" not in msg
-    assert all(name in msg for name in RELATION_TYPES)
+    assert all(name in msg for name in PLACE_TYPES + PATTERN_TYPES)
     geom = RelationGeometry(scene, "inside", [4])
     geom.type = "hovering_over"
-    with pytest.raises(UserError, match="choose one of: behind, beside"):
+    with pytest.raises(UserError, match="choose one of: away_from, behind, beside"):
         geom.score(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)))
 
 
@@ -46,6 +49,7 @@ def test_registered_functions_score_in_unit_interval(scene):
     rng = np.random.default_rng(0)
     c = np.column_stack([rng.uniform(-0.25, 0.25, (200, 2)), rng.uniform(0.0, 0.1, 200)])
     for name in RELATIONS.names():
-        refs = [2, 3, 4] if name in PATTERN_RELATIONS or name == "between" else [2]
-        s = RelationGeometry(scene, name, refs).score(c, c - 0.03, c + 0.03)
+        refs = [2, 3, 4] if name in PATTERN_RELATIONS or name in ("between", "centre_of") else [2]
+        params = {"direction": "left", "distance": 0.05, "support": -1}
+        s = RelationGeometry(scene, name, refs, params, scene.object(1)).score(c, c - 0.03, c + 0.03)
         assert s.shape == (200,) and s.dtype == np.float64 and np.all((s >= 0) & (s <= 1)), name

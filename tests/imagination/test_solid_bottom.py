@@ -64,7 +64,7 @@ def test_grid_heights_put_the_solid_on_the_support(seen_from_above):
     model = seen_from_above
     mov = model.object(1)
     # 2 mm height steps from 1 cm below the table to 2 cm above it
-    cfg = ImagineConfig(grid=(26, 26, 16), workspace=(-0.25, -0.25, 0.25, 0.25, -0.01, 0.02))
+    cfg = ImagineConfig(grid=(26, 26, 16), workspace=(-0.25, -0.25, 0.25, 0.25, -0.01, 0.02), orientations="none")
     g = build_grid(model, mov, cfg)
     assert g.low[0] == pytest.approx(float((field_surface(mov.sdf) - mov.centroid)[:, 2].min()), abs=1e-6)
     r = check_grid(model, mov, g, cfg, show_progress=False)

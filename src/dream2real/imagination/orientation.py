@@ -57,38 +57,69 @@ def _radius_profile(q: np.ndarray, axis: np.ndarray) -> tuple[float, float]:
     return a, b
 
 
-def _is_round(q: np.ndarray, axis: np.ndarray) -> bool:
-    """The cross-section about ``axis`` is round: points' radial distances vary little around it."""
-    s = q @ axis
-    flat = q - np.outer(s, axis)
+def _basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     e1 = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
     e1 /= np.linalg.norm(e1)
-    e2 = np.cross(axis, e1)
-    ang = np.arctan2(flat @ e2, flat @ e1)
-    r = np.linalg.norm(flat, axis=1)
-    bins = np.floor((ang + np.pi) / (2 * np.pi) * 16).astype(int) % 16
-    reach = np.array([r[bins == b].max() if np.any(bins == b) else np.nan for b in range(16)])
-    seen = reach[np.isfinite(reach)]
-    if len(seen) < 8:  # a scan sees one side: judge the half it sees
-        return False
-    return float(seen.std() / max(seen.mean(), 1e-9)) < 0.12
+    return e1, np.cross(axis, e1)
 
 
-def object_axes(points: np.ndarray) -> ObjectAxes:
+def circle_fit(q: np.ndarray, axis: np.ndarray) -> tuple[float, float]:
+    """(radius, relative rms residual) of a circle fitted to the points projected along ``axis``.
+
+    An algebraic (Kasa) least-squares fit: it needs only an arc, and a scan sees about half of a round
+    object. A box's cross-section fits badly (residual above ~0.1), a can's or a bottle's well.
+    """
+    e1, e2 = _basis(axis)
+    x, y = q @ e1, q @ e2
+    M = np.stack([x, y, np.ones_like(x)], 1)
+    b = x * x + y * y
+    sol, *_ = np.linalg.lstsq(M, b, rcond=None)
+    cx, cy = sol[0] / 2, sol[1] / 2
+    R = float(np.sqrt(max(sol[2] + cx * cx + cy * cy, 1e-12)))
+    r = np.hypot(x - cx, y - cy)
+    return R, float(np.sqrt(np.mean((r - R) ** 2)) / max(R, 1e-9))
+
+
+def round_axis(q: np.ndarray, normals: np.ndarray | None = None) -> np.ndarray | None:
+    """The axis a round object (a can, a bottle, a cup) turns about, or None (a box, a ball).
+
+    Tried: the vertical and the two horizontal principal directions. The axis whose cross-section is the
+    best circle wins if that circle fits well and clearly better than the next axis's.
+    """
+    xy = q[:, :2]
+    w, v = np.linalg.eigh(np.cov(xy.T) + 1e-12 * np.eye(2))
+    cands = [np.array([0.0, 0.0, 1.0]), np.array([*v[:, 1], 0.0]), np.array([*v[:, 0], 0.0])]
+    fits = []
+    for i, a in enumerate(cands):
+        side = q if normals is None else q[np.abs(normals @ a) < 0.35]  # the wall, not the lid's face
+        if len(side) < 20:
+            continue
+        R, res = circle_fit(side, a)
+        height = float(q[:, 2].max() - q[:, 2].min())
+        if i > 0 and not 1.6 * R <= height <= 2.4 * R:
+            continue  # lying on its side, a round object is as tall as it is wide across
+        fits.append((R, res, i))
+    if not fits:
+        return None
+    fits.sort(key=lambda f: f[1])
+    R, res, i = fits[0]
+    if res > 0.08 or (len(fits) > 1 and fits[1][1] < 1.5 * res) or R > 0.25:
+        return None
+    return cands[i]
+
+
+def object_axes(points: np.ndarray, surface: np.ndarray | None = None, normals: np.ndarray | None = None) -> ObjectAxes:
+    """The object's axes from its solid ``points``; roundness from its ``surface`` points and their normals."""
     P = np.asarray(points, np.float64)
     c = P.mean(0)
     q = P - c
-    A, ext = _principal(q)
+    A, _ = _principal(q)
     thin = A[:, 2]
     up = np.array([0.0, 0.0, 1.0])
-    round_ = False
-    # a symmetry axis: the two other extents alike, this one different, the cross-section round
-    for k, (a, b) in ((0, (1, 2)), (2, (0, 1))):
-        alike = ext[b] > 0.85 * ext[a]
-        differs = ext[k] > 1.2 * ext[a] if k == 0 else ext[k] < 0.8 * ext[b]
-        if alike and differs and _is_round(q, A[:, k]):
-            up, round_ = A[:, k].copy(), True
-            break
+    a = round_axis(q, None) if surface is None else round_axis(np.asarray(surface, np.float64) - c, normals)
+    round_ = a is not None
+    if a is not None:
+        up = a.copy()
     standing = abs(float(up[2])) > np.cos(np.deg2rad(VERTICAL_DEG))
     if round_:
         if up[2] < 0 and standing:
@@ -150,9 +181,10 @@ def _dedupe(mats: list[np.ndarray]) -> np.ndarray:
     return np.array(out)
 
 
-def goal_rotations(kind: str, params: dict, points: np.ndarray, view: ViewFrame) -> np.ndarray:
+def goal_rotations(kind: str, params: dict, points: np.ndarray, view: ViewFrame, surface: np.ndarray | None = None,
+                   normals: np.ndarray | None = None) -> np.ndarray:
     """(O, 3, 3) rotations (about the object's centroid, world frame) that achieve an orientation goal."""
-    ax = object_axes(points)
+    ax = object_axes(points, surface, normals)
     z = np.array([0.0, 0.0, 1.0])
     up = ax.up
     if kind == "upright":

@@ -253,7 +253,9 @@ def task_rotations(model: SceneModel, movable: ObjectModel, task) -> np.ndarray 
     if goal is None:
         return None
     try:
-        return goal_rotations(goal.type, dict(goal.params), movable.points, ViewFrame.from_poses(model.poses))
+        # the solid (the carved underside too): a scan sees a lying can's top half only
+        return goal_rotations(goal.type, dict(goal.params), solid_points(movable), ViewFrame.from_poses(model.poses),
+                              movable.points, movable.normals)
     except ValueError:
         part = goal.params.get("part", "part")
         raise UserError(f"perception found no {part} on the {movable.name} to turn toward "

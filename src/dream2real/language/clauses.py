@@ -37,15 +37,18 @@ _STATES: list[tuple[str, str]] = [
     ("upside_down", r"(?:turned |flipped )?upside down|bottom side up|bottom up|top side down|the wrong way up|"
                     r"(?:with )?(?:its|the) (?:opening|mouth|top) (?:facing |pointing )?down(?:wards)?"),
     ("on_side", r"(?:over )?(?:on|onto|on to) (?:its|their|the|one|his|her) side|sideways|on its flank|"
-                r"horizontally|(?:so that it is |so it is |so it s )?lying on its side"),
+                r"horizontally"),
     ("flat", r"(?:down )?flat(?: down)?(?: on its back| on its face)?|on its (?:largest|broad|biggest|widest) "
-             r"(?:side|face)|lying down"),
-    ("upright", r"(?:standing )?upright|the right way up|right way up|the right side up|right side up|"
+             r"(?:side|face)"),
+    ("upright", r"upright|the right way up|right way up|the right side up|right side up|"
                 r"standing up|vertically|vertical|on its (?:base|bottom|end|feet|wheels)|"
                 r"(?:with )?(?:its|the) (?:opening|mouth|top) (?:facing |pointing )?up(?:wards)?"),
 ]
-_STATE_RES = [(kind, re.compile(r"(?:^| )(?P<m>(?:, )?(?:so that it is |so it is |so it s |and )?(?:" + pat + r"))"
-                                r"(?= |$)")) for kind, pat in _STATES]
+_STATE_RES = [(kind, re.compile(r"(?:^| )(?P<m>(?:, )?(?:so that it (?:is|lies|stands) |so it (?:is|lies|stands) |"
+                                r"so it s |and )?(?:" + pat + r"))(?= |$)")) for kind, pat in _STATES]
+# words after which a state says which object ("the bottle lying on its side"), not how it should end up
+_DESCRIBING = {"the", "a", "an", "lying", "laying", "standing", "sitting", "resting", "is", "currently", "now",
+               "already", "that", "which", "fallen", "still"}
 # verbs that carry the state themselves ("stand the bottle on the table", "flip the cup")
 _STATE_VERBS = {"stand": "upright", "flip": "upside_down", "invert": "upside_down"}
 _TIP_VERBS = {"tip", "knock", "tilt", "topple", "push", "roll", "turn", "lay", "put", "set"}
@@ -143,8 +146,9 @@ def read_clauses(tokens: list[str], object_words: set[str]) -> Read:
         m = rx.search(text)
         if m and not any(c.type in ("upright", "upside_down", "on_side", "flat") for c in clauses):
             before = text[:m.start("m")].split()
-            if before and before[-1] in ("the", "a", "an"):
-                continue  # "the upright bottle": which one, not how it should end up
+            said = m.group("m").startswith(("so ", ", so "))
+            if before and before[-1] in _DESCRIBING and not said:
+                continue  # "the upright bottle", "the bottle lying on its side": which one, not the goal
             clauses.append(Clause(kind, m.group("m").strip(" ,")))
             text = _cut(text, m.start("m"), m.end("m"))
     words = text.split()

@@ -9,6 +9,12 @@ from dream2real.imagination.relations.base import RelationContext, register_rela
 from dream2real.imagination.relations.geometry import gauss, level, rim_distance, sigmoid
 
 
+def peak(x: np.ndarray, s: float, wide: float = 6.0) -> np.ndarray:
+    """A sharp peak of width ``s`` on a basin ``wide`` times wider: the coarse search finds the basin, the fine
+    one the peak."""
+    return 0.75 * gauss(x, s) + 0.25 * gauss(x, wide * s)
+
+
 def _support_level(ctx: RelationContext):
     from dream2real.perception.supports import scene_levels
 
@@ -65,7 +71,7 @@ def centre_of(ctx: RelationContext) -> np.ndarray:
     m = P.mean(0)
     spread = float(np.linalg.norm(P - m, axis=1).mean())
     d = np.linalg.norm(ctx.c[:, :2] - m, axis=1)
-    return gauss(d, max(0.02, 0.15 * spread)) * level(ctx.lo, refs[0])
+    return peak(d, max(0.015, 0.12 * spread)) * level(ctx.lo, refs[0])
 
 
 @register_relation("away_from")
@@ -88,7 +94,7 @@ def offset(ctx: RelationContext) -> np.ndarray:
     far_ref = float(r.center[:2] @ d + r.half[:2] @ np.abs(d))
     side = np.array([-d[1], d[0]])
     lat = (centre - r.center[:2]) @ side
-    return gauss(near_side - far_ref - dist, 0.008) * gauss(lat, 0.03) * level(lo, r)
+    return peak(near_side - far_ref - dist, 0.008) * peak(lat, 0.03, 3.0) * level(lo, r)
 
 
 def _start(ctx: RelationContext) -> tuple[np.ndarray, float]:
@@ -109,7 +115,7 @@ def displaced(ctx: RelationContext) -> np.ndarray:
     g = ctx.geometry
     start, low = _start(ctx)
     target = start[:2] + float(g.params.get("distance", 0.1)) * g.direction(str(g.params.get("direction")))
-    return gauss(np.linalg.norm(ctx.c[:, :2] - target, axis=1), 0.008) * gauss(ctx.lo[:, 2] - low, 0.012)
+    return peak(np.linalg.norm(ctx.c[:, :2] - target, axis=1), 0.008) * gauss(ctx.lo[:, 2] - low, 0.012)
 
 
 @register_relation("stay")
