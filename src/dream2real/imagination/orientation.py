@@ -144,13 +144,15 @@ def _handle(q: np.ndarray, up: np.ndarray) -> np.ndarray | None:
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(up, e1)
     xy = np.stack([flat @ e1, flat @ e2], 1)
-    centre = np.median(xy, axis=0)
+    # the body's centre: a circle fitted to the outline (the mean and the median lean toward the handle)
+    M = np.stack([xy[:, 0], xy[:, 1], np.ones(len(xy))], 1)
+    sol, *_ = np.linalg.lstsq(M, (xy ** 2).sum(1), rcond=None)
+    centre = sol[:2] / 2
     ang = np.linspace(0, 2 * np.pi, 72, endpoint=False)
     U = np.stack([np.cos(ang), np.sin(ang)], 1)
     reach = ((xy - centre) @ U.T).max(0)
-    opposite = np.roll(reach, 36)
-    k = int(np.argmax(reach - opposite))
-    if reach[k] - opposite[k] < 0.25 * max(float(opposite[k]), 1e-3):
+    k = int(np.argmax(reach))
+    if reach[k] < 1.3 * float(np.median(reach)):  # nothing sticks out well beyond the body
         return None
     d = U[k, 0] * e1 + U[k, 1] * e2
     return d / np.linalg.norm(d)

@@ -331,7 +331,7 @@ class RulesParser:
             ids = [i for gr in grounded for i in gr.ids]
             if len(grounded) == len(parts) and len(set(ids)) == len(ids):
                 whole = g.rank(words)[0].score
-                if sp.type == "between" or whole < min(gr.score for gr in grounded) - 0.05:
+                if sp.type in ("between", "centre_of") or whole < min(gr.score for gr in grounded) - 0.05:
                     return grounded
         ranked = g.rank(words)
         if ranked and ranked[0].id == movable and ranked[0].score >= g.weak_score:
