@@ -79,9 +79,8 @@ class Pipeline:
         return model
 
     def parse(self, model: SceneModel, instruction: str) -> TaskSpec:
-        from dream2real.language import parse_instruction
-
         from dream2real.frame import ViewFrame
+        from dream2real.language import parse_instruction
 
         lang = self.config.language
         return parse_instruction(instruction, scene_objects(model), parser=lang.parser,

@@ -74,7 +74,8 @@ def test_supports_are_referents():
 def test_metric_offsets_and_displacement():
     assert goal(parse("put the mug 10 cm to the left of the box")) == [
         ("offset", [5], {"direction": "left", "distance": 0.1})]
-    assert goal(parse("place the mug 5cm behind the box")) == [("offset", [5], {"direction": "behind", "distance": 0.05})]
+    assert goal(parse("place the mug 5cm behind the box")) == [
+        ("offset", [5], {"direction": "behind", "distance": 0.05})]
     assert goal(parse("move the mug 8 cm towards the front")) == [("displaced", [], {"direction": "front",
                                                                                    "distance": 0.08})]
     assert goal(parse("slide the mug ten centimetres to the right"))[0][2] == {"direction": "right", "distance": 0.1}

@@ -13,7 +13,7 @@ from dream2real.language.objects import ObjectInfo
 from dream2real.language.text import count_word, plural, with_article
 
 RELATION_WORDS = {"left": "to the left of", "right": "to the right of", "front": "in front of",
-                  "behind": "behind", "inside": "inside", "on": "on", "beside": "beside", "near": "near",
+                  "inside": "inside", "on": "on", "beside": "beside", "near": "near",
                   "in_front_of": "in front of", "behind": "behind", "left_of": "to the left of",
                   "right_of": "to the right of", "under": "under"}
 PATTERN_GOALS = {"row": "{group} in a neat row", "triangle": "{group} arranged in a triangle",

@@ -23,10 +23,10 @@ from dream2real.errors import UserError
 from dream2real.frame import ViewFrame
 from dream2real.language.build import build_taskspec
 from dream2real.language.clauses import read_clauses
-from dream2real.language.goal import _named, goal_constraints
 from dream2real.language.cues import RESULTATIVE
 from dream2real.language.embed import get_embedder
 from dream2real.language.errors import AmbiguityError, GroundingError, InstructionError
+from dream2real.language.goal import _named, goal_constraints
 from dream2real.language.grounding import GROUND_STOP, Grounded, Grounder
 from dream2real.language.objects import ObjectInfo
 from dream2real.language.patterns import _KIND_TEXT, pattern_members
