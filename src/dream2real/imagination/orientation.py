@@ -36,6 +36,7 @@ class ObjectAxes:
     standing: bool  # the up line is vertical now
     thin: np.ndarray  # (3,) unit: the axis of its smallest extent (for "flat")
     long: np.ndarray  # (3,) unit: the axis of its largest extent
+    extents: np.ndarray  # (3,) extents along the principal axes, largest first
     handle: np.ndarray | None  # (3,) unit horizontal, as scanned; None when nothing sticks out
 
 
@@ -113,7 +114,7 @@ def object_axes(points: np.ndarray, surface: np.ndarray | None = None, normals: 
     P = np.asarray(points, np.float64)
     c = P.mean(0)
     q = P - c
-    A, _ = _principal(q)
+    A, ext = _principal(q)
     thin = A[:, 2]
     up = np.array([0.0, 0.0, 1.0])
     a = round_axis(q, None) if surface is None else round_axis(np.asarray(surface, np.float64) - c, normals)
@@ -133,7 +134,7 @@ def object_axes(points: np.ndarray, surface: np.ndarray | None = None, normals: 
                 mid = 0.5 * (s.min() + s.max())
                 up = up if float(np.mean(s)) < mid else -up  # the heavier end down
     handle = _handle(q, up)
-    return ObjectAxes(up / np.linalg.norm(up), round_, standing, thin, A[:, 0], handle)
+    return ObjectAxes(up / np.linalg.norm(up), round_, standing, thin, A[:, 0], ext, handle)
 
 
 def _handle(q: np.ndarray, up: np.ndarray) -> np.ndarray | None:
@@ -196,9 +197,11 @@ def goal_rotations(kind: str, params: dict, points: np.ndarray, view: ViewFrame,
             return _dedupe(_yawed(_align(up, z)))
         long = ax.long if ax.long[2] >= 0 else -ax.long
         if abs(float(long[2])) > np.cos(np.deg2rad(VERTICAL_DEG)):  # standing on end already: the other end
-            long = -long
-        # a box lying down stands on an end: its longest axis vertical, the end nearer the table down
-        return _dedupe(_yawed(_align(long, z)) + _yawed(_align(-long, z)))
+            return _dedupe(_yawed(_align(-long, z)))
+        if ax.extents[0] > 4.0 * ax.extents[2] and abs(float(ax.thin[2])) > np.cos(np.deg2rad(VERTICAL_DEG)):
+            # a long flat thing lying flat (a book, a cereal box) stands on an end: its longest axis vertical
+            return _dedupe(_yawed(_align(long, z)) + _yawed(_align(-long, z)))
+        return _dedupe(_yawed(_align(z, -z)))  # otherwise it lies upside down: turn it over
     if kind == "upside_down":  # its top goes down
         return _dedupe(_yawed(_align(up, -z)))
     if kind == "flat":

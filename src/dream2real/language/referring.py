@@ -112,6 +112,8 @@ class Resolver:
         that = skip > 0
         t = t[skip:]
         k += skip
+        if that and t[:1] and t[0] in COLOURS:  # "the cup that is red"
+            return _Hit(i, k + 1, words, "colour", t[0])
         # ordinals: "second from the left", "the second cup from the right"
         if pre is not None and pre[0] == "ordinal" and t[:2] == ["from", "the"] and t[2:3] and t[2] in _SIDE:
             return _Hit(i, k + 3, words, "ordinal", f"{pre[1]}:{_SIDE[t[2]]}")
@@ -173,6 +175,8 @@ class Resolver:
                 return None  # "the can on the table" may be the goal, not which can
             names = ", ".join(self.by_id[i].name for i in inside)
             raise AmbiguityError(f'"{phrase}" fits {names}; say which one; {self.g.scene()}')
+        if hit.kind == "colour":
+            return self.g.one(" ".join([hit.arg, *hit.words]), [hit.arg, *hit.words]).ids[0]
         if len(cands) == 1:
             return cands[0]
         if hit.kind == "extreme":
@@ -232,7 +236,9 @@ class Resolver:
         r = self.by_id[ref]
         xy = np.asarray(o.centroid[:2])
         for z, _, (x0, y0, x1, y1) in r.levels:
-            if abs(o.bottom - z) < 0.015 and x0 - 0.01 <= xy[0] <= x1 + 0.01 and y0 - 0.01 <= xy[1] <= y1 + 0.01:
+            raised = z - self.floor > 0.01
+            if abs(o.bottom - z) < 0.012 and x0 <= xy[0] <= x1 and y0 <= xy[1] <= y1 \
+                    and (not raised or o.bottom - self.floor > 0.008):
                 return True
         if r.centroid is None or r.size is None:
             return False

@@ -178,6 +178,9 @@ STOPWORDS = {
     "fill", "create", "creating", "build", "building", "straighten", "fix", "right", "reorder",
     "tidy", "align", "aligned", "aligning", "ends", "end", "sit", "sits", "places", "making", "made",
     "wanted", "requires", "hand", "stack", "stacks", "pile",
+    # verbs of turning things (orientation goals)
+    "turn", "turns", "rotate", "rotates", "flip", "flips", "tip", "tips", "tilt", "knock", "topple", "roll",
+    "invert", "lie", "extend", "extends", "continue", "lengthen",
     "balance", "perch", "maybe", "perhaps", "actually", "simply", "kind", "basically", "somehow",
     "mean", "guess", "think", "suppose",
 }
@@ -193,7 +196,8 @@ VERBS = {
     "grab", "pick", "lift", "goes", "go", "belongs", "return", "fetch", "use", "stow", "tuck", "nestle",
     "chuck", "plonk", "park", "deposit", "reposition", "make", "create", "build", "fill", "puts",
     "placing", "putting", "moving", "adding", "using", "making", "forming", "completing", "stack",
-    "pile", "balance", "perch",
+    "pile", "balance", "perch", "turn", "rotate", "flip", "tip", "tilt", "knock", "topple", "roll", "invert",
+    "extend", "continue", "lengthen",
 }
 
 # Nouns that usually hold things (so "move X to the bowl" means inside) or carry them.
