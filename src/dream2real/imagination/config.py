@@ -97,6 +97,9 @@ class SearchConfig:
     smoothing: bool = opt(True, "D2R-No-Smooth ablation: the score grid is not smoothed", flag="--no-smooth")
     smooth_sigma: float = opt(0.7, "Gaussian sigma in grid cells (the paper's 3x3, 0.7)")
     smooth_size: int = opt(3, "smoothing kernel size in grid cells (odd)")
+    # a geometric scorer can score any position: the best grid pose is moved to the best valid one within
+    # half a grid cell (a 1 cm grid otherwise leaves up to 7 mm of error where a goal is precise)
+    refine: int = opt(9, "sub-cell positions tried per axis around the best pose (0 or 1: off)")
 
     def __post_init__(self) -> None:
         if self.smooth_size < 1 or self.smooth_size % 2 == 0 or self.smooth_sigma <= 0:

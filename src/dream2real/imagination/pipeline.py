@@ -148,6 +148,33 @@ def settle(model, movable, grid: CandidateGrid, cfg: ImagineConfig, T: np.ndarra
     return float(drops[last]) if last >= 0 else 0.0
 
 
+def refine(model, movable, grid: CandidateGrid, cfg: ImagineConfig, ctx: ScoringContext, scorer, best: int,
+           score: float) -> np.ndarray:
+    """The x-y shift (3,) within half a grid cell that most raises the best pose's score and keeps it valid."""
+    from dream2real.imagination.validity import check_poses
+
+    n = cfg.search.refine
+    i, j, k, o = (int(v[0]) for v in grid.unravel(np.array([best])))
+    dx = float(grid.xs[1] - grid.xs[0]) if len(grid.xs) > 1 else 0.0
+    dy = float(grid.ys[1] - grid.ys[0]) if len(grid.ys) > 1 else 0.0
+    u = np.linspace(-0.5, 0.5, n)
+    off = np.array([[a * dx, b * dy, 0.0] for a in u for b in u])
+    t0 = grid.translations(np.array([best]))[0]
+    trans = t0 + off
+    oo = np.full(len(off), o)
+    s = np.asarray(scorer.score_at(ctx, trans, oo), float)
+    order = np.argsort(-s, kind="stable")
+    better = [m for m in order[:12] if s[m] > score + 1e-9]
+    if not better:
+        return np.zeros(3)
+    rots = np.repeat(grid.rotations[o][None], len(better), 0)
+    ok = check_poses(model, movable, rots, trans[better], cfg)["valid"]
+    for m, v in zip(better, ok, strict=True):
+        if v:
+            return off[m]
+    return np.zeros(3)
+
+
 def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool | None = None) -> ImagineResult:
     """Find the best goal pose of ``task.movable`` in ``model`` (deterministic for a given seed)."""
     cfg = cfg or ImagineConfig()
@@ -217,6 +244,14 @@ def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool |
     T = grid.poses(np.array([best]))[0]
     M = grid.motions(np.array([best]))[0]
     notes: list[str] = []
+    if sc.refine > 1 and hasattr(scorer, "score_at"):
+        t = time.perf_counter()
+        shift = refine(model, movable, grid, cfg, ctx, scorer, best, float(res.scores.reshape(-1)[best]))
+        timings["refine"] = time.perf_counter() - t
+        if np.any(shift):
+            T[:3, 3] += shift
+            M[:3, 3] += shift
+            notes.append(f"refined {np.linalg.norm(shift) * 1000:.0f} mm between grid points")
     if cfg.validity.settle:
         t = time.perf_counter()
         drop = settle(model, movable, grid, cfg, T, int(grid.unravel(np.array([best]))[2][0]))

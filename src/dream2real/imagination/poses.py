@@ -99,7 +99,7 @@ def default_workspace(model: SceneModel, movable: ObjectModel, cfg: ImagineConfi
         slo, shi = np.full(2, -np.inf), np.full(2, np.inf)
     if pts:
         allp = np.concatenate(pts)[:, :2]
-        margin = max(0.05, float(movable.size[:2].max()))
+        margin = max(0.1, float(movable.size[:2].max()))  # room for goals beside or some way off the outermost
         olo, ohi = allp.min(0) - margin, allp.max(0) + margin
         lo, hi = np.maximum(slo, olo), np.minimum(shi, ohi)
     else:

@@ -107,8 +107,12 @@ class RelationsScorer:
 
     def score(self, ctx: ScoringContext, flat: np.ndarray, images: Any | None = None) -> np.ndarray:
         g = ctx.grid
-        t = g.translations(flat)
-        o = g.unravel(flat)[3]
+        return self.score_at(ctx, g.translations(flat), g.unravel(flat)[3])
+
+    def score_at(self, ctx: ScoringContext, t: np.ndarray, o: np.ndarray) -> np.ndarray:
+        """Scores of goal centroids ``t`` (N, 3) in the grid's orientations ``o`` (N,): any positions, not only
+        the grid's (the best grid pose is refined between grid points with this)."""
+        g = ctx.grid
         c = t if self.offset is None else t + self.offset[o]
         lo, hi = t + g.ext_lo[o], t + g.ext_hi[o]
         out = self.geom.score(c, lo, hi)

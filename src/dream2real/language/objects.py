@@ -25,16 +25,19 @@ class ObjectInfo:
     # surfaces it offers to stand on, lowest first: (height, covered by a higher one (a shelf board, not the
     # top), x-y bounds (xmin, ymin, xmax, ymax))
     levels: tuple[tuple[float, bool, tuple[float, float, float, float]], ...] = ()
+    base: float | None = None  # world z of its lowest point (the solid's, unseen underside included)
 
     @property
     def bottom(self) -> float | None:
+        if self.base is not None:
+            return self.base
         return None if self.centroid is None or self.size is None else self.centroid[2] - self.size[2] / 2
 
     def to_dict(self) -> dict[str, Any]:
         return {"id": self.id, "name": self.name, "description": self.description,
                 "centroid": list(self.centroid) if self.centroid is not None else None,
                 "size": list(self.size) if self.size is not None else None,
-                "levels": [{"z": z, "covered": c, "bounds": list(b)} for z, c, b in self.levels]}
+                "levels": [{"z": z, "covered": c, "bounds": list(b)} for z, c, b in self.levels], "base": self.base}
 
 
 def _vec3(value: Any, what: str) -> tuple[float, float, float] | None:
@@ -47,6 +50,18 @@ def _vec3(value: Any, what: str) -> tuple[float, float, float] | None:
     if len(vec) != 3 or not all(math.isfinite(v) for v in vec):
         raise UserError(f"{what} must be a list of 3 finite numbers, got {value!r}")
     return vec  # type: ignore[return-value]
+
+
+def _float(value: Any, what: str) -> float | None:
+    if value is None:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise UserError(f"{what} must be a number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise UserError(f"{what} must be finite, got {value!r}")
+    return v
 
 
 def _levels(value: Any, at: str) -> tuple[tuple[float, bool, tuple[float, float, float, float]], ...]:
@@ -89,7 +104,8 @@ def objects_from_data(data: Any, where: str = "objects") -> list[ObjectInfo]:
             raise UserError(f"{at}: \"description\" must be a string")
         out.append(ObjectInfo(obj_id, name.strip(), desc.strip() or name.strip(),
                               _vec3(entry.get("centroid"), f"{at} centroid"),
-                              _vec3(entry.get("size"), f"{at} size"), _levels(entry.get("levels"), at)))
+                              _vec3(entry.get("size"), f"{at} size"), _levels(entry.get("levels"), at),
+                              _float(entry.get("base"), f"{at} base")))
     names = [o.name.lower() for o in out]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:

@@ -254,8 +254,15 @@ class SceneModel:
     def summaries(self) -> list[dict[str, Any]]:
         from dream2real.perception.supports import scene_levels
 
+        from dream2real.perception.supports import object_base
+
         levels = scene_levels(self)
-        return [{**o.summary(), "levels": [lv.to_dict() for lv in levels.get(o.id, [])]} for o in self.objects]
+        out = []
+        for o in self.objects:
+            base = object_base(self, o)
+            out.append({**o.summary(), "levels": [v.to_dict() for v in levels.get(o.id, [])],
+                        "base": round(base, 4) if base is not None else None})
+        return out
 
     # ------------------------------------------------------------- persistence
     def save(self, folder: Path) -> None:

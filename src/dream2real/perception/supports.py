@@ -68,23 +68,53 @@ def support_levels(points: np.ndarray, normals: np.ndarray | None, floor: float 
         above = (z > zk + 0.01) & (z < zk + 0.04)  # free space right above a level
         keep = ~np.isin(code[band], code[above])
         pts = P[band][keep][:, :2]
-        area = len(np.unique(code[band][keep])) * CELL * CELL
-        if area < min_area or len(pts) < 10:
+        # each connected patch of the raster is a surface of its own (a board, a lid), not one hull over all
+        for patch in _patches(pts):
+            area = len(np.unique(np.floor(patch / CELL).astype(np.int64), axis=0)) * CELL * CELL
+            if area < min_area or len(patch) < 10:
+                continue
+            try:
+                hull = patch[ConvexHull(patch).vertices]
+            except (QhullError, ValueError):
+                continue
+            out.append(Level(zk, hull, area))
+    out.sort(key=lambda lv: lv.z)
+    merged: list[Level] = []
+    for lv in out:  # a face found at two neighbouring peaks: keep the larger
+        same = [m for m in merged if abs(lv.z - m.z) < 2 * bin_size and _overlaps(lv, m)]
+        if same:
+            if lv.area > same[0].area:
+                merged[merged.index(same[0])] = lv
             continue
-        try:
-            hull = pts[ConvexHull(pts).vertices]
-        except (QhullError, ValueError):
-            continue
-        if out and zk - out[-1].z < 2 * bin_size:
-            if area > out[-1].area:
-                out[-1] = Level(zk, hull, area)
-            continue
-        out.append(Level(zk, hull, area))
+        merged.append(lv)
+    out = merged
     return out
 
 
-def mark_covered(levels: list[Level], overlap: float = 0.5) -> list[Level]:
-    """The levels with ``covered`` set where a higher one overlaps at least ``overlap`` of their x-y box."""
+def _patches(xy: np.ndarray) -> list[np.ndarray]:
+    """The points split into 8-connected patches of the CELL raster."""
+    from scipy import ndimage
+
+    if not len(xy):
+        return []
+    cells = np.floor(xy / CELL).astype(np.int64)
+    lo = cells.min(0)
+    idx = cells - lo
+    grid = np.zeros(idx.max(0) + 1, bool)
+    grid[idx[:, 0], idx[:, 1]] = True
+    lab, n = ndimage.label(grid, structure=np.ones((3, 3)))
+    which = lab[idx[:, 0], idx[:, 1]]
+    return [xy[which == k] for k in range(1, n + 1)]
+
+
+def _overlaps(a: Level, b: Level) -> bool:
+    alo, ahi, blo, bhi = a.hull.min(0), a.hull.max(0), b.hull.min(0), b.hull.max(0)
+    return bool(np.all(np.minimum(ahi, bhi) > np.maximum(alo, blo)))
+
+
+def mark_covered(levels: list[Level], overlap: float = 0.1) -> list[Level]:
+    """The levels with ``covered`` set where a higher one overlaps at least ``overlap`` of their x-y box (a
+    shelf's top is often seen only at its front edge, from below its height)."""
     out = []
     for i, lv in enumerate(levels):
         lo, hi = lv.hull.min(0), lv.hull.max(0)
@@ -130,3 +160,15 @@ def scene_levels(model) -> dict[int, list[Level]]:
     except AttributeError:
         pass
     return out
+
+
+def object_base(model, obj) -> float | None:
+    """World z of the object's lowest point: its solid's (the carved underside, which observed points stop short
+    of), but not below a surface it stands on (the carving cannot see under it, into a shelf's board)."""
+    from dream2real.imagination.poses import solid_points
+
+    if not len(obj.points):
+        return None
+    seen = float(obj.points[:, 2].min())
+    under = [v.z for v in scene_levels(model).get(obj.id, []) if v.z <= seen + 0.005]
+    return max(float(solid_points(obj)[:, 2].min()), max(under, default=-np.inf))

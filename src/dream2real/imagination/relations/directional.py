@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from dream2real.imagination.relations.base import RelationContext, register_relation
-from dream2real.imagination.relations.geometry import RefBox, gauss, level
+from dream2real.imagination.relations.geometry import RefBox, gauss, level, sigmoid
 
 
 def directional(ctx: RelationContext, direction: np.ndarray, r: RefBox) -> np.ndarray:
@@ -21,7 +21,9 @@ def directional(ctx: RelationContext, direction: np.ndarray, r: RefBox) -> np.nd
     lat = rel @ np.array([-direction[1], direction[0]])
     half_sum = np.abs(direction) @ r.half[:2] + np.abs((hi - lo)[:, :2] * 0.5) @ np.abs(direction)
     width = max(float(np.abs(np.array([-direction[1], direction[0]])) @ r.half[:2]), 0.02)
-    return gauss(a - half_sum - 0.015, 0.02) * gauss(lat, width) * level(lo, r)
+    # and toward the direction from the reference's centre: "behind the book" is not far off to its side
+    within = sigmoid(a - np.abs(lat) - 0.01, 0.01)
+    return gauss(a - half_sum - 0.015, 0.02) * gauss(lat, width) * within * level(lo, r)
 
 
 @register_relation("in_front_of")

@@ -35,7 +35,14 @@ class RelationGeometry:
         pattern = relation_type in PATTERN_RELATIONS
         if not objs and not pattern and relation_type not in NO_REFERENCE:
             raise UserError(f"relation {relation_type!r} needs a reference object")
+        from dream2real.perception.supports import object_base
+
         self.refs = [RefBox(o.centroid.astype(np.float64), *(b.astype(np.float64) for b in o.bbox)) for o in objs]
+        for r, o in zip(self.refs, objs, strict=True):  # rest on the solid's base, as the moved object's box does
+            base = object_base(model, o)
+            if base is not None and base < r.lo[2]:
+                r.lo = r.lo.copy()
+                r.lo[2] = base
         self.cameras = np.array([p[:3, 3] for p in model.poses], np.float64).reshape(-1, 3)
         if relation_type == "row":  # line up whole objects, not their seen sides
             for r, o in zip(self.refs, objs, strict=True):

@@ -40,8 +40,11 @@ def symmetry_error(P: np.ndarray, c: np.ndarray, chunk: int = 2048) -> np.ndarra
 
 @register_relation("pattern", pattern=True)
 def pattern(ctx: RelationContext) -> np.ndarray:
-    refs, c = ctx.refs, ctx.c
-    P = np.array([r.centroid[:2] for r in refs])
+    # box centres, not centroids: a scan sees each object's near side more, and the moved object is often of
+    # another kind than the pattern's, so their centroids lean differently
+    refs = ctx.refs
+    P = np.array([r.center[:2] for r in refs])
+    c = 0.5 * (ctx.lo + ctx.hi)
     d = spacing(refs)
     err = symmetry_error(P, c[:, :2])
     nn = np.linalg.norm(c[:, None, :2] - P[None], axis=-1).min(1)
