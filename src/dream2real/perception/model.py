@@ -252,9 +252,7 @@ class SceneModel:
         return union_fields(fields)
 
     def summaries(self) -> list[dict[str, Any]]:
-        from dream2real.perception.supports import scene_levels
-
-        from dream2real.perception.supports import object_base
+        from dream2real.perception.supports import object_base, scene_levels
 
         levels = scene_levels(self)
         out = []
