@@ -81,7 +81,7 @@ def circle_fit(q: np.ndarray, axis: np.ndarray) -> tuple[float, float]:
     return R, float(np.sqrt(np.mean((r - R) ** 2)) / max(R, 1e-9))
 
 
-def round_axis(q: np.ndarray, normals: np.ndarray | None = None) -> np.ndarray | None:
+def round_axis(q: np.ndarray, normals: np.ndarray | None = None, height: float | None = None) -> np.ndarray | None:
     """The axis a round object (a can, a bottle, a cup) turns about, or None (a box, a ball).
 
     Tried: the vertical and the two horizontal principal directions. The axis whose cross-section is the
@@ -95,10 +95,19 @@ def round_axis(q: np.ndarray, normals: np.ndarray | None = None) -> np.ndarray |
         side = q if normals is None else q[np.abs(normals @ a) < 0.35]  # the wall, not the lid's face
         if len(side) < 20:
             continue
-        R, res = circle_fit(side, a)
-        height = float(q[:, 2].max() - q[:, 2].min())
-        if i > 0 and not 1.6 * R <= height <= 2.4 * R:
-            continue  # lying on its side, a round object is as tall as it is wide across
+        # circles fitted slice by slice along the axis: a bottle's neck is narrower than its body
+        s_ax = side @ a
+        edges = np.quantile(s_ax, np.linspace(0, 1, 5))
+        slices = [side[(s_ax >= lo_) & (s_ax <= hi_)] for lo_, hi_ in zip(edges[:-1], edges[1:], strict=True)]
+        fitted = [circle_fit(p, a) for p in slices if len(p) >= 15]
+        if not fitted:
+            continue
+        R = max(f[0] for f in fitted)
+        res = float(np.median([f[1] for f in fitted]))
+        h = float(q[:, 2].max() - q[:, 2].min()) if height is None else height
+        length = float(s_ax.max() - s_ax.min())
+        if i > 0 and not (1.6 * R <= h <= 2.4 * R and length >= 2.4 * R and res < 0.06):
+            continue  # lying on its side, a round object is as tall as it is wide across, and longer
         fits.append((R, res, i))
     if not fits:
         return None
@@ -117,7 +126,8 @@ def object_axes(points: np.ndarray, surface: np.ndarray | None = None, normals: 
     A, ext = _principal(q)
     thin = A[:, 2]
     up = np.array([0.0, 0.0, 1.0])
-    a = round_axis(q, None) if surface is None else round_axis(np.asarray(surface, np.float64) - c, normals)
+    height = float(q[:, 2].max() - q[:, 2].min())  # the solid's: a scan does not see a lying can's underside
+    a = round_axis(q, None) if surface is None else round_axis(np.asarray(surface, np.float64) - c, normals, height)
     round_ = a is not None
     if a is not None:
         up = a.copy()
