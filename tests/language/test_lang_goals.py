@@ -136,3 +136,9 @@ def test_a_state_that_says_which_object_is_not_a_goal():
 def test_a_word_inside_another_word_is_no_match():
     with pytest.raises(GroundingError, match='"pineapple"'):
         parse("put the pineapple in the box")
+
+
+def test_a_part_not_understood_is_named():
+    with pytest.raises(InstructionError, match='did not understand "spin twice"'):
+        parse("turn the mug upside down and spin it twice")
+    assert parse("could you turn the mug upside down, please").constraints[0].type == "upside_down"

@@ -48,15 +48,19 @@ from dream2real.language.taskspec import Relation, TaskSpec
 from dream2real.language.text import (
     CONTAINERS,
     GROUP_MARKERS,
+    KNOWN_WORDS,
     PATTERN_GENERIC,
     PATTERN_WORDS,
     SHAPE_WORDS,
     SURFACES,
     UPRIGHT_WORDS,
     content_words,
+    edit_distance,
     fix_typos,
     is_stop,
+    singular,
     tokenize,
+    typo_budget,
 )
 from dream2real.utils.config import opt
 
@@ -143,6 +147,18 @@ class RulesParser:
 
     # --- the goal: referring expressions, clauses, then the relation ----------------------------
 
+    @staticmethod
+    def _check_understood(rest: list[str], clauses: list, g: Grounder, instruction: str) -> None:
+        """Words left beside the movable that neither name an object nor say anything known are an error:
+        part of the goal would otherwise be dropped ("turn the mug upside down and spin it")."""
+        unknown = [t for t in rest if t != "," and not t.startswith("@") and t not in KNOWN_WORDS
+                   and t not in g.vocabulary and singular(t) not in g.vocabulary and not t.isdigit()
+                   and not any(edit_distance(t, w) <= typo_budget(t) for w in g.vocabulary)]
+        if unknown:
+            said = ", ".join(f'"{c.text}" ({c.type.replace("_", " ")})' for c in clauses)
+            raise InstructionError(f'did not understand "{" ".join(unknown)}" in "{_clip(instruction)}"; understood '
+                                   f"{said}; rephrase or leave that part out; {g.scene()}")
+
     def _parse_goal(self, tokens: list[str], g: Grounder, objects: list[ObjectInfo], view: ViewFrame | None,
                     instruction: str) -> _Parsed:
         vocab = {w for o in g.objects for w in o.words}
@@ -161,6 +177,7 @@ class RulesParser:
             if self._pattern_type(rest, g) or relation_spans(rest) or not read.clauses:
                 parsed = self._parse_tokens(rest, g, instruction)
             else:  # "turn the mug upside down": the clauses are the whole goal
+                self._check_understood(rest, read.clauses, g, instruction)
                 try:
                     moved = self._ground_movable(rest, g, 1.0)
                 except _Failure as f:
