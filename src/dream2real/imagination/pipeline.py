@@ -134,10 +134,9 @@ def settle(model, movable, grid: CandidateGrid, cfg: ImagineConfig, T: np.ndarra
     rots = np.repeat(T[None, :3, :3], n, axis=0)
     ok = check_poses(model, movable, rots, trans, cfg)["valid"]
     # stop at the first contact: the object's points reach the background (it rests there)
-    from dream2real.imagination.validity import background_fields
-    from dream2real.perception.model import union_fields
+    from dream2real.imagination.validity import background_union
 
-    fld = union_fields(background_fields(model, movable.id))
+    fld = background_union(model, movable.id)
     q = (solid_points(movable) - movable.centroid).astype(np.float32) @ T[:3, :3].T.astype(np.float32)
     for i, tr in enumerate(trans):
         if fld.query((q + tr.astype(np.float32)).reshape(-1, 3)).min() < 0:

@@ -96,11 +96,9 @@ class RelationsScorer:
                 self.offset = np.einsum("oij,j->oi", g.rotations, d)
         # centre of mass over the support: the background is right below the moved centroid's column
         # (an object hanging over a shelf's edge with its centre in the air scores less)
-        from dream2real.imagination.validity import background_fields
-        from dream2real.perception.model import union_fields
+        from dream2real.imagination.validity import background_union
 
-        fields = background_fields(ctx.model, ctx.task.movable)
-        self.bg = union_fields(fields) if fields else None
+        self.bg = background_union(ctx.model, ctx.task.movable)
         self.probe = np.linspace(0.0, float(ctx.cfg.validity.support_gap), 6)
         if self.upright and len(g.rotations) > 1:
             self.orient = upright_preference(g.rotations, g.axes, g.ext_lo, g.ext_hi)

@@ -155,6 +155,18 @@ def background_fields(model: SceneModel, movable_id: int) -> list[VoxelField]:
     return [o.sdf for o in [model.support, *model.objects] if o.id != movable_id and o.sdf is not None]
 
 
+def background_union(model: SceneModel, movable_id: int) -> VoxelField | None:
+    """The union of the background's fields, computed once per scene model and movable (scoring, refinement and
+    settling all query it; building it takes seconds in a furnished scene)."""
+    from dream2real.perception.model import union_fields
+
+    cache = model.__dict__.setdefault("_background_union", {})
+    if movable_id not in cache:
+        fields = background_fields(model, movable_id)
+        cache[movable_id] = union_fields(fields) if fields else None
+    return cache[movable_id]
+
+
 # Collision classes of the moved object's solid voxels, by their depth d inside its own surface (``a`` = the mean
 # voxel): a voxel at d < a counts as a/2 deep, a deeper one as 1.25 a (see ``check_grid``).
 _NEAR_DEPTH = 0.5
@@ -588,9 +600,8 @@ def check_poses(model: SceneModel, movable: ObjectModel, rotations: np.ndarray, 
 
     Vectorised over poses x points in chunks; same definitions as :func:`check_grid`.
     """
-    from dream2real.perception.model import union_fields
 
-    fld = union_fields(background_fields(model, movable.id))
+    fld = background_union(model, movable.id)
     q = (solid_points(movable) - movable.centroid).astype(np.float32)
     n = len(rotations)
     coll = np.zeros(n, bool)

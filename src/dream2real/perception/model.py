@@ -74,6 +74,25 @@ class VoxelField:
         out[inside] = (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz
         return out
 
+    def resample(self, axes: list[np.ndarray]) -> np.ndarray:
+        """Values on the regular grid ``axes`` (x, y and z coordinates), FAR outside: trilinear interpolation,
+        done one axis at a time (it is separable), far cheaper than :meth:`query` at every grid point."""
+        v = self.values
+        inside = []
+        for d, ax in enumerate(axes):
+            g = (np.asarray(ax, np.float64) - float(self.origin[d])) / self.voxel_size
+            n = v.shape[d]
+            ok = (g >= -1e-6) & (g <= n - 1 + 1e-6)
+            i0 = np.clip(np.floor(g).astype(np.int64), 0, max(n - 2, 0))
+            f = np.clip(g - i0, 0.0, 1.0).astype(np.float32)
+            i1 = np.minimum(i0 + 1, n - 1)
+            shape = [1, 1, 1]
+            shape[d] = -1
+            v = np.take(v, i0, axis=d) * (1 - f).reshape(shape) + np.take(v, i1, axis=d) * f.reshape(shape)
+            inside.append(ok)
+        mask = inside[0][:, None, None] & inside[1][None, :, None] & inside[2][None, None, :]
+        return np.where(mask, v, np.float32(FAR)).astype(np.float32)
+
     @classmethod
     def from_mesh(cls, vertices: np.ndarray, triangles: np.ndarray, voxel_size: float = 0.004,
                   margin: float = 0.03) -> VoxelField:
@@ -116,8 +135,7 @@ def union_fields(fields: list[VoxelField], voxel_size: float | None = None) -> V
             a = max(int(np.floor((f.origin[d] - lo[d]) / vs)), 0)
             b = min(int(np.ceil((f.upper[d] - lo[d]) / vs)) + 1, dims[d])
             sl.append(slice(a, b))
-        sub = np.stack(np.meshgrid(axes[0][sl[0]], axes[1][sl[1]], axes[2][sl[2]], indexing="ij"), -1)
-        vals = f.query(sub.reshape(-1, 3)).reshape(sub.shape[:3])
+        vals = f.resample([axes[0][sl[0]], axes[1][sl[1]], axes[2][sl[2]]])
         values[sl[0], sl[1], sl[2]] = np.minimum(values[sl[0], sl[1], sl[2]], vals)
     return VoxelField(lo, float(vs), values)
 
