@@ -21,7 +21,7 @@ from dream2real.language.clauses import LEVEL_NOUNS
 from dream2real.language.errors import AmbiguityError, GroundingError
 from dream2real.language.grounding import Grounder
 from dream2real.language.objects import ObjectInfo
-from dream2real.language.text import COLOURS, ORDINALS, singular
+from dream2real.language.text import COLOURS, ORDINALS, canon_colour, singular
 
 PLACEHOLDER = re.compile(r"^@(\d+)$")
 
@@ -175,8 +175,12 @@ class Resolver:
                 return None  # "the can on the table" may be the goal, not which can
             names = ", ".join(self.by_id[i].name for i in inside)
             raise AmbiguityError(f'"{phrase}" fits {names}; say which one; {self.g.scene()}')
-        if hit.kind == "colour":
-            return self.g.one(" ".join([hit.arg, *hit.words]), [hit.arg, *hit.words]).ids[0]
+        if hit.kind == "colour":  # of the candidates, the one(s) of that colour
+            coloured = [i for i in cands if canon_colour(hit.arg) in self.g.by_id[i].colours]
+            if not coloured:
+                raise GroundingError(f'no {hit.arg} {" ".join(hit.words)} in the scene; {self.g.scene()}')
+            words = [hit.arg, *hit.words]
+            return self.g.one(" ".join(words), words, exclude=set(self.by_id) - set(coloured)).ids[0]
         if len(cands) == 1:
             return cands[0]
         if hit.kind == "extreme":
