@@ -24,7 +24,10 @@ from scipy.spatial.transform import Rotation
 
 from dream2real.errors import UserError
 from dream2real.imagination.config import ImagineConfig
-from dream2real.perception.model import ObjectModel, SceneModel, VoxelField
+from dream2real.perception.model import ObjectModel, SceneModel, field_surface, solid_points, support_height
+
+# defined with the scene model (perception), used here and imported from here by older callers
+__all__ = ["field_surface", "solid_points", "support_height"]
 
 
 def yaw_rotations(n: int) -> np.ndarray:
@@ -63,15 +66,6 @@ class Workspace:
 
     def to_dict(self) -> dict:
         return {"min": self.lo.round(5).tolist(), "max": self.hi.round(5).tolist(), "source": self.source}
-
-
-def support_height(model: SceneModel) -> float:
-    """Height of the support plane below the scene centre (plane a x + b y + c z + d = 0, c > 0)."""
-    a, b, c, d = (float(v) for v in model.support_plane)
-    if abs(c) < 1e-6:
-        return 0.0
-    cx, cy = (model.support.centroid[:2] if len(model.support.points) else (0.0, 0.0))
-    return float(-(a * cx + b * cy + d) / c)
 
 
 def default_workspace(model: SceneModel, movable: ObjectModel, cfg: ImagineConfig) -> Workspace:
@@ -156,44 +150,6 @@ class CandidateGrid:
         T = self.poses(flat)
         T[:, :3, 3] -= T[:, :3, :3] @ self.centroid
         return T
-
-
-def field_surface(fld: VoxelField) -> np.ndarray:
-    """(M, 3) float32 points of a field's zero level set: its sign changes along the lattice edges, placed by
-    linear interpolation (where the field's trilinear interpolant crosses zero on each edge)."""
-    v = fld.values
-    solid = v < 0
-    out = []
-    for axis in range(3):
-        n = v.shape[axis]
-        a, b = (np.take(v, np.arange(0, n - 1), axis), np.take(v, np.arange(1, n), axis))
-        edge = np.take(solid, np.arange(0, n - 1), axis) != np.take(solid, np.arange(1, n), axis)
-        idx = np.argwhere(edge).astype(np.float64)
-        va, vb = a[edge], b[edge]
-        idx[:, axis] += va / (va - vb)  # the two ends have opposite signs, so va != vb
-        out.append(idx)
-    pts = np.concatenate(out) if out else np.zeros((0, 3))
-    return (fld.origin + fld.voxel_size * pts).astype(np.float32)
-
-
-def solid_points(obj: ObjectModel) -> np.ndarray:
-    """(N, 3) world points that bound the object's solid: its observed surface points plus the zero level set
-    of its signed-distance field under them (z up: the model's frame).
-
-    Cameras see a resting object's top and sides only, so its observed points stop millimetres to centimetres
-    above the support, while its field (carved down to the support) is solid down to it: a pose's lowest point
-    and extents must be the solid's, or imagined goals sink into their support.
-    """
-    pts = np.asarray(obj.points, np.float32)
-    if obj.sdf is None or not len(pts):
-        return pts
-    surf = field_surface(obj.sdf)
-    # only the unseen underside: below the observed points and within their footprint. Sideways the carved
-    # solid bulges where few views looked (a box of cookies 1-2 cm wider), which would keep it out of a
-    # receptacle it fits in
-    lo, hi = pts[:, :2].min(0) - 0.005, pts[:, :2].max(0) + 0.005
-    under = (surf[:, 2] < pts[:, 2].min()) & np.all((surf[:, :2] >= lo) & (surf[:, :2] <= hi), axis=1)
-    return np.concatenate([pts, surf[under]])
 
 
 def principal_axes(q: np.ndarray) -> np.ndarray:

@@ -321,3 +321,50 @@ class SceneModel:
                    np.asarray(meta["poses"], float), objects, support, labels, np.asarray(meta["support_plane"]),
                    meta.get("config", {}), meta.get("timings", {}),
                    np.asarray(meta.get("scan_to_model", np.eye(4)), float))
+
+
+def field_surface(fld: VoxelField) -> np.ndarray:
+    """(M, 3) float32 points of a field's zero level set: its sign changes along the lattice edges, placed by
+    linear interpolation (where the field's trilinear interpolant crosses zero on each edge)."""
+    v = fld.values
+    solid = v < 0
+    out = []
+    for axis in range(3):
+        n = v.shape[axis]
+        a, b = (np.take(v, np.arange(0, n - 1), axis), np.take(v, np.arange(1, n), axis))
+        edge = np.take(solid, np.arange(0, n - 1), axis) != np.take(solid, np.arange(1, n), axis)
+        idx = np.argwhere(edge).astype(np.float64)
+        va, vb = a[edge], b[edge]
+        idx[:, axis] += va / (va - vb)  # the two ends have opposite signs, so va != vb
+        out.append(idx)
+    pts = np.concatenate(out) if out else np.zeros((0, 3))
+    return (fld.origin + fld.voxel_size * pts).astype(np.float32)
+
+
+def solid_points(obj: ObjectModel) -> np.ndarray:
+    """(N, 3) world points that bound the object's solid: its observed surface points plus the zero level set
+    of its signed-distance field under them (z up: the model's frame).
+
+    Cameras see a resting object's top and sides only, so its observed points stop millimetres to centimetres
+    above the support, while its field (carved down to the support) is solid down to it: a pose's lowest point
+    and extents must be the solid's, or imagined goals sink into their support.
+    """
+    pts = np.asarray(obj.points, np.float32)
+    if obj.sdf is None or not len(pts):
+        return pts
+    surf = field_surface(obj.sdf)
+    # only the unseen underside: below the observed points and within their footprint. Sideways the carved
+    # solid bulges where few views looked (a box of cookies 1-2 cm wider), which would keep it out of a
+    # receptacle it fits in
+    lo, hi = pts[:, :2].min(0) - 0.005, pts[:, :2].max(0) + 0.005
+    under = (surf[:, 2] < pts[:, 2].min()) & np.all((surf[:, :2] >= lo) & (surf[:, :2] <= hi), axis=1)
+    return np.concatenate([pts, surf[under]])
+
+
+def support_height(model: SceneModel) -> float:
+    """Height of the support plane below the scene centre (plane a x + b y + c z + d = 0, c > 0)."""
+    a, b, c, d = (float(v) for v in model.support_plane)
+    if abs(c) < 1e-6:
+        return 0.0
+    cx, cy = (model.support.centroid[:2] if len(model.support.points) else (0.0, 0.0))
+    return float(-(a * cx + b * cy + d) / c)

@@ -34,10 +34,16 @@ class Level:
                 "bounds": [round(float(v), 4) for v in (*lo, *hi)]}
 
     def contains(self, xy: np.ndarray, margin: float = 0.0) -> np.ndarray:
-        """(N,) whether points (N, 2) lie inside the hull grown by ``margin``."""
-        from dream2real.imagination.relations.geometry import rim_distance
-
-        return rim_distance(np.atleast_2d(np.asarray(xy, float)), self.hull, None) <= margin  # type: ignore[arg-type]
+        """(N,) whether points (N, 2) lie inside the hull grown by ``margin`` (on the inner side of every edge
+        line of the counter-clockwise hull, moved out by the margin)."""
+        p = np.atleast_2d(np.asarray(xy, float))
+        a, b = self.hull, np.roll(self.hull, -1, axis=0)
+        e = b - a
+        n = np.linalg.norm(e, axis=1)
+        keep = n > 1e-12
+        a, e, n = a[keep], e[keep], n[keep]
+        side = (e[None, :, 0] * (p[:, None, 1] - a[None, :, 1]) - e[None, :, 1] * (p[:, None, 0] - a[None, :, 0])) / n
+        return np.all(side >= -margin, axis=1)
 
 
 def support_levels(points: np.ndarray, normals: np.ndarray | None, floor: float = 0.0,
@@ -137,7 +143,7 @@ def scene_levels(model) -> dict[int, list[Level]]:
     cache = getattr(model, "_levels_cache", None)
     if cache is not None:
         return cache
-    from dream2real.imagination.poses import support_height
+    from dream2real.perception.model import support_height
 
     floor = support_height(model)
     bg = support_levels(model.support.points, model.support.normals, floor) if len(model.support.points) else []
@@ -165,7 +171,7 @@ def scene_levels(model) -> dict[int, list[Level]]:
 def object_base(model, obj) -> float | None:
     """World z of the object's lowest point: its solid's (the carved underside, which observed points stop short
     of), but not below a surface it stands on (the carving cannot see under it, into a shelf's board)."""
-    from dream2real.imagination.poses import solid_points
+    from dream2real.perception.model import solid_points
 
     if not len(obj.points):
         return None
