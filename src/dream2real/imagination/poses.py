@@ -68,8 +68,21 @@ class Workspace:
         return {"min": self.lo.round(5).tolist(), "max": self.hi.round(5).tolist(), "source": self.source}
 
 
-def default_workspace(model: SceneModel, movable: ObjectModel, cfg: ImagineConfig) -> Workspace:
-    """Explicit config > ``model.config['workspace']`` > support bounds trimmed around the objects."""
+def goal_reach(task) -> float:
+    """How far beyond the objects the task's goal may lie (metres): a metric offset's distance, 35 cm for "far
+    from"; 0 for goals next to an object."""
+    reach = 0.0
+    for c in getattr(task, "constraints", None) or []:
+        if c.type in ("offset", "displaced"):
+            reach = max(reach, float(c.params.get("distance", 0.0)))
+        elif c.type == "away_from":
+            reach = max(reach, 0.35)
+    return reach
+
+
+def default_workspace(model: SceneModel, movable: ObjectModel, cfg: ImagineConfig, task=None) -> Workspace:
+    """Explicit config > ``model.config['workspace']`` > support bounds trimmed around the objects (with room for
+    the task's goal: :func:`goal_reach`)."""
     ws = cfg.workspace
     source = "config"
     if ws is None:
@@ -93,7 +106,8 @@ def default_workspace(model: SceneModel, movable: ObjectModel, cfg: ImagineConfi
         slo, shi = np.full(2, -np.inf), np.full(2, np.inf)
     if pts:
         allp = np.concatenate(pts)[:, :2]
-        margin = max(0.1, float(movable.size[:2].max()))  # room for goals beside or some way off the outermost
+        # room for goals beside the outermost object, or as far off as the task asks
+        margin = max(0.1, float(movable.size[:2].max())) + goal_reach(task)
         olo, ohi = allp.min(0) - margin, allp.max(0) + margin
         lo, hi = np.maximum(slo, olo), np.minimum(shi, ohi)
     else:
@@ -221,7 +235,7 @@ def task_rotations(model: SceneModel, movable: ObjectModel, task) -> np.ndarray 
 def build_grid(model: SceneModel, movable: ObjectModel, cfg: ImagineConfig, task=None) -> CandidateGrid:
     if not len(movable.points):
         raise UserError(f"movable object {movable.name!r} has no points in the scene model; rebuild it")
-    ws = default_workspace(model, movable, cfg)
+    ws = default_workspace(model, movable, cfg, task)
     c = movable.centroid.astype(np.float64)
     q = movable.points.astype(np.float64) - c
     goal_rots = task_rotations(model, movable, task) if cfg.orientations == "auto" else None
