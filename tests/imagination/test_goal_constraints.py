@@ -123,3 +123,15 @@ def test_a_part_perception_cannot_find_is_an_error():
     scene = build_scene()
     with pytest.raises(UserError, match="no handle"):
         best(scene, [Relation("facing", [], {"part": "handle", "direction": "left"})], movable=1)
+
+
+def test_workspace_makes_room_for_the_goal():
+    from dream2real.imagination.poses import default_workspace, goal_reach
+
+    scene = build_scene()
+    scene.config = {}  # no fixed workspace: the support's bounds trimmed around the objects
+    near = default_workspace(scene, scene.object(1), ImagineConfig(), task([Relation("near", [2])]))
+    far = default_workspace(scene, scene.object(1), ImagineConfig(), task([Relation("away_from", [2])]))
+    assert goal_reach(task([Relation("offset", [2], {"direction": "left", "distance": 0.2})])) == 0.2
+    assert np.all(far.lo[:2] <= near.lo[:2]) and np.all(far.hi[:2] >= near.hi[:2])
+    assert np.any(far.hi[:2] - far.lo[:2] > near.hi[:2] - near.lo[:2])
