@@ -46,6 +46,17 @@ def objects_path(scan: Path, override: Path | None) -> Path:
     return path
 
 
+def _view(scan: Path):
+    """Left and front as the scan's first camera sees them (the scene model's poses), else the default."""
+    from dream2real.frame import ViewFrame
+
+    try:
+        poses = json.loads((scan / "scene_model" / "model.json").read_text())["poses"]
+        return ViewFrame.from_poses(poses)
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
 def run(args: argparse.Namespace) -> int:
     from dream2real.config import Dream2RealConfig
     from dream2real.language import load_objects, parse_instruction
@@ -54,7 +65,8 @@ def run(args: argparse.Namespace) -> int:
 
     lang = from_args(Dream2RealConfig, args)[0].language
     objects = load_objects(objects_path(Path(args.scan), args.objects))
-    spec = parse_instruction(args.instruction, objects, parser=lang.parser, **lang.options())
+    spec = parse_instruction(args.instruction, objects, parser=lang.parser, view=_view(Path(args.scan)),
+                             **lang.options())
     data = spec.to_dict()
     for w in spec.warnings:
         print(f"dream2real parse: warning: {w}", file=sys.stderr)
