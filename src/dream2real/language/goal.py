@@ -19,7 +19,7 @@ DIRECTIONAL = {"left_of": "left", "right_of": "right", "in_front_of": "front", "
 _OTHERS = ("other", "others", "rest", "remaining", "everything", "all")
 
 
-def _named(message: str, g: Grounder) -> str:
+def with_names(message: str, g: Grounder) -> str:
     """A message with resolved placeholders (``@3``) written as the objects' names."""
     return re.sub(r"@(\d+)", lambda m: g.by_id[int(m.group(1))].info.name if int(m.group(1)) in g.by_id
                   else m.group(0), message)

@@ -16,6 +16,7 @@ Scores are in [0, 1]. The parser treats two objects within
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -38,6 +39,8 @@ from dream2real.language.text import (
     tokenize,
     typo_budget,
 )
+
+PLACEHOLDER = re.compile(r"^@(\d+)$")  # a referring expression resolved to one object (language.referring)
 
 # Words never used to tell objects apart. Relation words go too ("the bowl on the
 # left"), except those that also describe objects ("lying on its side").
@@ -223,7 +226,7 @@ class Grounder:
         """Every object's match to ``words`` (content words), best first."""
         if not words:
             return []
-        resolved = {int(w[1:]) for w in words if w.startswith("@") and w[1:].isdigit()}
+        resolved = {int(m.group(1)) for w in words if (m := PLACEHOLDER.match(w))}
         if resolved:  # a referring expression already resolved to one object (see language.referring)
             out = [Match(o, 1.0 if o.info.id in resolved else 0.0, 1.0, 1.0) for o in self.objects]
             return sorted(out, key=lambda m: -m.score)

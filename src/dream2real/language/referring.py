@@ -10,7 +10,6 @@ exactly that object, so the rest of the parser sees an unambiguous name. A selec
 
 from __future__ import annotations
 
-import re
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -22,8 +21,6 @@ from dream2real.language.errors import AmbiguityError, GroundingError
 from dream2real.language.grounding import Grounder
 from dream2real.language.objects import ObjectInfo
 from dream2real.language.text import COLOURS, ORDINALS, canon_colour, singular
-
-PLACEHOLDER = re.compile(r"^@(\d+)$")
 
 _SIDE = {"left": "left", "right": "right", "front": "front", "back": "behind", "rear": "behind"}
 _PREFIX = {  # selector word before the noun -> (kind, argument)

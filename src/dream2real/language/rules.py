@@ -26,7 +26,7 @@ from dream2real.language.clauses import read_clauses
 from dream2real.language.cues import RESULTATIVE
 from dream2real.language.embed import get_embedder
 from dream2real.language.errors import AmbiguityError, GroundingError, InstructionError
-from dream2real.language.goal import _named, goal_constraints
+from dream2real.language.goal import goal_constraints, with_names
 from dream2real.language.grounding import GROUND_STOP, Grounded, Grounder
 from dream2real.language.objects import ObjectInfo
 from dream2real.language.patterns import _KIND_TEXT, pattern_members
@@ -171,7 +171,7 @@ class RulesParser:
             tokens = Resolver(g, objects, view, has_goal).rewrite(tokens)
             read = read_clauses(tokens, vocab)
         except InstructionError as e:
-            raise type(e)(_named(str(e), g)) from None
+            raise type(e)(with_names(str(e), g)) from None
         rest = read.text.split()
         try:
             if self._pattern_type(rest, g) or relation_spans(rest) or not read.clauses:
@@ -185,7 +185,7 @@ class RulesParser:
                 parsed = _Parsed(moved.ids[0], [], "", moved.score, moved.warnings)
             parsed.constraints = goal_constraints(parsed, read.clauses, g, objects)
         except InstructionError as e:
-            raise type(e)(_named(str(e), g)) from None
+            raise type(e)(with_names(str(e), g)) from None
         if not parsed.relation:
             parsed.relation = parsed.constraints[0].type
         return parsed
