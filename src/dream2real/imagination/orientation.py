@@ -149,12 +149,8 @@ def object_axes(points: np.ndarray, surface: np.ndarray | None = None, normals: 
 
 def _handle(q: np.ndarray, up: np.ndarray) -> np.ndarray | None:
     """The horizontal (perpendicular to ``up``) direction the object reaches furthest in beyond its body."""
-    s = q @ up
-    flat = q - np.outer(s, up)
-    e1 = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(up, e1)
-    xy = np.stack([flat @ e1, flat @ e2], 1)
+    e1, e2 = _basis(up)
+    xy = np.stack([q @ e1, q @ e2], 1)  # the part along ``up`` projects to nothing
     # the body's centre: a circle fitted to the outline (the mean and the median lean toward the handle)
     M = np.stack([xy[:, 0], xy[:, 1], np.ones(len(xy))], 1)
     sol, *_ = np.linalg.lstsq(M, (xy ** 2).sum(1), rcond=None)

@@ -18,6 +18,7 @@ import numpy as np
 from dream2real.frame import ViewFrame
 from dream2real.language.clauses import LEVEL_NOUNS
 from dream2real.language.errors import AmbiguityError, GroundingError
+from dream2real.language.goal import on_table
 from dream2real.language.grounding import Grounder
 from dream2real.language.objects import ObjectInfo
 from dream2real.language.text import COLOURS, ORDINALS, canon_colour, singular
@@ -229,7 +230,7 @@ class Resolver:
         if o.bottom is None or o.centroid is None:
             return False
         if where in (["table"], ["tabletop"]) and "table" not in self.vocab:
-            return o.bottom - self.floor < 0.012
+            return on_table(o, self.floor)
         try:
             ref = self.g.one(" ".join(where), where, exclude={i}).ids[0]
         except (GroundingError, AmbiguityError):

@@ -140,7 +140,7 @@ def scene_levels(model) -> dict[int, list[Level]]:
     """Per object id: the levels it offers, lowest first: its own (a box's lid, a tray's floor) and, for
     furniture segmented into the background (a shelf's boards), the background's raised levels under its
     footprint. Deterministic, so the language and imagination stages see the same levels."""
-    cache = getattr(model, "_levels_cache", None)
+    cache = model.__dict__.get("_levels_cache")  # computed once per scene model
     if cache is not None:
         return cache
     from dream2real.perception.model import support_height
@@ -161,10 +161,7 @@ def scene_levels(model) -> dict[int, list[Level]]:
                 continue
             merged.append(lv)
         out[o.id] = mark_covered(merged)
-    try:
-        model._levels_cache = out
-    except AttributeError:
-        pass
+    model.__dict__["_levels_cache"] = out
     return out
 
 

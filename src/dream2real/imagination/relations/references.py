@@ -9,7 +9,7 @@ import numpy as np
 
 from dream2real.errors import UserError
 from dream2real.imagination.relations.base import NO_REFERENCE, PATTERN_RELATIONS, RELATIONS, RelationContext
-from dream2real.imagination.relations.geometry import RefBox, amodal_offset, footprint, horizontal, pattern_members
+from dream2real.imagination.relations.geometry import RefBox, amodal_offset, footprint, pattern_members
 from dream2real.imagination.relations.pattern import lattice_gaps
 from dream2real.perception.model import SceneModel
 
@@ -51,14 +51,7 @@ class RelationGeometry:
         self.hulls = [footprint(o.points) for o in objs[:1]] + [None] * max(0, len(objs) - 1)
         if pattern and len(self.refs) > 2:
             self.refs = pattern_members(self.refs)
-        cam = model.poses[0]
-        eye = cam[:3, 3]
-        axis = cam[:3, 2]
-        self.right = horizontal(cam[:3, 0], np.array([0.0, -1.0]))
-        self.overhead = abs(axis[2]) > np.cos(np.deg2rad(30))
-        down = horizontal(cam[:3, 1], np.array([-1.0, 0.0]))
-        self.eye = eye
-        self.image_down = down
+        self.right = np.asarray(self.view.right)  # the robot's view: dream2real.frame, shared with the parser
 
     def references_stand(self) -> bool:
         """A row of references that are taller than wide (bottles standing): the movable should stand too."""
@@ -72,15 +65,12 @@ class RelationGeometry:
         if word in ("front", "behind") and ref is not None:
             f = self.front_dir(ref)
             return f if word == "front" else -f
-        return -self.right if word == "left" else self.right if word == "right" else \
-            self.image_down if word == "front" else -self.image_down
+        return self.view.direction(word)
 
     def front_dir(self, ref: RefBox) -> np.ndarray:
         """Horizontal unit direction of *in front of* ``ref``: toward the first camera (for a near-overhead
         one, toward the bottom of its image, where the robot stands)."""
-        if self.overhead:
-            return self.image_down
-        return horizontal(self.eye[:2] - ref.centroid[:2], self.image_down)
+        return self.view.front_of(ref.centroid)
 
     def cached(self, key: Any, compute: Callable[[], V]) -> V:
         """``compute()`` once per task (the references do not change between score calls)."""
