@@ -12,7 +12,7 @@ from dream2real.benchmark.runner import BenchConfig, all_keys, run_benchmark
 from dream2real.benchmark.store import ResultsStore, RunRow
 from dream2real.benchmark.tasks import select_tasks
 from dream2real.errors import UserError
-from tests.helpers import assert_one_line_error, run_cli
+from tests.helpers import assert_one_line_error, optional_module, run_cli
 
 STUB = "tests.benchmark.stubs:fake_group"
 
@@ -84,7 +84,7 @@ def test_local_worker_processes(tmp_path: Path) -> None:
 
 
 def test_ray_backend(tmp_path: Path) -> None:
-    pytest.importorskip("ray", reason="Ray is not installed (optional back-end)")
+    optional_module("ray", "ray")
     out = tmp_path / "bench"
     res = run_benchmark(_cfg(out, workers=2, backend="ray"))
     assert res["runs"] == 8

@@ -479,6 +479,30 @@ def test_folder_one_frame(tmp_path, capsys):
     np.testing.assert_array_equal(scan.rgb(0), render(POSES[0])[0])  # PNG colour is copied exactly
 
 
+@pytest.mark.parametrize("names", [("color.png", "depth.png"), ("rgb.png", "depth.png"), ("image.png", "depth.png"),
+                                   ("color_0.png", "depth_0.png"), ("image1.jpg", "depth1.png")])
+def test_folder_natural_single_capture_names(tmp_path, names):
+    src = tmp_path / "capture"
+    src.mkdir()
+    rgb, depth = render(POSES[0])
+    colour_name, depth_name = names
+    Image.fromarray(rgb).save(src / colour_name, quality=95)
+    save_png16(src / depth_name, raw_depth(depth, 1000))
+    (src / "camera_params.json").write_text(json.dumps(
+        {"img_width": W, "img_height": H, "fx": INTR.fx, "fy": INTR.fy, "x_offset": INTR.cx, "y_offset": INTR.cy}))
+    out = import_scan("folder", src, tmp_path / "scan")
+    check_geometry(out, 1, world_offset=POSES[0])
+
+
+def test_folder_two_unnumbered_colour_images(tmp_path, capsys):
+    src = write_folder(tmp_path / "frames")
+    for name in ("color.png", "rgb.png"):
+        save_rgb(src / name, render(POSES[0])[0])
+    out = tmp_path / "scan"
+    rc, _, err = run_cli(capsys, "folder", src, "--out", out)
+    assert_clean_failure(rc, err, out, "one unnumbered frame")
+
+
 def test_folder_subfolders_fixed_camera(tmp_path):
     src = tmp_path / "frames"
     rgb, depth = render(POSES[0])
@@ -700,7 +724,7 @@ def test_colour_without_depth(tmp_path, capsys):
     (src / "000001-depth.png").unlink()
     out = tmp_path / "scan"
     rc, _, err = run_cli(capsys, "folder", src, "--out", out)
-    assert_clean_failure(rc, err, out, "000001-color.png", "no matching depth")
+    assert_clean_failure(rc, err, out, "000001-color.png", "no depth image", "000000-depth.png")
 
 
 def test_missing_intrinsics_folder(tmp_path, capsys):

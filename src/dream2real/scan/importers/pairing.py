@@ -17,9 +17,13 @@ _DEPTH_TOKENS = ("depth",)
 
 
 def _pair_key(stem: str) -> str:
-    """'000000-color' -> '000000', 'rgb_0001' -> '0001', 'frame-000000.depth' -> 'frame-000000'."""
+    """'000000-color' -> '000000', 'rgb_0001' -> '0001', 'frame-000000.depth' -> 'frame-000000'.
+
+    A name that is only the kind word ('color', 'rgb', 'image', 'depth') is the empty key: one capture
+    saved as color.png + depth.png is a pair.
+    """
     key = re.sub(r"(?i)(colour|color|rgb|images?|img|depth)", "", stem)
-    return re.sub(r"^[-_.\s]+|[-_.\s]+$", "", key) or stem
+    return re.sub(r"^[-_.\s]+|[-_.\s]+$", "", key)
 
 
 def _is_kind(name: str, tokens: tuple[str, ...]) -> bool:
@@ -71,7 +75,8 @@ def _pair(colors: list[Path], depths: list[Path], where: str, log: ImportLog,
         for p in files:
             k = _pair_key(p.stem)
             if k in m:
-                raise ScanError(f"{where}: {m[k].name} and {p.name} are both frame {k!r}; keep one")
+                frame = f"frame {k!r}" if k else "the one unnumbered frame"
+                raise ScanError(f"{where}: {m[k].name} and {p.name} are both {frame}; keep one")
             m[k] = p
     if set(cmap) == set(dmap):
         keys = sorted(cmap, key=natural_key)
@@ -82,8 +87,14 @@ def _pair(colors: list[Path], depths: list[Path], where: str, log: ImportLog,
                         sorted(depths, key=lambda p: natural_key(p.name)), strict=True))
     lone_c = sorted(set(cmap) - set(dmap), key=natural_key)
     lone_d = sorted(set(dmap) - set(cmap), key=natural_key)
+    seen = f"colour: {_names(colors)}; depth: {_names(depths)}"
     if lone_c:
-        raise ScanError(f"colour image {cmap[lone_c[0]]} has no matching depth image "
-                        f"({len(colors)} colour vs {len(depths)} depth images in {where})")
-    raise ScanError(f"depth image {dmap[lone_d[0]]} has no matching colour image "
-                    f"({len(colors)} colour vs {len(depths)} depth images in {where})")
+        raise ScanError(f"colour image {cmap[lone_c[0]].name} in {where} has no depth image of the same name "
+                        f"with 'depth' for the colour word (saw {seen})")
+    raise ScanError(f"depth image {dmap[lone_d[0]].name} in {where} has no colour image of the same name "
+                    f"with a colour word for 'depth' (saw {seen})")
+
+
+def _names(files: list[Path], most: int = 6) -> str:
+    names = sorted((p.name for p in files), key=natural_key)
+    return ", ".join(names[:most]) + (f" and {len(names) - most} more" if len(names) > most else "")

@@ -10,8 +10,6 @@ part-way leaves nothing behind.
 
 from __future__ import annotations
 
-import os
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +29,7 @@ from dream2real.scan.importers.intrinsics import read_intrinsics, resolve_intrin
 from dream2real.scan.importers.lens import ColorRegistration, remap, undistort_maps
 from dream2real.scan.importers.options import CameraSpec, FrameSource, ImportConfig, ImportLog
 from dream2real.scan.importers.poses import read_rigid
+from dream2real.utils.progress import counter
 
 
 class _Loader:
@@ -43,11 +42,7 @@ class _Loader:
         self.maps = maps  # undistortion remap (2, H, W), or None
         self.registration, self.intr = registration, intr
         self._cached: tuple[int, np.ndarray, np.ndarray] | None = None
-        self._bar = None
-        if os.environ.get("DREAM2REAL_QUIET", "") not in ("1", "true") and len(sources) > 20:
-            from tqdm.auto import tqdm
-
-            self._bar = tqdm(total=len(sources), desc="importing", file=sys.stderr, leave=False)
+        self._bar = counter(len(sources), "importing") if len(sources) > 20 else None
 
     def get(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         if self._cached is None or self._cached[0] != i:
