@@ -123,6 +123,16 @@ class Pipeline:
         return "# the config this run used: rerun with  dream2real imagine SCAN \"INSTRUCTION\" --config THIS_FILE\n" \
             + yaml.safe_dump(data, sort_keys=False)
 
+    def view(self, scan: Path, out: Path, run_dir: Path | None = None) -> tuple[Path, list[str]]:
+        """A 3D recording (rerun .rrd) of the scan's scene model and, given a run, its candidates, goal and
+        execution; returns the file and notes on what could not be shown."""
+        from dream2real.viewer import ViewInputs, read_run, write_recording
+
+        inp = ViewInputs(self.perceive(scan), Path(scan), run_dir)
+        if run_dir is not None:
+            inp.result, inp.scores, inp.execution = read_run(Path(run_dir))
+        return write_recording(inp, out), inp.notes
+
     def execute(self, scan: Path, run_dir: Path, gif: bool = True) -> dict[str, Any]:
         from dream2real.execution import execute_run
 

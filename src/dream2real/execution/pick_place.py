@@ -93,6 +93,9 @@ class _Placement:
     raise_m: float
 
 
+TOOL_PATH_EVERY = 8  # simulation steps between two recorded tool positions (a few hundred per run)
+
+
 class PickPlace:
     """Runs one pick-and-place in a :class:`SimWorld` (with its robot)."""
 
@@ -105,6 +108,7 @@ class PickPlace:
         self.cid = world.client
         self.cfg = cfg or ExecutionConfig()
         self.frames: list[np.ndarray] = []
+        self.tool_path: list[list[float]] = []  # the tool point every TOOL_PATH_EVERY steps (world, m), for viewers
         self._steps = 0
         self._constraint: int | None = None
         self._cam = None
@@ -166,7 +170,7 @@ class PickPlace:
         return ExecutionResult.from_steps(
             outcome, message, goals_considered=len(goals), grasps_considered=len(grasps), choice=choice, plan=plan,
             trace=trace, measurement=measurement, timings={k: round(v, 4) for k, v in timings.items()},
-            frames=self.frames)
+            frames=self.frames, tool_path=self.tool_path)
 
     # ------------------------------------------------------------------ step 1: grasp choice
     def grasp_candidates(self, points: np.ndarray, normals: np.ndarray) -> list[GraspCandidate]:
@@ -410,6 +414,8 @@ class PickPlace:
         for _ in range(n):
             self.p.stepSimulation(physicsClientId=self.cid)
             self._steps += 1
+            if self._steps % TOOL_PATH_EVERY == 0:
+                self.tool_path.append(np.round(self.robot.tool_pose()[:3, 3], 4).tolist())
             if self.cfg.gif_every and self._steps % self.cfg.gif_every == 0:
                 self._record()
 

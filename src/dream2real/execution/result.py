@@ -160,6 +160,7 @@ class ExecutionResult:
     orientation_error_deg: float | None = None
     object_body: int | None = None
     final_arm: str = "home"
+    tool_path: list[list[float]] = field(default_factory=list, repr=False)  # the tool point over the run (m)
     frames: list[np.ndarray] = field(default_factory=list, repr=False)
 
     def __post_init__(self) -> None:
@@ -170,10 +171,12 @@ class ExecutionResult:
                    choice: GraspChoice | None = None, plan: MotionPlan | None = None,
                    trace: ExecutionTrace | None = None, measurement: Measurement | None = None,
                    timings: dict[str, float] | None = None,
-                   frames: list[np.ndarray] | None = None) -> ExecutionResult:
+                   frames: list[np.ndarray] | None = None,
+                   tool_path: list[list[float]] | None = None) -> ExecutionResult:
         """The record of a run from the results of the steps it got through (None: not reached)."""
         res = cls(outcome, message, goals_considered=goals_considered, grasps_considered=grasps_considered,
-                  timings=dict(timings or {}), frames=frames if frames is not None else [])
+                  timings=dict(timings or {}), frames=frames if frames is not None else [],
+                  tool_path=list(tool_path or []))
         if choice is not None:
             res.grasp = choice.record()
             res.goal_index = choice.goal_index
