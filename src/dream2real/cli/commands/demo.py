@@ -61,6 +61,16 @@ def _index_html(run_dir: Path, summary: list[str]) -> None:
     _replace_file(report, text.encode())
 
 
+def _view(pipe, scan_dir: Path, run_dir: Path) -> bool:
+    """The run's 3D recording, where the rerun viewer's library is installed (the `view` extra)."""
+    import importlib.util
+
+    if importlib.util.find_spec("rerun") is None:
+        return False
+    pipe.view(scan_dir, run_dir / "view.rrd", run_dir)
+    return True
+
+
 def run(args: argparse.Namespace) -> int:
     from dream2real.config import Dream2RealConfig
     from dream2real.errors import UserError
@@ -122,6 +132,7 @@ def run(args: argparse.Namespace) -> int:
         _stage("5/5 executing with the simulated Panda (grasp, IK, RRT-Connect, place) ...")
         rec = pipe.execute(scan_dir, run_dir, gif=not args.no_gif)
         _stage(f"    executed in {time.perf_counter() - t0:.1f} s")
+        viewed = _view(pipe, scan_dir, run_dir)
         from dream2real.cli.commands.execute import add_execution_summary
 
         summary = [f"instruction: {instruction}", f"scene: {scene.name}, {views} views",
@@ -130,5 +141,7 @@ def run(args: argparse.Namespace) -> int:
         _index_html(run_dir, summary)
     print("\n".join(summary))
     print(f"report: {out / 'run' / 'report.html'}")
+    if viewed:
+        print(f"3D view: {out / 'run' / 'view.rrd'} (open with: rerun {out / 'run' / 'view.rrd'})")
     sys.stdout.flush()
     return 0 if rec["outcome"] == Outcome.SUCCESS else 1
