@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 from pathlib import Path
 from types import SimpleNamespace
@@ -61,7 +62,13 @@ def test_demo_end_to_end_with_stand_in_stages(tmp_path: Path, capsys, monkeypatc
             "movable": {"id": 1, "name": "box"}, "topk": [result.tolist()]}))
         (out / "heatmap.png").write_bytes(b"\x89PNG\r\n\x1a\n")
 
-    for name, fn in (("perceive", perceive), ("parse", parse), ("imagine", imagine), ("write", write)):
+    def view(self, scan, out, run_dir=None):
+        seen["view"] = (Path(out).name, Path(run_dir).name)
+        Path(out).write_bytes(b"rrd")
+        return Path(out), []
+
+    for name, fn in (("perceive", perceive), ("parse", parse), ("imagine", imagine), ("write", write),
+                     ("view", view)):
         monkeypatch.setattr(Pipeline, name, fn)
     monkeypatch.setattr(run_mod, "load_movable_surface", lambda *a: surface)
     out = tmp_path / "demo"
@@ -79,3 +86,5 @@ def test_demo_end_to_end_with_stand_in_stages(tmp_path: Path, capsys, monkeypatc
     for name in ("before.png", "after.png", "heatmap.png"):
         assert name in report
     assert "[demo] 5/5" in text and "report:" in text
+    if importlib.util.find_spec("rerun") is not None:  # the view extra: the demo writes the 3D recording
+        assert seen["view"] == ("view.rrd", "run") and (out / "run" / "view.rrd").is_file() and "3D view:" in text
