@@ -17,9 +17,11 @@ from tests.helpers import assert_one_line_error, run_cli
 APPLE = "put the apple inside the blue and white bowl"
 BANANA = "put the banana beside the blue and white bowl"
 # goals of these instructions on this scan, computed with the code before the pipeline was unified (one
-# wiring per entry point); the same scan, instruction and config must still give them
+# wiring per entry point); the same scan, instruction and config must still give them. The banana's was
+# moved (to another spot beside the bowl, judged a success) when perception's floor height went from 4 to
+# 1.2 mm (objects' bottoms gained a few points)
 PINNED = {APPLE: ([0.117576, 0.119732, 0.049766], ["--grid", "shopping"]),
-          BANANA: ([-0.01322, 0.042995, 0.028149], [])}
+          BANANA: ([0.114915, 0.277576, 0.028092], [])}
 
 
 @pytest.fixture(scope="module")

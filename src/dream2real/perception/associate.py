@@ -194,6 +194,8 @@ def associate(views: list[View], support: Support, seg0: Segmentation, intr: Int
         del points[oid]
     structure = fold_slivers(points, structure, support, len(views) > 1)
     merge_contained(points, support, first_seen, border)
+    join_lying_pieces(points, support, first_seen, border)
+    attach_side_parts(points, structure, support, first_seen, border)
     structure = absorb_structure(points, structure)
     labels = label_views(views, support, points, structure, tau)
     # objects never labelled anywhere (swallowed by a neighbour) disappear; renumber 1..K in first-seen order
@@ -243,8 +245,12 @@ def _sliver(p: np.ndarray, support: Support, multi_view: bool) -> bool:
             return True
     if multi_view and len(p) < 2000:
         q = p.astype(np.float64)
-        ev3 = np.linalg.eigvalsh(np.cov((q - q.mean(0)).T))
-        return float(np.sqrt(max(ev3[0], 0.0))) < 0.0015
+        ev3, axes = np.linalg.eigh(np.cov((q - q.mean(0)).T))
+        if float(np.sqrt(max(ev3[0], 0.0))) < 0.0015:
+            # flat, but lying flat on a support (thin along the support's normal, resting on it): a fork,
+            # a spoon, a sheet of card is an object; the slivers above are upright (sides, panels)
+            lying = abs(float(axes[:, 0] @ support.plane[:3])) > 0.9 and _rests(p, support, tol=0.015)
+            return not lying
     return False
 
 
@@ -315,6 +321,99 @@ def merge_contained(points: dict[int, np.ndarray], support: Support, first_seen:
                 del points[b]
                 merged.add(b)
                 break
+
+
+def _lying(p: np.ndarray, support: Support) -> bool:
+    """Flat on the main support: under 2 cm tall, resting on it."""
+    h = support.height(p)
+    return float(np.ptp(h)) < 0.02 and float(np.percentile(h, 2)) < 0.015
+
+
+def _axes_2d(p2: np.ndarray) -> tuple[float, float]:
+    """Standard deviations of 2-D points along their minor and major principal axes."""
+    if len(p2) < 3:
+        return 0.0, 0.0
+    ev = np.linalg.eigvalsh(np.cov((p2 - p2.mean(0)).T))
+    return float(np.sqrt(max(ev[0], 0.0))), float(np.sqrt(max(ev[1], 0.0)))
+
+
+def join_lying_pieces(points: dict[int, np.ndarray], support: Support, first_seen: dict[int, int],
+                      border: dict[int, bool], gap: float = 0.015) -> None:
+    """Join pieces of one thin object lying flat, cut apart where it is too thin or too low to see (a spoon's
+    neck between its bowl and handle, a fork's tines): two pieces lying flat on the support, within ``gap`` of
+    each other, join when together they make one long, narrow footprint (end to end, in line). Side by side
+    (two forks), at an angle, or round (two coins) the union is wider than either piece and they stay apart."""
+    def stats(o: int) -> tuple[np.ndarray, float, float]:
+        p2 = support.to_plane2d(points[o]).astype(np.float64)
+        return (p2, *_axes_2d(p2))
+
+    changed = True
+    while changed:
+        changed = False
+        flat = sorted((o for o in points if _lying(points[o], support)), key=lambda o: -len(points[o]))
+        info = {o: stats(o) for o in flat}
+        for i, a in enumerate(flat):
+            for b in flat[i + 1:]:
+                (pa, mina, maja), (pb, minb, majb) = info[a], info[b]
+                d, _ = cKDTree(pa).query(pb, k=1, distance_upper_bound=gap)
+                if not np.isfinite(d).any():
+                    continue
+                mn, mj = _axes_2d(np.concatenate([pa, pb]))
+                if mj > max(maja, majb) and mn <= 1.25 * max(mina, minb) and mj >= 3.0 * mn:
+                    points[a] = np.concatenate([points[a], points.pop(b)])
+                    first_seen[a] = min(first_seen.get(a, 0), first_seen.get(b, 0))
+                    border[a] = border.get(a, False) or border.get(b, False)
+                    changed = True
+                    break
+            if changed:
+                break
+
+
+def attach_side_parts(points: dict[int, np.ndarray], structure: np.ndarray, support: Support,
+                      first_seen: dict[int, int], border: dict[int, bool]) -> None:
+    """Fold a small piece standing out of the side of a larger object into it (a mug's handle, a jug's spout,
+    cut off where it meets the body at a depth jump seen from above).
+
+    Such a piece touches the object (within 1.5 cm: the points are a few mm apart), is much smaller (at most
+    a tenth), stays within its height, lies mostly outside its footprint, and rests on nothing of its own:
+    not on the table, a support surface or the scene structure (a board perception did not find as a
+    surface). An object standing beside another rests on something."""
+    from dream2real.perception.geometry import convex_hull_2d, points_in_hull
+
+    s_tree = cKDTree(structure) if len(structure) else None
+    n = support.plane[:3].astype(np.float32)
+    ids = sorted(points, key=lambda o: len(points[o]))
+    for b in ids:
+        if b not in points:
+            continue
+        pb = points[b]
+        hb = support.height(pb)
+        lo, hi = float(np.percentile(hb, 2)), float(hb.max())
+        if _rests(pb, support, tol=0.015):
+            continue
+        bottom = pb[hb < lo + 0.006]
+        if s_tree is not None and \
+                np.isfinite(s_tree.query(bottom - 0.01 * n, k=1, distance_upper_bound=0.012)[0]).any():
+            continue  # on the structure
+        best, best_d = None, 0.015
+        for a in points:
+            pa = points[a]
+            if a == b or len(pb) > 0.1 * len(pa):
+                continue
+            ha = support.height(pa)
+            if lo < float(ha.min()) - 0.005 or hi > float(ha.max()) + 0.005:
+                continue
+            d = float(cKDTree(pa).query(pb, k=1, distance_upper_bound=best_d)[0].min())
+            if d >= best_d:
+                continue
+            p2a = support.to_plane2d(pa)
+            hull, _ = convex_hull_2d(p2a[:: max(1, len(p2a) // 3000)])
+            if len(hull) >= 3 and points_in_hull(support.to_plane2d(pb), hull).mean() < 0.5:
+                best, best_d = a, d
+        if best is not None:
+            points[best] = np.concatenate([points[best], points.pop(b)])
+            first_seen[best] = min(first_seen.get(best, 0), first_seen.get(b, 0))
+            border[best] = border.get(best, False) or border.get(b, False)
 
 
 def label_views(views: list[View], support: Support, points: dict[int, np.ndarray], structure: np.ndarray,

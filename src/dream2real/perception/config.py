@@ -77,7 +77,9 @@ class PerceptionConfig:
     views: int = opt(0, "use at most this many views (0: all), spread evenly over the scan", flag="--max-views")
     one_view: bool = opt(False, "D2R-One-View: perceive from the first view only", flag="--one-view")
     # segmentation
-    min_height: float = opt(0.004, "points closer than this to a support plane are support (metres)")
+    # 1.2 mm: cutlery lying flat stands 3-4 mm (2.5 x this) above the table; on a noisy sensor the measured
+    # noise (3 sigma, growing with range) sets the threshold instead
+    min_height: float = opt(0.0012, "points closer than this to a support plane are support (metres), at least")
     min_object_px: int = opt(80, "segments smaller than this (at 640x480; scaled) are dropped")
     max_object_size: float = opt(0.45, "larger segments are scene structure (shelves, walls), not objects")
     colour_split: float = opt(0.22, "RGB distance (0-1) that, with a crease, separates touching objects")

@@ -49,7 +49,7 @@ def build_scene_model(scan: Scan, cfg: PerceptionConfig | None = None) -> SceneM
     from dream2real.perception.fusion import build_object, build_support
     from dream2real.perception.geometry import find_support, make_view, support_frame, transform_view
     from dream2real.perception.labels import LabelContext, make_labeler
-    from dream2real.perception.segment import SEGMENTERS
+    from dream2real.perception.segment import MIN_TOP, SEGMENTERS
 
     cfg = cfg or PerceptionConfig()
     if cfg.voxel_size <= 0 or cfg.voxel_size > 0.05:
@@ -107,7 +107,7 @@ def build_scene_model(scan: Scan, cfg: PerceptionConfig | None = None) -> SceneM
     timings["associate"] = time.perf_counter() - t
     if not assoc.points:
         warn("no objects found on the support surface (is the table empty, or are the objects flatter than "
-             f"{2.5 * support.thr * 1000:.0f} mm?)", notes)
+             f"{MIN_TOP * support.thr * 1000:.0f} mm?)", notes)
 
     t = time.perf_counter()
     labels = [assoc.labels[v.index] for v in views]

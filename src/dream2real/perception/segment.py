@@ -38,6 +38,8 @@ class Segmenter(Protocol):
 
 
 SEGMENTERS: Registry[Segmenter] = Registry("segmenter")
+# a cluster is an object when its top stands this many support thresholds above the support (lower: noise)
+MIN_TOP = 2.5
 
 
 def _scaled_px(cfg: PerceptionConfig, shape: tuple[int, int]) -> int:
@@ -281,7 +283,7 @@ def split_components(view: View, support: Support, intr: Intrinsics, cfg: Percep
     zmean = np.zeros(len(ids))
     np.add.at(zmean, j, view.depth.ravel()[sel].astype(np.float64))
     zmean /= counts[ids]
-    min_top = 2.5 * support.threshold(zmean)  # far away, noise bumps on the table are taller
+    min_top = MIN_TOP * support.threshold(zmean)  # far away, noise bumps on the table are taller
     ext = hi - lo
     over_table = points_in_hull(cen, support.hull, margin=0.03) if len(support.hull) >= 3 \
         else np.ones(len(ids), bool)

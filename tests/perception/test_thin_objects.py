@@ -1,0 +1,67 @@
+"""Thin objects lying flat (cutlery: 3-4 mm above the table) are objects, one each, in a multi-view scan."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+SCENE = {
+    "name": "cutlery",
+    "description": "a fork, a spoon and a knife lying flat beside a mug",
+    "workspace": [-0.25, -0.25, 0.25, 0.25],
+    "scan": {"center": [0.0, 0.0, 0.02], "radius": 0.6, "first_view": "top", "elevations_deg": [70, 50],
+             "azimuth_center_deg": 180, "azimuth_span_deg": 140},
+    "objects": [
+        {"name": "fork", "description": "a black fork",
+         "shape": {"type": "fork", "length": 0.18, "color": [0.2, 0.2, 0.22]},
+         "position": [-0.1, -0.08], "orientation": [0, 0, 20], "tags": ["movable"]},
+        {"name": "spoon", "description": "a blue spoon",
+         "shape": {"type": "spoon", "length": 0.17, "color": [0.1, 0.3, 0.8]},
+         "position": [0.02, 0.1], "orientation": [0, 0, -35], "tags": ["movable"]},
+        {"name": "knife", "description": "a knife", "shape": {"type": "knife", "length": 0.21}, "position": [0.1, -0.1],
+         "orientation": [0, 0, 80], "tags": ["movable"]},
+        {"name": "mug", "description": "a red mug",
+         "shape": {"type": "mug", "radius": 0.04, "height": 0.09, "color": [0.8, 0.2, 0.2]},
+         "position": [0.15, 0.12], "tags": ["movable"]},
+    ],
+}
+
+
+@pytest.fixture(scope="module")
+def cutlery_model(tmp_path_factory):
+    from dream2real.perception import PerceptionConfig, load_or_build
+    from dream2real.sim.scanner import ScanConfig, scan_scene
+    from dream2real.sim.scene import load_scene
+
+    root = tmp_path_factory.mktemp("thin")
+    scene_file = root / "cutlery.yaml"
+    scene_file.write_text(yaml.safe_dump(SCENE))
+    scan = root / "scan"
+    scan_scene(load_scene(str(scene_file)), scan, ScanConfig(views=6, width=480, height=360, camera="free", seed=1))
+    return scan, load_or_build(scan, PerceptionConfig(labels="basic"))
+
+
+def test_each_piece_of_cutlery_is_one_object(cutlery_model):
+    from dream2real.scan.format import load_scan
+
+    scan_dir, model = cutlery_model
+    scan = load_scan(Path(scan_dir))
+    gt = {o["name"]: int(o["id"]) for o in scan.ground_truth()["objects"]}
+    assert len(model.objects) == 4, [o.description for o in model.objects]
+    owners = {}
+    for name, gid in gt.items():
+        inter = np.zeros(256)
+        for v in model.config["used_views"]:
+            sel = scan.mask(v) == gid
+            inter += np.bincount(model.labels[v][sel], minlength=256)[:256]
+        inter[0] = 0
+        assert inter.sum() > 0, f"the {name} is not found"
+        owners[name] = int(inter.argmax())
+        assert inter.max() >= 0.9 * inter.sum(), f"the {name} is split: {np.flatnonzero(inter).tolist()}"
+    assert len(set(owners.values())) == 4, owners
+    for name in ("fork", "spoon", "knife"):  # lying flat: a few mm tall, most of their length long
+        o = model.object(owners[name])
+        assert o.size[2] < 0.02 and max(o.size[:2]) > 0.12, (name, o.size)
