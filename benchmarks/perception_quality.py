@@ -12,9 +12,11 @@ ground truth (evaluation code may read masks/ and scene.json):
 - surface distance: mean distance from the fused mesh's vertices to the true mesh
   (regenerated with dream2real.sim.assets.generate, placed at scene.json's pose), and
   the reverse (true surface -> fused) over the true surface that some view saw;
+- whole objects: true objects split over several perceived ones, perceived objects merging several;
 - time to build the SceneModel.
 
     python benchmarks/perception_quality.py [--scenes shopping pool shelf] [--views 30] [--width 640 --height 480]
+    python benchmarks/perception_quality.py --scans BENCH/scans/open-00* --work /tmp/pq --json pq.json
 """
 
 from __future__ import annotations
@@ -92,6 +94,13 @@ def evaluate(scan_dir: Path, model) -> dict:
         pair = np.bincount((gm * 256 + pm).ravel(), minlength=256 * 256).reshape(256, 256)
         for i, g in enumerate(G):
             inter[i, :, k] = pair[g, P] if P else 0
+    # whole objects: a true object split over several perceived ones (each holding >= 20% of its pixels and
+    # lying mostly on it), and perceived objects that merge several true ones (>= 50% of each)
+    I, gs, ps = inter.sum(2), gsz.sum(1), psz.sum(1)
+    pieces = (I >= 0.2 * gs[:, None]) & (I >= 0.5 * ps[None, :]) if P else np.zeros((len(G), 0), bool)
+    split = [objs[i]["name"] for i in range(len(G)) if pieces[i].sum() >= 2]
+    merged = [[objs[i]["name"] for i in np.flatnonzero(I[:, j] >= 0.5 * gs)] for j in range(len(P))
+              if (I[:, j] >= 0.5 * gs).sum() >= 2]
     union = gsz[:, None, :] + psz[None, :, :] - inter
     iou = np.where(union > 0, inter / np.maximum(union, 1), 0)
     match: dict[int, int] = {}
@@ -124,6 +133,7 @@ def evaluate(scan_dir: Path, model) -> dict:
     comps = [c for _, c in surf.values() if np.isfinite(c)]
     return {
         "gt_objects": len(objs), "perceived": len(P), "recovered": len(match),
+        "missed": [o["name"] for i, o in enumerate(objs) if i not in match], "split": split, "merged": merged,
         "extra_objects": len(P) - len(match),
         "iou_pairs": int(len(pairs)), "iou_ge_0.8": round(float((pairs >= 0.8).mean()) if len(pairs) else 0, 3),
         "iou_mean": round(float(pairs.mean()) if len(pairs) else 0, 3),
@@ -138,6 +148,9 @@ def evaluate(scan_dir: Path, model) -> dict:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenes", nargs="+", default=["shopping", "pool", "shelf"])
+    ap.add_argument("--scans", nargs="+", type=Path, default=None,
+                    help="existing simulated scans instead (e.g. an open-suite bench folder's scans/*): copied into "
+                         "--work without their scene models, then perceived there")
     ap.add_argument("--views", type=int, default=30)
     ap.add_argument("--width", type=int, default=640)
     ap.add_argument("--height", type=int, default=480)
@@ -153,8 +166,17 @@ def main(argv: list[str] | None = None) -> int:
     work = args.work or Path(tempfile.mkdtemp(prefix="d2r-perception-bench-"))
     work.mkdir(parents=True, exist_ok=True)
     results = {}
-    for name in args.scenes:
-        scan_dir = work / f"{name}_{args.views}v_{args.width}"
+    jobs = [(p.name, p) for p in args.scans] if args.scans else [(n, None) for n in args.scenes]
+    for name, src in jobs:
+        if src is not None:
+            import shutil
+
+            scan_dir = work / name
+            if not (scan_dir / "poses.txt").is_file():
+                shutil.copytree(src, scan_dir, ignore=shutil.ignore_patterns("scene_model", "scene_models"),
+                                dirs_exist_ok=True)
+        else:
+            scan_dir = work / f"{name}_{args.views}v_{args.width}"
         if not (scan_dir / "poses.txt").is_file():
             scan_scene(load_scene(name), scan_dir, ScanConfig(views=args.views, width=args.width, height=args.height,
                                                               camera="free"), overwrite=True)
@@ -169,11 +191,20 @@ def main(argv: list[str] | None = None) -> int:
         res["load_average"] = round(os.getloadavg()[0], 1)
         res["timings"] = {k: round(v, 2) for k, v in model.timings.items()}
         results[name] = res
-        print(f"{name:9s} objects {res['recovered']}/{res['gt_objects']} recovered (+{res['extra_objects']} extra)  "
+        print(f"{name:9s} objects {res['recovered']}/{res['gt_objects']} recovered (+{res['extra_objects']} extra, "
+              f"{len(res['split'])} split, {len(res['merged'])} merged)  "
               f"IoU>=0.8 in {100 * res['iou_ge_0.8']:.1f}% of {res['iou_pairs']} pairs (mean {res['iou_mean']:.3f})  "
               f"surface {res['surface_acc_mm']:.2f} mm mean (worst object {res['surface_acc_max_mm']:.2f}), "
               f"completeness {res['surface_comp_mm']:.2f} mm  perceive {build_s:.1f} s wall, {cpu_s:.1f} s CPU "
               f"(load average {res['load_average']})", flush=True)
+    if len(results) > 1:
+        tot = {k: sum(r[k] for r in results.values()) for k in ("gt_objects", "recovered", "extra_objects")}
+        n_split = sum(len(r["split"]) for r in results.values())
+        n_merged = sum(len(r["merged"]) for r in results.values())
+        print(f"all {len(results)} scans: {tot['recovered']}/{tot['gt_objects']} objects found "
+              f"({100 * tot['recovered'] / max(1, tot['gt_objects']):.1f}%), {n_split} split "
+              f"({100 * n_split / max(1, tot['gt_objects']):.1f}%), {n_merged} merged perceived objects, "
+              f"{tot['extra_objects']} extra perceived objects (furniture pieces included)", flush=True)
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + "\n")
     else:
