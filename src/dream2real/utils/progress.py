@@ -1,14 +1,15 @@
 """Progress bars on a terminal only.
 
 A bar redraws itself with carriage returns, which a log file keeps as one endless line, so without a
-terminal on stderr (a pipe, a log, CI) there is no bar: each stage's one status line (the pipeline's
-logger) is what a log shows. ``DREAM2REAL_QUIET=1`` switches bars off on a terminal too.
+terminal on stderr (a pipe, a log, CI) there is no bar but one status line when the stage is done
+("associating views: 15 in 4.2 s"). ``DREAM2REAL_QUIET=1`` silences both.
 """
 
 from __future__ import annotations
 
 import os
 import sys
+import time
 from collections.abc import Iterable, Iterator
 from typing import TypeVar
 
@@ -17,19 +18,30 @@ from tqdm.auto import tqdm
 T = TypeVar("T")
 
 
+def quiet() -> bool:
+    return os.environ.get("DREAM2REAL_QUIET", "") in ("1", "true")
+
+
 def bars_enabled() -> bool:
     """True when progress may be drawn: stderr is a terminal and DREAM2REAL_QUIET is not set."""
-    if os.environ.get("DREAM2REAL_QUIET", "") in ("1", "true"):
-        return False
     isatty = getattr(sys.stderr, "isatty", None)
-    return bool(isatty and isatty())
+    return not quiet() and bool(isatty and isatty())
 
 
 def progress(items: Iterable[T], desc: str, total: int | None = None, enabled: bool | None = None) -> Iterator[T]:
-    """Wrap ``items`` in a tqdm bar on stderr when :func:`bars_enabled` (and ``enabled`` is not False)."""
-    show = bars_enabled() and enabled is not False
-    return iter(tqdm(items, desc=desc, total=total, disable=not show, file=sys.stderr, leave=False,
-                     dynamic_ncols=True))
+    """Iterate ``items`` with a tqdm bar on a terminal, or one status line at the end without one
+    (``enabled=False``: neither)."""
+    if enabled is False or quiet():
+        yield from items
+        return
+    if bars_enabled():
+        yield from tqdm(items, desc=desc, total=total, file=sys.stderr, leave=False, dynamic_ncols=True)
+        return
+    t0, n = time.perf_counter(), 0
+    for item in items:
+        n += 1
+        yield item
+    print(f"{desc}: {n} in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
 
 
 def counter(total: int, desc: str) -> tqdm:
