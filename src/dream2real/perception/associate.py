@@ -279,7 +279,8 @@ def fold_slivers(points: dict[int, np.ndarray], structure: np.ndarray, support: 
 
 def merge_contained(points: dict[int, np.ndarray], support: Support, first_seen: dict[int, int],
                     border: dict[int, bool]) -> None:
-    """Fold pieces that lie inside another object's footprint and are flat, or sit on top of it, into it.
+    """Fold pieces that lie inside another object's footprint and are flat or line it, or sit on top of it,
+    into it.
 
     From above, the floor of an open box or a mug's inside is cut off from the
     walls by the depth jump at the rim; it is flat and lies within the container's
@@ -314,7 +315,15 @@ def merge_contained(points: dict[int, np.ndarray], support: Support, first_seen:
                     and points_in_hull(p2b.mean(0, keepdims=True), hull, margin=0.005)[0]:
                 d, _ = cKDTree(points[a]).query(points[b], k=1, distance_upper_bound=0.02)
                 on_top = bool(np.isfinite(d).any())
-            if (inside >= 0.7 and flat) or on_top:
+            # a container's lining (a mug's or a basket's inside, seen over the rim and cut off from the outside
+            # by the rim's depth jump): inside its footprint, not above it, and its top edge meets the rim. An
+            # object standing in the container has its top away from the walls (an apple, a can), or above them
+            lining = False
+            if not flat and inside >= 0.7 and hb.max() <= ha.max() + 0.005:
+                top = points[b][hb >= np.percentile(hb, 90)]
+                d, _ = cKDTree(points[a]).query(top, k=1, distance_upper_bound=0.01)
+                lining = bool(np.isfinite(d).mean() >= 0.5)
+            if (inside >= 0.7 and flat) or on_top or lining:
                 points[a] = np.concatenate([points[a], points[b]])
                 first_seen[a] = min(first_seen.get(a, 0), first_seen.get(b, 0))
                 border[a] = border.get(a, False) or border.get(b, False)
@@ -324,9 +333,8 @@ def merge_contained(points: dict[int, np.ndarray], support: Support, first_seen:
 
 
 def _lying(p: np.ndarray, support: Support) -> bool:
-    """Flat on the main support: under 2 cm tall, resting on it."""
-    h = support.height(p)
-    return float(np.ptp(h)) < 0.02 and float(np.percentile(h, 2)) < 0.015
+    """Lying flat: under 2 cm tall (on the table, a shelf's board, a cabinet's floor, a tray)."""
+    return float(np.ptp(support.height(p))) < 0.02
 
 
 def _axes_2d(p2: np.ndarray) -> tuple[float, float]:
@@ -340,12 +348,12 @@ def _axes_2d(p2: np.ndarray) -> tuple[float, float]:
 def join_lying_pieces(points: dict[int, np.ndarray], support: Support, first_seen: dict[int, int],
                       border: dict[int, bool], gap: float = 0.015) -> None:
     """Join pieces of one thin object lying flat, cut apart where it is too thin or too low to see (a spoon's
-    neck between its bowl and handle, a fork's tines): two pieces lying flat on the support, within ``gap`` of
-    each other, join when together they make one long, narrow footprint (end to end, in line). Side by side
-    (two forks), at an angle, or round (two coins) the union is wider than either piece and they stay apart."""
-    def stats(o: int) -> tuple[np.ndarray, float, float]:
+    neck between its bowl and handle, a fork's tines): two pieces lying flat at the same height, within ``gap``
+    of each other, join when together they make one long, narrow footprint (end to end, in line). Side by
+    side (two forks), at an angle, or round (two coins) the union is wider than either piece: they stay apart."""
+    def stats(o: int) -> tuple[np.ndarray, float, float, float]:
         p2 = support.to_plane2d(points[o]).astype(np.float64)
-        return (p2, *_axes_2d(p2))
+        return (p2, *_axes_2d(p2), float(np.median(support.height(points[o]))))
 
     changed = True
     while changed:
@@ -354,7 +362,9 @@ def join_lying_pieces(points: dict[int, np.ndarray], support: Support, first_see
         info = {o: stats(o) for o in flat}
         for i, a in enumerate(flat):
             for b in flat[i + 1:]:
-                (pa, mina, maja), (pb, minb, majb) = info[a], info[b]
+                (pa, mina, maja, za), (pb, minb, majb, zb) = info[a], info[b]
+                if abs(za - zb) > 0.01:
+                    continue
                 d, _ = cKDTree(pa).query(pb, k=1, distance_upper_bound=gap)
                 if not np.isfinite(d).any():
                     continue

@@ -8,8 +8,8 @@ on whole segments:
   taller object. It is neither object nor table, and is dropped;
 - looking into a bowl or mug, its inside is seen over the near rim, a depth step away from
   the outer wall; where the rim is thin and blurred the inside and the outside become two
-  segments. Together their top edges trace one circle (the rim), both lie within it, and
-  one of them faces inward or up: that pair is one container. A can standing in a bowl is
+  segments. Together their top edges trace one circle or rectangle (the rim of a bowl, a box),
+  both lie within it, and one of them faces inward or up: that pair is one container. A can standing in a bowl is
   not: it rises above the rim or breaks the circle, and its surface faces outward;
 - an object standing on another (a can on a tin) meets it at a concave crease with little
   colour change, so the links do not cut there. The lower one's top shows as a flat ledge
@@ -135,7 +135,7 @@ def _disk(r: int) -> np.ndarray:
     return x * x + y * y <= r * r
 
 
-def _one_container(lab: np.ndarray, stats: _Stats, a: int, b: int, joined: float = 0.015) -> bool:
+def _one_container(lab: np.ndarray, stats: _Stats, a: int, b: int, joined: float = 0.02) -> bool:
     ma, pa, ha, fa, na = stats.get(lab, a)
     mb, pb, hb, fb, nb = stats.get(lab, b)
     if min(len(pa), len(pb)) < 20:
@@ -153,12 +153,22 @@ def _one_container(lab: np.ndarray, stats: _Stats, a: int, b: int, joined: float
     if band[:len(ha)].sum() < 10 or band[len(ha):].sum() < 10:
         return False
     circ = _fit_circle(f[band])
-    if circ is None:
-        return False
-    c, r = circ
+    if circ is not None:
+        c, r = circ
+
+        def within(fp: np.ndarray) -> np.ndarray:
+            return np.linalg.norm(fp - c, axis=1) <= r + 0.01
+    else:  # a box or a basket: the rim traces a rectangle
+        rect = _fit_rectangle(f[band])
+        if rect is None:
+            return False
+        c, corners = rect
+
+        def within(fp: np.ndarray) -> np.ndarray:
+            return points_in_hull(fp.astype(np.float64), corners, margin=0.01)
     # both inside the rim (a segment behind the container, touching it, lies outside)
     for fp in (fa, fb):
-        if np.mean(np.linalg.norm(fp - c, axis=1) <= r + 0.01) < 0.85:
+        if np.mean(within(fp)) < 0.85:
             return False
     # one of them is the inside: faces up (the floor) or toward the rim's axis (the inner wall)
     for fp, n in ((fa, na), (fb, nb)):
@@ -220,6 +230,46 @@ def _fit_circle(p: np.ndarray, min_r: float = 0.02, max_r: float = 0.2) -> tuple
     if 2 * np.pi - gaps.max() < 2 * np.pi / 3:
         return None
     return c, r
+
+
+def _fit_rectangle(p: np.ndarray, min_side: float = 0.04, max_side: float = 0.5
+                   ) -> tuple[np.ndarray, np.ndarray] | None:
+    """(centre, (4, 2) counter-clockwise corners) of the rectangle a box's rim traces through 2-D points, or
+    None unless the points lie along its edges (not filling it: a rim is a loop) on at least three sides."""
+    if len(p) < 20:
+        return None
+    hull, _ = convex_hull_2d(p)
+    if len(hull) < 3:
+        return None
+    best = None
+    for i in range(len(hull)):  # the minimum-area rectangle has a side along a hull edge
+        e = hull[(i + 1) % len(hull)] - hull[i]
+        n = np.linalg.norm(e)
+        if n < 1e-9:
+            continue
+        u = e / n
+        R = np.array([u, [-u[1], u[0]]])
+        q = p @ R.T
+        lo, hi = q.min(0), q.max(0)
+        area = float(np.prod(hi - lo))
+        if best is None or area < best[0]:
+            best = (area, R, lo, hi)
+    _, R, lo, hi = best
+    side = hi - lo
+    if side.min() < min_side or side.max() > max_side:
+        return None
+    q = p @ R.T
+    # distance of each point to the nearest edge; which edge it is near
+    d = np.stack([q[:, 0] - lo[0], hi[0] - q[:, 0], q[:, 1] - lo[1], hi[1] - q[:, 1]], axis=1)
+    near = d.min(1)
+    tol = max(0.004, 0.1 * float(side.min()))
+    if float(np.sqrt(np.mean(near * near))) > tol:
+        return None
+    edge = d.argmin(1)
+    if len({int(k) for k in np.unique(edge[near <= tol]) if (edge[near <= tol] == k).sum() >= 5}) < 3:
+        return None
+    corners = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]]) @ R
+    return corners.mean(0), corners
 
 
 def _stacked_top(m: np.ndarray, stats: _Stats, k: int, min_ledge: float = 0.025, min_rise: float = 0.05
