@@ -346,7 +346,7 @@ def _axes_2d(p2: np.ndarray) -> tuple[float, float]:
 
 
 def join_lying_pieces(points: dict[int, np.ndarray], support: Support, first_seen: dict[int, int],
-                      border: dict[int, bool], gap: float = 0.015) -> None:
+                      border: dict[int, bool], gap: float = 0.03) -> None:
     """Join pieces of one thin object lying flat, cut apart where it is too thin or too low to see (a spoon's
     neck between its bowl and handle, a fork's tines): two pieces lying flat at the same height, within ``gap``
     of each other, join when together they make one long, narrow footprint (end to end, in line). Side by
@@ -363,7 +363,7 @@ def join_lying_pieces(points: dict[int, np.ndarray], support: Support, first_see
         for i, a in enumerate(flat):
             for b in flat[i + 1:]:
                 (pa, mina, maja, za), (pb, minb, majb, zb) = info[a], info[b]
-                if abs(za - zb) > 0.01:
+                if abs(za - zb) > 0.015:
                     continue
                 d, _ = cKDTree(pa).query(pb, k=1, distance_upper_bound=gap)
                 if not np.isfinite(d).any():

@@ -323,6 +323,24 @@ def find_support(view: View, min_height: float, rng: np.random.Generator | None 
     return sup
 
 
+def extend_table_hull(views: list[View], support: Support, per_view: int = 20000) -> None:
+    """Grow ``support.hull`` (the table's extent, first measured in the first view) by the table seen in every
+    view: an object standing on a part of the table the first view does not show is still over the table."""
+    n = support.plane[:3].astype(np.float32)
+    parts = [support.hull] if len(support.hull) else []
+    for v in views:
+        h = support.height(v.points)
+        on = v.valid & (np.abs(h) < support.threshold(v.depth)) & ((v.normals @ n) > 0.9)
+        if on.sum() < 500:
+            continue
+        p2 = support.to_plane2d(v.points[on])
+        parts.append(p2[:: max(1, len(p2) // per_view)].astype(np.float64))
+    if parts:
+        hull, _ = convex_hull_2d(np.concatenate(parts))
+        if len(hull) >= 3:
+            support.hull = hull
+
+
 def support_frame(view: View, support: Support, max_tilt_deg: float = 10.0) -> np.ndarray | None:
     """The (4, 4) transform from ``view``'s world frame to a support-aligned one, or None if its z is up already.
 

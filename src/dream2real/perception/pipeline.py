@@ -47,7 +47,13 @@ def build_scene_model(scan: Scan, cfg: PerceptionConfig | None = None) -> SceneM
     """Build the instruction-independent SceneModel of ``scan`` (see docs/PERCEPTION.md)."""
     from dream2real.perception.associate import associate, pose_consistent
     from dream2real.perception.fusion import build_object, build_support
-    from dream2real.perception.geometry import find_support, make_view, support_frame, transform_view
+    from dream2real.perception.geometry import (
+        extend_table_hull,
+        find_support,
+        make_view,
+        support_frame,
+        transform_view,
+    )
     from dream2real.perception.labels import LabelContext, make_labeler
     from dream2real.perception.segment import MIN_TOP, SEGMENTERS
 
@@ -97,6 +103,7 @@ def build_scene_model(scan: Scan, cfg: PerceptionConfig | None = None) -> SceneM
             continue
         kept.append(v)
     views = kept
+    extend_table_hull(views, support)
     timings["support"] = time.perf_counter() - t
 
     t = time.perf_counter()
