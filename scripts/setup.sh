@@ -56,7 +56,7 @@ pip=("$venv/bin/python" -m pip install -q --disable-pip-version-check)
 torch_version=${DREAM2REAL_TORCH:-2.13.0}
 if ! "$venv/bin/python" -c "import torch, sys; sys.exit(torch.__version__.split('+')[0] != '$torch_version')" \
     >/dev/null 2>&1; then
-  say "installing torch $torch_version (CPU build)"
+  say "installing torch $torch_version (the CPU build from download.pytorch.org where it can be reached)"
   # The CPU wheel index first (a few hundred MB instead of a CUDA build of several GB); where that
   # index cannot be reached, pip's own configuration (PyPI, a mirror, a local wheel folder) decides.
   "${pip[@]}" --retries 1 --timeout 15 --index-url https://download.pytorch.org/whl/cpu \
