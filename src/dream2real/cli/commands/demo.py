@@ -142,6 +142,8 @@ def run(args: argparse.Namespace) -> int:
     print("\n".join(summary))
     print(f"report: {out / 'run' / 'report.html'}")
     if viewed:
-        print(f"3D view: {out / 'run' / 'view.rrd'} (open with: rerun {out / 'run' / 'view.rrd'})")
+        from dream2real.cli.commands.view import viewer_binary
+
+        print(f"3D view: {out / 'run' / 'view.rrd'} (open with: {viewer_binary() or 'rerun'} {out / 'run' / 'view.rrd'})")
     sys.stdout.flush()
     return 0 if rec["outcome"] == Outcome.SUCCESS else 1

@@ -28,8 +28,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--open", action="store_true", help="after writing, open the native viewer (needs a display)")
 
 
-def _viewer_binary() -> str | None:
-    here = Path(sys.executable).with_name("rerun")  # installed beside this interpreter (the venv's bin/)
+def viewer_binary() -> str | None:
+    """The rerun viewer's command: beside this interpreter (a venv's bin/), else on the PATH."""
+    here = Path(sys.executable).with_name("rerun")
     return str(here) if here.is_file() else shutil.which("rerun")
 
 
@@ -58,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     for n in notes:
         print(f"note: {n}", file=sys.stderr)
     print(f"wrote {describe(path)}")
-    viewer = _viewer_binary()
+    viewer = viewer_binary()
     if args.serve or args.open:
         if viewer is None:
             raise UserError("the rerun viewer binary is not installed (pip install rerun-sdk); the recording is "
