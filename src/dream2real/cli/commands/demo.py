@@ -144,6 +144,7 @@ def run(args: argparse.Namespace) -> int:
     if viewed:
         from dream2real.cli.commands.view import viewer_binary
 
-        print(f"3D view: {out / 'run' / 'view.rrd'} (open with: {viewer_binary() or 'rerun'} {out / 'run' / 'view.rrd'})")
+        rrd = out / "run" / "view.rrd"
+        print(f"3D view: {rrd} (open with: {viewer_binary() or 'rerun'} {rrd})")
     sys.stdout.flush()
     return 0 if rec["outcome"] == Outcome.SUCCESS else 1
