@@ -295,15 +295,15 @@ def merge_contained(points: dict[int, np.ndarray], support: Support, first_seen:
         h = support.height(p)
         p2 = support.to_plane2d(p)
         hull, _ = convex_hull_2d(p2[:: max(1, len(p2) // 3000)])
-        stats[o] = (p2, h, hull)
+        stats[o] = (p2, h, hull, p)  # as they were: a merge grows points[a], never these
     merged: set[int] = set()
     for b in reversed(ids):  # smallest first
-        p2b, hb, _ = stats[b]
+        p2b, hb, _, pb = stats[b]
         flat = float(np.ptp(hb)) <= 0.015
         for a in ids:
             if a == b or a in merged or len(points[a]) <= len(points[b]):
                 continue
-            p2a, ha, hull = stats[a]
+            p2a, ha, hull, _ = stats[a]
             if len(hull) < 3:
                 continue
             inside = points_in_hull(p2b, hull, margin=0.005).mean()
@@ -320,7 +320,7 @@ def merge_contained(points: dict[int, np.ndarray], support: Support, first_seen:
             # object standing in the container has its top away from the walls (an apple, a can), or above them
             lining = False
             if not flat and inside >= 0.7 and hb.max() <= ha.max() + 0.005:
-                top = points[b][hb >= np.percentile(hb, 90)]
+                top = pb[hb >= np.percentile(hb, 90)]
                 d, _ = cKDTree(points[a]).query(top, k=1, distance_upper_bound=0.01)
                 lining = bool(np.isfinite(d).mean() >= 0.5)
             if (inside >= 0.7 and flat) or on_top or lining:
