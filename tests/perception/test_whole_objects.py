@@ -1,4 +1,5 @@
-"""Thin objects lying flat (cutlery: 3-4 mm above the table) are objects, one each, in a multi-view scan."""
+"""Whole objects across views: thin objects lying flat (cutlery, 3-4 mm above the table) are one object each;
+a container's lining joins its walls."""
 
 from __future__ import annotations
 
@@ -65,3 +66,27 @@ def test_each_piece_of_cutlery_is_one_object(cutlery_model):
     for name in ("fork", "spoon", "knife"):  # lying flat: a few mm tall, most of their length long
         o = model.object(owners[name])
         assert o.size[2] < 0.02 and max(o.size[:2]) > 0.12, (name, o.size)
+
+
+def test_a_lining_that_absorbed_a_piece_still_joins_its_container():
+    """merge_contained: a flat piece joins the lining first (it lies in the lining's footprint only), then the
+    grown lining joins the container (the lining check reads the lining's points as they were measured)."""
+    from dream2real.perception.associate import merge_contained
+    from dream2real.perception.geometry import Support
+
+    rng = np.random.default_rng(0)
+    sup = Support(np.array([0.0, 0.0, 1.0, 0.0]), 0.002, 0.0005, np.array([[1.0, 0, 0], [0, 1.0, 0]]),
+                  np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]))
+
+    def shell(r, a0, a1, z0, z1, n):
+        a, z = rng.uniform(a0, a1, n), rng.uniform(z0, z1, n)
+        return np.c_[r * np.cos(a), r * np.sin(a), z].astype(np.float32)
+
+    wall = shell(0.05, 0, 2 * np.pi, 0.0, 0.08, 3000)  # the container's outside
+    tab = np.c_[rng.uniform(0.045, 0.07, 60), rng.uniform(-0.004, 0.004, 60), rng.uniform(0.03, 0.08, 60)]
+    lining = np.concatenate([shell(0.045, 0, np.pi, 0.03, 0.08, 800), tab.astype(np.float32)])
+    piece = np.c_[rng.uniform(0.058, 0.062, 20), rng.uniform(0.0, 0.003, 20), np.full(20, 0.05)].astype(np.float32)
+    points = {1: wall, 2: lining, 3: piece}
+    first, border = {1: 0, 2: 0, 3: 0}, {1: False, 2: False, 3: False}
+    merge_contained(points, sup, first, border)
+    assert list(points) == [1] and len(points[1]) == 3000 + 860 + 20
