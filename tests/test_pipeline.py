@@ -18,10 +18,10 @@ APPLE = "put the apple inside the blue and white bowl"
 BANANA = "put the banana beside the blue and white bowl"
 # goals of these instructions on this scan, computed with the code before the pipeline was unified (one
 # wiring per entry point); the same scan, instruction and config must still give them. The banana's was
-# moved (to another spot beside the bowl, judged a success) when perception's floor height went from 4 to
-# 1.2 mm (objects' bottoms gained a few points)
-PINNED = {APPLE: ([0.117576, 0.119732, 0.049766], ["--grid", "shopping"]),
-          BANANA: ([0.114915, 0.277576, 0.028092], [])}
+# moved (to another spot beside the bowl, judged a success) and the apple's by 0.1 mm when perception changed
+# in the seventh session (1.2 mm floor height, the table's extent from every view: the models gained points)
+PINNED = {APPLE: ([0.117475, 0.119732, 0.049768], ["--grid", "shopping"]),
+          BANANA: ([-0.020153, 0.063813, 0.028092], [])}
 
 
 @pytest.fixture(scope="module")
