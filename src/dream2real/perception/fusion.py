@@ -260,7 +260,7 @@ def support_field(support: Support, bg_points: np.ndarray, lo: np.ndarray, hi: n
     inside_table = points_in_hull(support.to_plane2d(c), support.hull, margin=0.01) if len(support.hull) >= 3 \
         else np.ones(len(c), bool)
     sd = np.where(inside_table, h, np.maximum(np.abs(h), FAR * 0.1)).astype(np.float32)
-    elev = bg_points[support.height(bg_points) > 2 * support.thr] if len(bg_points) else bg_points
+    elev = bg_points[support.height(bg_points) > support.raised] if len(bg_points) else bg_points
     if len(elev):
         idx = np.floor((elev - lo) / vs + 0.5).astype(np.int64)
         ok = np.all((idx >= 0) & (idx < np.array(dims)), axis=1)

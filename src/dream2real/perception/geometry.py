@@ -215,6 +215,13 @@ class Support:
         z = np.asarray(depth, np.float32)
         return np.maximum(np.float32(self.thr), np.float32(3.0 * self.sigma) * (z / np.float32(self.z_ref)) ** 2)
 
+    @property
+    def raised(self) -> float:
+        """Height above the table from which a background surface is a raised one (a shelf's board, a cloth's
+        rail), not the table: twice the inlier distance, and at least 8 mm, so the floor of a tray or a
+        placemat a few mm up, seen now that thin objects are foreground, is not furniture."""
+        return max(2.0 * self.thr, 0.008)
+
     def height(self, pts: np.ndarray) -> np.ndarray:
         return pts @ self.plane[:3].astype(np.float32) + np.float32(self.plane[3])
 
@@ -380,7 +387,7 @@ def transform_view(view: View, T: np.ndarray) -> View:
 def _find_surfaces(view: View, sup: Support) -> list[SupportSurface]:
     """Height peaks of upward-facing points above the support, big enough to be furniture, not object tops."""
     h = sup.height(view.points)
-    up = view.valid & (h > 2 * sup.thr) & ((view.normals @ sup.plane[:3].astype(np.float32)) > 0.95)
+    up = view.valid & (h > sup.raised) & ((view.normals @ sup.plane[:3].astype(np.float32)) > 0.95)
     if up.sum() < 200:
         return []
     bin_w = max(sup.thr, 0.003)
