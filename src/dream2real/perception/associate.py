@@ -324,10 +324,7 @@ def merge_contained(points: dict[int, np.ndarray], support: Support, first_seen:
                 d, _ = cKDTree(points[a]).query(top, k=1, distance_upper_bound=0.01)
                 lining = bool(np.isfinite(d).mean() >= 0.5)
             if (inside >= 0.7 and flat) or on_top or lining:
-                points[a] = np.concatenate([points[a], points[b]])
-                first_seen[a] = min(first_seen.get(a, 0), first_seen.get(b, 0))
-                border[a] = border.get(a, False) or border.get(b, False)
-                del points[b]
+                _fold(points, first_seen, border, a, b)
                 merged.add(b)
                 break
 
@@ -370,9 +367,7 @@ def join_lying_pieces(points: dict[int, np.ndarray], support: Support, first_see
                     continue
                 mn, mj = _axes_2d(np.concatenate([pa, pb]))
                 if mj > max(maja, majb) and mn <= 1.25 * max(mina, minb) and mj >= 3.0 * mn:
-                    points[a] = np.concatenate([points[a], points.pop(b)])
-                    first_seen[a] = min(first_seen.get(a, 0), first_seen.get(b, 0))
-                    border[a] = border.get(a, False) or border.get(b, False)
+                    _fold(points, first_seen, border, a, b)
                     changed = True
                     break
             if changed:
@@ -392,6 +387,16 @@ def attach_side_parts(points: dict[int, np.ndarray], structure: np.ndarray, supp
 
     s_tree = cKDTree(structure) if len(structure) else None
     n = support.plane[:3].astype(np.float32)
+    bodies: dict[int, tuple[cKDTree, float, float, np.ndarray]] = {}  # per object, until it grows
+
+    def body(a: int) -> tuple[cKDTree, float, float, np.ndarray]:
+        if a not in bodies:
+            pa = points[a]
+            ha, p2a = support.height(pa), support.to_plane2d(pa)
+            hull, _ = convex_hull_2d(p2a[:: max(1, len(p2a) // 3000)])
+            bodies[a] = (cKDTree(pa), float(ha.min()), float(ha.max()), hull)
+        return bodies[a]
+
     ids = sorted(points, key=lambda o: len(points[o]))
     for b in ids:
         if b not in points:
@@ -407,23 +412,28 @@ def attach_side_parts(points: dict[int, np.ndarray], structure: np.ndarray, supp
             continue  # on the structure
         best, best_d = None, 0.015
         for a in points:
-            pa = points[a]
-            if a == b or len(pb) > 0.1 * len(pa):
+            if a == b or len(pb) > 0.1 * len(points[a]):
                 continue
-            ha = support.height(pa)
-            if lo < float(ha.min()) - 0.005 or hi > float(ha.max()) + 0.005:
+            tree, ha_lo, ha_hi, hull = body(a)
+            if lo < ha_lo - 0.005 or hi > ha_hi + 0.005:
                 continue
-            d = float(cKDTree(pa).query(pb, k=1, distance_upper_bound=best_d)[0].min())
+            d = float(tree.query(pb, k=1, distance_upper_bound=best_d)[0].min())
             if d >= best_d:
                 continue
-            p2a = support.to_plane2d(pa)
-            hull, _ = convex_hull_2d(p2a[:: max(1, len(p2a) // 3000)])
             if len(hull) >= 3 and points_in_hull(support.to_plane2d(pb), hull).mean() < 0.5:
                 best, best_d = a, d
         if best is not None:
-            points[best] = np.concatenate([points[best], points.pop(b)])
-            first_seen[best] = min(first_seen.get(best, 0), first_seen.get(b, 0))
-            border[best] = border.get(best, False) or border.get(b, False)
+            _fold(points, first_seen, border, best, b)
+            bodies.pop(best, None)
+            bodies.pop(b, None)
+
+
+def _fold(points: dict[int, np.ndarray], first_seen: dict[int, int], border: dict[int, bool], into: int,
+          piece: int) -> None:
+    """Merge object ``piece`` into ``into``: its points, the earlier first view, either one's border cut."""
+    points[into] = np.concatenate([points[into], points.pop(piece)])
+    first_seen[into] = min(first_seen.get(into, 0), first_seen.get(piece, 0))
+    border[into] = border.get(into, False) or border.get(piece, False)
 
 
 def label_views(views: list[View], support: Support, points: dict[int, np.ndarray], structure: np.ndarray,

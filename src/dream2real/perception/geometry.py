@@ -332,12 +332,14 @@ def find_support(view: View, min_height: float, rng: np.random.Generator | None 
 
 def extend_table_hull(views: list[View], support: Support, per_view: int = 20000) -> None:
     """Grow ``support.hull`` (the table's extent, first measured in the first view) by the table seen in every
-    view: an object standing on a part of the table the first view does not show is still over the table."""
+    view: an object standing on a part of the table the first view does not show is still over the table.
+    As in :func:`find_support`, the table in a view is its largest connected patch of plane inliers (other
+    surfaces at the table's height, beyond it, are not the table)."""
     n = support.plane[:3].astype(np.float32)
     parts = [support.hull] if len(support.hull) else []
     for v in views:
         h = support.height(v.points)
-        on = v.valid & (np.abs(h) < support.threshold(v.depth)) & ((v.normals @ n) > 0.9)
+        on = _largest_component(v.valid & (np.abs(h) < support.thr) & ((v.normals @ n) > 0.9))
         if on.sum() < 500:
             continue
         p2 = support.to_plane2d(v.points[on])

@@ -87,6 +87,11 @@ def heat_cloud(scores: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     return pos, (val - val.min()) / span if span > 0 else np.ones_like(val)
 
 
+def _moved(T: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Points (N, 3) under the rigid transform ``T`` (4, 4)."""
+    return np.asarray(p, float) @ T[:3, :3].T + T[:3, 3]
+
+
 def _colormap(v: np.ndarray) -> np.ndarray:
     from matplotlib import colormaps
 
@@ -164,9 +169,8 @@ def _log_run(rec: Any, rr: Any, inp: ViewInputs) -> None:
         except (KeyError, TypeError, ValueError):
             inp.notes.append(f"the run's movable object {movable} is not in the scene model; goal drawn as axes only")
         else:
-            M = np.asarray(goal["motion"], float)
-            verts = o.mesh_vertices @ M[:3, :3].T + M[:3, 3] if len(o.mesh_triangles) else None
-            if verts is not None:
+            if len(o.mesh_triangles):
+                verts = _moved(np.asarray(goal["motion"], float), o.mesh_vertices)
                 rec.log("world/goal_object", rr.Mesh3D(vertex_positions=verts, triangle_indices=o.mesh_triangles,
                                                        albedo_factor=[255, 120, 0, 160]), static=True)
             rec.log("world/goal_label", rr.Points3D([G[:3, 3]], radii=0.006, colors=[[255, 120, 0]],
@@ -177,8 +181,8 @@ def _log_run(rec: Any, rr: Any, inp: ViewInputs) -> None:
         to_model = np.asarray(model.scan_to_model, float)  # execution ran in the simulator's (the scan's) frame
         path = np.asarray(ex.get("tool_path") or [], float).reshape(-1, 3)
         if len(path):
-            path = path @ to_model[:3, :3].T + to_model[:3, 3]
-            rec.log("world/execution/tool_path", rr.LineStrips3D([path], radii=0.002, colors=[[230, 25, 75]],
+            rec.log("world/execution/tool_path", rr.LineStrips3D([_moved(to_model, path)], radii=0.002,
+                                                                 colors=[[230, 25, 75]],
                                                                  labels=[f"tool path ({ex.get('outcome')})"]),
                     static=True)
         else:
@@ -186,8 +190,7 @@ def _log_run(rec: Any, rr: Any, inp: ViewInputs) -> None:
                              "`dream2real execute` again to see the arm's trajectory")
         ach = (ex.get("achieved_pose") or {}).get("position")
         if ach is not None:
-            p = to_model[:3, :3] @ np.asarray(ach, float) + to_model[:3, 3]
-            rec.log("world/execution/settled", rr.Points3D([p], radii=0.006, colors=[[230, 25, 75]],
+            rec.log("world/execution/settled", rr.Points3D(_moved(to_model, [ach]), radii=0.006, colors=[[230, 25, 75]],
                                                            labels=["settled"]), static=True)
 
 
@@ -210,8 +213,11 @@ def write_recording(inp: ViewInputs, out: Path) -> Path:
             _log_run(rec, rr, inp)
         rec.log("notes", rr.TextDocument(_summary(inp)), static=True)
         rec.flush()
-    finally:
+    except BaseException:
         rec.disconnect()
+        tmp.unlink(missing_ok=True)  # no half-written recording left behind
+        raise
+    rec.disconnect()
     tmp.replace(out)
     return out
 
@@ -241,7 +247,9 @@ def run_scan(run_dir: Path) -> Path:
     """The scan a run was imagined from (its config.yaml's inputs)."""
     import yaml
 
-    cfg = run_dir / "config.yaml"
+    from dream2real.pipeline import CONFIG_FILE
+
+    cfg = run_dir / CONFIG_FILE
     try:
         data = yaml.safe_load(cfg.read_text()) or {}
         scan = Path(data["inputs"]["scan"])
