@@ -5,7 +5,6 @@ from __future__ import annotations
 import html
 import json
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,7 +16,7 @@ from dream2real.execution.config import ExecutionConfig
 from dream2real.execution.pick_place import PickPlace
 from dream2real.execution.result import ExecutionResult
 from dream2real.execution.views import overview_camera
-from dream2real.utils.io import read_json
+from dream2real.utils.io import read_json, replace_file
 
 
 @dataclass
@@ -132,19 +131,6 @@ def load_movable_surface(scan_root: Path, movable_id: int, movable_name: str) ->
     return np.asarray(obj.points), np.asarray(obj.normals)
 
 
-def _replace_file(path: Path, data: bytes) -> None:
-    """Write a file atomically (temp file + rename), so a failure never leaves half of it."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; outputs are ordinary files like the rest of the run
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _png(rgb: np.ndarray) -> bytes:
     import io
 
@@ -202,12 +188,12 @@ def execute_run(scan_root: Path, run_dir: Path, cfg: ExecutionConfig | None = No
         region = judge(inp.instruction or inp.task_name, gt, moved[0], *world.object_pose(moved[0])) \
             if moved else None
     record = build_record(result, inp, region)
-    _replace_file(run_dir / "before.png", _png(before))
-    _replace_file(run_dir / "after.png", _png(after))
+    replace_file(run_dir / "before.png", _png(before))
+    replace_file(run_dir / "after.png", _png(after))
     if result.frames and gif:
-        _replace_file(run_dir / "motion.gif", _gif(result.frames))
+        replace_file(run_dir / "motion.gif", _gif(result.frames))
         record["files"]["motion"] = "motion.gif"
-    _replace_file(run_dir / "execution.json", (json.dumps(record, indent=2) + "\n").encode())
+    replace_file(run_dir / "execution.json", (json.dumps(record, indent=2) + "\n").encode())
     write_report_section(run_dir, record)
     return record
 
@@ -259,8 +245,8 @@ def write_report_section(run_dir: Path, rec: dict[str, Any]) -> None:
     sec += ["</table><p>"] + [f'<figure style="display:inline-block"><img src="{f}" alt="{n}"><figcaption>{n}'
                                f"</figcaption></figure>" for n, f in imgs] + ["</p></section>"]
     section = "\n".join(sec)
-    _replace_file(run_dir / "execution.md", ("# Execution\n\n" + "\n".join(md[2:])).encode())
-    _replace_file(run_dir / "execution.html", f"<!doctype html><html><body>{section}</body></html>\n".encode())
+    replace_file(run_dir / "execution.md", ("# Execution\n\n" + "\n".join(md[2:])).encode())
+    replace_file(run_dir / "execution.html", f"<!doctype html><html><body>{section}</body></html>\n".encode())
     for name, text, marker in (("report.html", section, "<section id=\"execution\">"),
                                ("report.md", "\n".join(md), "## Execution")):
         path = run_dir / name
@@ -275,4 +261,4 @@ def write_report_section(run_dir: Path, rec: dict[str, Any]) -> None:
             new = old.replace("</body>", section + "\n</body>", 1)
         else:
             new = old.rstrip("\n") + "\n\n" + text + "\n"
-        _replace_file(path, new.encode())
+        replace_file(path, new.encode())

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 from dream2real.language.errors import AmbiguityError, GroundingError, scene_list
+from dream2real.language.lexicon import fit, lookup
 from dream2real.language.objects import ObjectInfo
 from dream2real.language.text import (
     COLOURS,
@@ -100,6 +101,8 @@ def object_words(obj: ObjectInfo) -> ObjectWords:
     desc_words = tuple(content_words(desc_tokens, GROUND_STOP))
     alpha_name = [w for w in name_words if not w.isdigit()]
     name_head = alpha_name[-1] if alpha_name else None
+    if obj.described:  # "teal cup with a handle 2": the shape's noun, before its post-modifiers
+        name_head = description_head(name_tokens) or name_head
     all_words = set(name_words) | set(desc_words)
     return ObjectWords(
         info=obj, name_words=name_words, desc_words=desc_words, name_head=name_head,
@@ -186,7 +189,13 @@ class Grounder:
     # --- scoring -------------------------------------------------------------
 
     def names(self) -> list[str]:
-        return [o.info.name for o in self.objects]
+        return [self.label(o) for o in self.objects]
+
+    @staticmethod
+    def label(o: ObjectWords) -> str:
+        """An object as a message shows it: its name, and what perception measured when the name is only that."""
+        i = o.info
+        return f"{i.name} ({_clip(i.description, 80)})" if i.described and i.description != i.name else i.name
 
     def scene(self) -> str:
         return scene_list(self.names())
@@ -230,16 +239,26 @@ class Grounder:
         if resolved:  # a referring expression already resolved to one object (see language.referring)
             out = [Match(o, 1.0 if o.info.id in resolved else 0.0, 1.0, 1.0) for o in self.objects]
             return sorted(out, key=lambda m: -m.score)
-        heads = [self._head_match(words, o) for o in self.objects]
+        lex = lookup(words)  # an everyday noun said ("apple"), for objects named only by how they look
+        fits = [fit(lex[0], o.info.shape, o.info.colours, o.info.extent or 0.0)
+                if lex is not None and o.info.described else 0.0 for o in self.objects]
+        # for an object named by its looks, a lexicon noun said decides what it is: "the metal box" is not the red
+        # box because both are measured as boxes
+        heads = [f if lex is not None and o.info.described else self._head_match(words, o)
+                 for o, f in zip(self.objects, fits, strict=True)]
         # A phrase naming no kind of object ("the red one") is judged on its modifiers alone.
         headless = max(heads, default=0.0) < 0.5
         out = []
-        for obj, head in zip(self.objects, heads, strict=True):
+        for obj, head, lex_fit in zip(self.objects, heads, fits, strict=True):
             notes, total, penalty = [], 0.0, 0.0
             for p in words:
                 s, how, via = self._word_match(p, obj)
+                if lex is not None and p in lex[1] and obj.info.described:
+                    s, how, via = lex_fit, "lexicon", obj.info.description
                 total += s
-                if how in ("spelling", "meaning", "compound", "synonym") and s > 0:
+                if how == "lexicon" and p == lex[1][-1]:
+                    notes.append(f'read "{lex[0]}" as {obj.info.name} ({via}: its shape, colour and size)')
+                elif how in ("spelling", "meaning", "compound", "synonym") and s > 0:
                     notes.append(f'read "{p}" as "{via}"' if how == "spelling"
                                  else f'matched "{p}" to "{via}" ({how})')
                 if p in COLOURS and obj.colours and canon_colour(p) not in obj.colours and s < 0.8:
@@ -269,9 +288,10 @@ class Grounder:
         return GroundingError(f'no object in the scene matches "{_clip(phrase)}"{hint}; {self.scene()}')
 
     def ambiguous(self, phrase: str, ties: list[Match]) -> AmbiguityError:
-        names = ", ".join(m.name for m in ties)
+        names = ", ".join(self.label(m.obj) for m in ties)
+        hint = " (or name the objects: dream2real name SCAN ID=NAME)" if any(m.obj.info.described for m in ties) else ""
         return AmbiguityError(f'"{_clip(phrase)}" is ambiguous: it fits {names} equally well; '
-                              f"say which one; {self.scene()}")
+                              f"say which one{hint}; {self.scene()}")
 
     def describe(self, phrase: str, match: Match, matches: list[Match]) -> list[str]:
         """Warnings for a chosen match: weak, spelling/meaning readings, close alternatives."""

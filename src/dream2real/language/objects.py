@@ -26,6 +26,18 @@ class ObjectInfo:
     # top), x-y bounds (xmin, ymin, xmax, ymax))
     levels: tuple[tuple[float, bool, tuple[float, float, float, float]], ...] = ()
     base: float | None = None  # world z of its lowest point (the solid's, unseen underside included)
+    # what perception measured (perception/describe.py), for grounding nouns through the lexicon when the name
+    # is only a description; label_source "basic" says the name is one
+    shape: str | None = None
+    colours: tuple[str, ...] = ()
+    extent: float | None = None  # largest extent, metres
+    label_source: str = ""
+
+    @property
+    def described(self) -> bool:
+        """The name says how the object looks, not what it is (weight-free labels): nouns go through the
+        lexicon."""
+        return self.label_source == "basic" and self.shape is not None
 
     @property
     def bottom(self) -> float | None:
@@ -37,7 +49,10 @@ class ObjectInfo:
         return {"id": self.id, "name": self.name, "description": self.description,
                 "centroid": list(self.centroid) if self.centroid is not None else None,
                 "size": list(self.size) if self.size is not None else None,
-                "levels": [{"z": z, "covered": c, "bounds": list(b)} for z, c, b in self.levels], "base": self.base}
+                "levels": [{"z": z, "covered": c, "bounds": list(b)} for z, c, b in self.levels], "base": self.base,
+                **({"shape": self.shape, "colours": list(self.colours), "extent": self.extent}
+                   if self.shape is not None else {}),
+                **({"label_source": self.label_source} if self.label_source else {})}
 
 
 def _vec3(value: Any, what: str) -> tuple[float, float, float] | None:
@@ -102,10 +117,17 @@ def objects_from_data(data: Any, where: str = "objects") -> list[ObjectInfo]:
         desc = entry.get("description") or ""
         if not isinstance(desc, str):
             raise UserError(f"{at}: \"description\" must be a string")
+        shape, colours = entry.get("shape"), entry.get("colours") or []
+        if shape is not None and not isinstance(shape, str):
+            raise UserError(f"{at}: \"shape\" must be a string")
+        if not isinstance(colours, list) or not all(isinstance(c, str) for c in colours):
+            raise UserError(f"{at}: \"colours\" must be a list of colour words")
+        source = entry.get("label_source") or ""
         out.append(ObjectInfo(obj_id, name.strip(), desc.strip() or name.strip(),
                               _vec3(entry.get("centroid"), f"{at} centroid"),
                               _vec3(entry.get("size"), f"{at} size"), _levels(entry.get("levels"), at),
-                              _float(entry.get("base"), f"{at} base")))
+                              _float(entry.get("base"), f"{at} base"), shape, tuple(colours),
+                              _float(entry.get("extent"), f"{at} extent"), str(source)))
     names = [o.name.lower() for o in out]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:

@@ -51,7 +51,9 @@ from dream2real.language.text import (
     KNOWN_WORDS,
     PATTERN_GENERIC,
     PATTERN_WORDS,
+    RELATION_WORDS,
     SHAPE_WORDS,
+    STOPWORDS,
     SURFACES,
     UPRIGHT_WORDS,
     content_words,
@@ -229,11 +231,14 @@ class RulesParser:
                 continue
             if t == "rack" and content_words(tokens[:i], GROUND_STOP):
                 continue  # only the verb "rack the balls", not "the dish rack"
-            if t == "cross":
-                before = tokens[i - 1] if i else ""
-                after = tokens[i + 1] if i + 1 < len(tokens) else ""
-                if before not in {"a", "an", "the"} and after not in SHAPE_WORDS:
-                    continue
+            before = tokens[i - 1] if i else ""
+            after = tokens[i + 1] if i + 1 < len(tokens) else ""
+            if t == "cross" and before not in {"a", "an", "the"} and after not in SHAPE_WORDS:
+                continue
+            # a pattern word before a noun is that noun's adjective: "the square metal box", "the ring binder"
+            if after.isalpha() and after not in SHAPE_WORDS and after not in PATTERN_WORDS \
+                    and after not in STOPWORDS and after not in RELATION_WORDS:
+                continue
             return kind
         return None
 

@@ -7,7 +7,7 @@ and is what ``labels="auto"`` falls back to when CLIP weights are not available.
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
 
@@ -15,6 +15,7 @@ import numpy as np
 
 from dream2real.errors import ScanError, UserError, WeightsNotFoundError
 from dream2real.perception.config import PerceptionConfig
+from dream2real.perception.describe import Description, colour_words
 from dream2real.perception.geometry import View
 from dream2real.perception.model import ObjectModel
 from dream2real.registry import Registry
@@ -27,6 +28,7 @@ class LabelContext:
     views: list[View]
     labels: list[np.ndarray]  # per used view, (H, W) object ids
     cfg: PerceptionConfig
+    descriptions: dict[int, Description] = field(default_factory=dict)  # per object id (perception/describe.py)
 
 
 class Labeler(Protocol):
@@ -35,30 +37,11 @@ class Labeler(Protocol):
 
 LABELERS: Registry[Labeler] = Registry("labeler")
 
-# hue bins (degrees) for the weight-free colour names
-_HUES = [(15, "red"), (40, "orange"), (70, "yellow"), (160, "green"), (200, "teal"), (255, "blue"),
-         (290, "purple"), (335, "pink"), (360, "red")]
-
-
 def colour_name(rgb: np.ndarray) -> str:
     """A plain colour word for (N, 3) colours in [0, 1]: the most common named colour of the pixels."""
     if len(rgb) == 0:
         return "grey"
-    c = np.asarray(rgb, np.float64)
-    mx, mn = c.max(1), c.min(1)
-    sat = (mx - mn) / np.maximum(mx, 1e-6)
-    r, g, b = c[:, 0], c[:, 1], c[:, 2]
-    d = np.maximum(mx - mn, 1e-6)
-    hue = np.where(mx == r, (g - b) / d % 6, np.where(mx == g, (b - r) / d + 2, (r - g) / d + 4)) * 60.0
-    names = np.full(len(c), "grey", dtype=object)
-    chroma = (sat > 0.3) & (mx > 0.2)
-    for lim, name in reversed(_HUES):
-        names[chroma & (hue < lim)] = name
-    brownish = chroma & (hue < 45) & (mx < 0.6)
-    names[brownish] = "brown"
-    names[~chroma & (mx > 0.75)] = "white"
-    names[~chroma & (mx < 0.2)] = "black"
-    vals, counts = np.unique(names.astype(str), return_counts=True)
+    vals, counts = np.unique(colour_words(rgb), return_counts=True)
     return str(vals[np.argmax(counts)])
 
 
@@ -82,20 +65,25 @@ def _unique_names(names: list[str]) -> list[str]:
 
 @LABELERS.register("basic")
 class BasicLabeler:
-    """Weight-free names from colour and size: "red object 1", "a small red object"."""
+    """Weight-free names from what perception measured (perception/describe.py): "red round object",
+    "blue and white bowl 2", described as "a small red round object on the table". Nouns a user says
+    ("the apple") are grounded against these measurements by the language stage's lexicon."""
 
     def __init__(self, cfg: PerceptionConfig, scan: Scan | None = None) -> None:
         self.cfg = cfg
 
     def label(self, objects: list[ObjectModel], ctx: LabelContext) -> None:
         for o in objects:
-            col = colour_name(o.colors)
-            o.name = f"{col} object"
-            o.description = f"a {_size_word(o.size)} {col} object"
+            d = ctx.descriptions.get(o.id)
+            if d is not None:
+                o.name, o.description = d.name, d.sentence()
+            else:  # nothing measurable (too few points): its colour alone
+                col = colour_name(o.colors)
+                o.name, o.description = f"{col} object", f"a {_size_word(o.size)} {col} object"
             o.label_source, o.label_confidence = "basic", 0.0
         names = _unique_names([o.name for o in objects])
-        for i, o in enumerate(objects):
-            o.name = names[i] if names[i] != o.name else f"{o.name} 1"
+        for o, n in zip(objects, names, strict=True):
+            o.name = n
 
 
 @LABELERS.register("oracle")

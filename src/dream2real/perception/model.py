@@ -186,10 +186,15 @@ class ObjectModel:
         return hi - lo
 
     def summary(self) -> dict[str, Any]:
-        return {"id": self.id, "name": self.name, "description": self.description,
-                "size": np.round(self.size, 4).tolist(), "centroid": np.round(self.centroid, 4).tolist(),
-                "num_points": int(len(self.points)), "label_confidence": round(float(self.label_confidence), 3),
-                "label_source": self.label_source}
+        out = {"id": self.id, "name": self.name, "description": self.description,
+               "size": np.round(self.size, 4).tolist(), "centroid": np.round(self.centroid, 4).tolist(),
+               "num_points": int(len(self.points)), "label_confidence": round(float(self.label_confidence), 3),
+               "label_source": self.label_source}
+        desc = self.extra.get("describe")
+        if desc:  # what perception measured (perception/describe.py): what the lexicon grounds nouns against
+            out.update({"shape": desc["shape"], "colours": list(desc["colours"]), "extent": max(desc["size"]),
+                        "place": desc.get("place", "")})
+        return out
 
     # ------------------------------------------------------------- persistence
     def _arrays(self) -> dict[str, np.ndarray]:
@@ -288,6 +293,11 @@ class SceneModel:
             o.save(folder, f"object_{o.id:03d}")
         self.support.save(folder, "support")
         np.savez_compressed(folder / "labels.npz", labels=self.labels)
+        self.save_meta(folder)
+
+    def save_meta(self, folder: Path, atomic: bool = False) -> None:
+        """``model.json`` and ``objects.json`` only (names and descriptions changed, geometry did not);
+        ``atomic``: each file through a temporary file, for a model folder already in use."""
         meta = {
             "version": MODEL_VERSION, "intrinsics": self.intrinsics.to_dict(), "poses": self.poses.tolist(),
             "support_plane": self.support_plane.tolist(), "config": self.config, "timings": self.timings,
@@ -295,8 +305,15 @@ class SceneModel:
             "objects": [{**o.summary(), "extra": o.extra} for o in self.objects],
             "support": {**self.support.summary(), "extra": self.support.extra},
         }
-        (folder / "model.json").write_text(json.dumps(meta, indent=2) + "\n")
-        (folder / "objects.json").write_text(json.dumps(self.summaries(), indent=2) + "\n")
+        texts = {"model.json": json.dumps(meta, indent=2) + "\n",
+                 "objects.json": json.dumps(self.summaries(), indent=2) + "\n"}
+        for name, text in texts.items():
+            if atomic:
+                from dream2real.utils.io import replace_file
+
+                replace_file(Path(folder) / name, text.encode())
+            else:
+                (Path(folder) / name).write_text(text)
 
     @classmethod
     def load(cls, folder: Path, scan_root: Path | None = None) -> SceneModel:

@@ -14,6 +14,7 @@ import numpy as np
 from dream2real.errors import ScanError, UserError
 from dream2real.perception.config import PerceptionConfig, warn
 from dream2real.perception.model import SceneModel
+from dream2real.perception.names import apply_names, read_names
 from dream2real.scan.format import Scan, depth_name, load_scan, rgb_name
 from dream2real.utils.progress import progress
 
@@ -46,6 +47,7 @@ def scan_fingerprint(scan: Scan) -> str:
 def build_scene_model(scan: Scan, cfg: PerceptionConfig | None = None) -> SceneModel:
     """Build the instruction-independent SceneModel of ``scan`` (see docs/PERCEPTION.md)."""
     from dream2real.perception.associate import associate, pose_consistent
+    from dream2real.perception.describe import describe_objects
     from dream2real.perception.fusion import build_object, build_support
     from dream2real.perception.geometry import (
         extend_table_hull,
@@ -128,24 +130,31 @@ def build_scene_model(scan: Scan, cfg: PerceptionConfig | None = None) -> SceneM
     sup_model = build_support(views, labels, intr, support, objects, assoc.structure, cfg)
     timings["fuse"] = time.perf_counter() - t
 
-    t = time.perf_counter()
-    labeler.label(objects, LabelContext(scan, views, labels, cfg))
-    timings["labels"] = time.perf_counter() - t
-    for o in objects:
-        o.extra["first_seen_view"] = int(assoc.first_seen.get(o.id, 0))
-
     h, w = intr.height, intr.width
     all_labels = np.zeros((scan.num_views, h, w), np.uint8)
     for v in views:
         all_labels[v.index] = assoc.labels[v.index].astype(np.uint8)
-    timings["total"] = time.perf_counter() - t0
     config: dict[str, Any] = {
         "perception": cfg.cache_key(), "labeler": label_name, "used_views": [v.index for v in views],
         "scan_fingerprint": scan_fingerprint(scan), "support_thr": support.thr, "support_sigma": support.sigma,
         "support_surfaces": [s.height for s in support.surfaces], "warnings": notes,
     }
-    return SceneModel(scan.root, intr, to_model @ scan.poses, objects, sup_model, all_labels,
-                      support.plane.astype(np.float64), config, timings, to_model)
+    model = SceneModel(scan.root, intr, to_model @ scan.poses, objects, sup_model, all_labels,
+                       support.plane.astype(np.float64), config, timings, to_model)
+
+    t = time.perf_counter()
+    descriptions = describe_objects(model)  # shape, colours, size, place: for every labeler
+    for o in objects:
+        if o.id in descriptions:
+            o.extra["describe"] = descriptions[o.id].to_dict()
+        o.extra["first_seen_view"] = int(assoc.first_seen.get(o.id, 0))
+    timings["describe"] = time.perf_counter() - t
+    t = time.perf_counter()
+    labeler.label(objects, LabelContext(scan, views, labels, cfg, descriptions))
+    timings["labels"] = time.perf_counter() - t
+    model.__dict__.pop("_levels_cache", None)  # levels are geometry, but drop anything computed before naming
+    timings["total"] = time.perf_counter() - t0
+    return model
 
 
 ALT_DIR = "scene_models"  # models of the same scan built with other options, one folder per options hash
@@ -190,6 +199,7 @@ def _load(folder: Path, scan_root: Path) -> SceneModel | None:
         return None
     model.config["cached"] = True
     model.config["folder"] = str(folder)
+    apply_names(model, read_names(scan_root))
     return model
 
 
@@ -197,6 +207,7 @@ def _build(scan: Scan, cfg: PerceptionConfig, folder: Path) -> SceneModel:
     from dream2real.utils.io import atomic_output_dir
 
     model = build_scene_model(scan, cfg)
+    apply_names(model, read_names(scan.root))  # the user's names outlive the model they were given in
     folder.parent.mkdir(parents=True, exist_ok=True)
     with atomic_output_dir(folder, overwrite=True) as tmp:
         model.save(tmp)

@@ -69,3 +69,16 @@ def read_json(path: Path, what: str, error: type[UserError] = UserError) -> Any:
         raise error(f"{what} {path} is not valid JSON (not UTF-8 text)") from None
     except json.JSONDecodeError as exc:
         raise error(f"{what} {path} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+
+
+def replace_file(path: Path, data: bytes) -> None:
+    """Write a file atomically (temp file + rename), so a failure never leaves half of it."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600; outputs are ordinary files like the rest of the run
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

@@ -44,7 +44,7 @@ def _index_html(run_dir: Path, summary: list[str]) -> None:
     """Make sure report.html exists and links every image of the run."""
     import html
 
-    from dream2real.execution.run import _replace_file
+    from dream2real.utils.io import replace_file
 
     report = run_dir / "report.html"
     images = sorted(p.name for p in run_dir.iterdir() if p.suffix.lower() in (".png", ".gif", ".jpg"))
@@ -58,7 +58,7 @@ def _index_html(run_dir: Path, summary: list[str]) -> None:
     block.append("</section>")
     section = "\n".join(block)
     text = text.replace("</body>", section + "\n</body>", 1) if "</body>" in text else text + section
-    _replace_file(report, text.encode())
+    replace_file(report, text.encode())
 
 
 def _view(pipe, scan_dir: Path, run_dir: Path) -> bool:

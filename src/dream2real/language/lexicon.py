@@ -1,0 +1,235 @@
+"""Everyday object nouns grounded without weights: which measured shapes, colours and sizes can fit them.
+
+When perception names objects by what it measured ("a small red round object", see
+perception/describe.py) rather than by what they are, "put the apple in the bowl" still has to find the
+apple. This lexicon says, for common household nouns, which shape classes an instance can be measured
+as (with how well each fits: an apple is round, sometimes measured as a cylinder), the colours it is
+typically seen in (none listed: any colour) and the range of its largest extent. It is general
+knowledge about household things, written for any scene, not read from a benchmark's catalogue.
+
+``fit(noun, shape, colours, extent)`` is in [0, 1]: shape weight x colour factor x size factor.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+# shape profiles: measured shape class -> how well an instance measured so fits the noun
+_ROUND = {"round": 1.0, "object": 0.5, "cylinder": 0.45}
+_ROUND_FRUIT = {"round": 1.0, "object": 0.6, "cylinder": 0.5, "necked": 0.3}
+_ELONG_FRUIT = {"long": 1.0, "curved": 0.9, "object": 0.5, "cylinder": 0.4}
+_CURVED = {"curved": 1.0, "long": 0.7, "object": 0.45}
+_CYL = {"cylinder": 1.0, "necked": 0.6, "cup": 0.45, "round": 0.3, "object": 0.35}
+_BOTTLE = {"necked": 1.0, "cylinder": 0.8, "long": 0.7, "object": 0.35}
+_JAR = {"cylinder": 1.0, "necked": 0.7, "cup": 0.4, "round": 0.3, "object": 0.35}
+_BOX = {"box": 1.0, "flat": 0.6, "open box": 0.35, "object": 0.4}
+_FLAT_BOX = {"flat": 1.0, "box": 0.9, "object": 0.35}
+_PLATE = {"disc": 1.0, "flat": 0.9, "bowl": 0.7, "open box": 0.4}
+_BOWL = {"bowl": 1.0, "cup": 0.5, "open box": 0.5, "disc": 0.4, "flat": 0.3}
+_CUP = {"cup": 1.0, "mug": 0.8, "cylinder": 0.6, "bowl": 0.4, "open box": 0.3}
+_MUG = {"mug": 1.0, "cup": 0.75, "cylinder": 0.5, "object": 0.4}
+_GLASS = {"cup": 1.0, "cylinder": 0.8, "mug": 0.5, "necked": 0.4}
+_OPEN_BOX = {"open box": 1.0, "bowl": 0.5, "box": 0.5, "flat": 0.4}
+_TRAY = {"flat": 1.0, "open box": 1.0, "disc": 0.6, "box": 0.5}
+_LONG = {"long": 1.0, "curved": 0.7, "flat": 0.45, "object": 0.35}
+_IRREGULAR = {"object": 1.0, "round": 0.5, "box": 0.45, "cylinder": 0.35, "long": 0.3, "curved": 0.3}
+_ANY = {s: 1.0 for s in ("round", "cylinder", "necked", "box", "flat", "disc", "long", "curved", "bowl", "cup",
+                          "mug", "open box", "object")}
+_CONTAINER = {"bowl": 1.0, "cup": 1.0, "mug": 1.0, "open box": 1.0, "box": 0.4, "cylinder": 0.35}
+_FRUIT = {"round": 1.0, "curved": 1.0, "long": 0.7, "object": 0.7, "cylinder": 0.5}
+
+ANY_COLOUR: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Noun:
+    shapes: dict[str, float]
+    colours: tuple[str, ...]  # typical colour words; empty: any
+    extent: tuple[float, float]  # plausible largest extent (metres)
+
+
+def _n(shapes: dict[str, float], colours: tuple[str, ...], lo: float, hi: float) -> Noun:
+    return Noun(shapes, colours, (lo, hi))
+
+
+# noun (singular; several words for compounds) -> what can fit it
+NOUNS: dict[str, Noun] = {
+    # fruit and vegetables
+    "apple": _n(_ROUND_FRUIT, ("red", "green", "yellow"), 0.05, 0.11),
+    "orange": _n(_ROUND_FRUIT, ("orange",), 0.05, 0.11),
+    "tangerine": _n(_ROUND_FRUIT, ("orange",), 0.04, 0.09),
+    "lemon": _n(_ROUND_FRUIT, ("yellow",), 0.04, 0.1),
+    "lime": _n(_ROUND_FRUIT, ("green",), 0.03, 0.08),
+    "peach": _n(_ROUND_FRUIT, ("orange", "pink", "red", "yellow"), 0.05, 0.1),
+    "plum": _n(_ROUND_FRUIT, ("purple", "red"), 0.03, 0.07),
+    "tomato": _n(_ROUND_FRUIT, ("red", "orange"), 0.03, 0.1),
+    "onion": _n(_ROUND_FRUIT, ("brown", "white", "purple", "yellow"), 0.04, 0.11),
+    "potato": _n({**_ROUND_FRUIT, "object": 0.8}, ("brown", "yellow"), 0.05, 0.14),
+    "egg": _n(_ROUND_FRUIT, ("white", "brown"), 0.04, 0.07),
+    "kiwi": _n(_ROUND_FRUIT, ("brown", "green"), 0.04, 0.08),
+    "pear": _n({**_ROUND_FRUIT, "necked": 0.8, "object": 0.8}, ("green", "yellow", "brown"), 0.06, 0.13),
+    "mango": _n(_ROUND_FRUIT, ("orange", "yellow", "green", "red"), 0.08, 0.16),
+    "avocado": _n(_ROUND_FRUIT, ("green", "black"), 0.06, 0.13),
+    "melon": _n(_ROUND_FRUIT, ("green", "yellow"), 0.12, 0.3),
+    "banana": _n({"curved": 1.0, "long": 0.8, "object": 0.45}, ("yellow", "green", "brown"), 0.1, 0.25),
+    "carrot": _n(_ELONG_FRUIT, ("orange",), 0.08, 0.25),
+    "cucumber": _n(_ELONG_FRUIT, ("green",), 0.1, 0.3),
+    "zucchini": _n(_ELONG_FRUIT, ("green", "yellow"), 0.1, 0.3),
+    "eggplant": _n(_ELONG_FRUIT, ("purple", "black"), 0.1, 0.25),
+    "corn": _n(_ELONG_FRUIT, ("yellow", "green"), 0.1, 0.25),
+    "pepper": _n(_ROUND_FRUIT, ("red", "green", "yellow", "orange"), 0.05, 0.12),
+    "fruit": _n(_FRUIT, ANY_COLOUR, 0.03, 0.3),
+    "vegetable": _n(_FRUIT, ANY_COLOUR, 0.03, 0.3),
+    # drinks and groceries
+    "can": _n(_CYL, ANY_COLOUR, 0.05, 0.2),
+    "soda can": _n(_CYL, ANY_COLOUR, 0.08, 0.16),
+    "tin": _n({**_CYL, "box": 0.6}, ANY_COLOUR, 0.05, 0.2),
+    "bottle": _n(_BOTTLE, ANY_COLOUR, 0.1, 0.4),
+    "water bottle": _n(_BOTTLE, ANY_COLOUR, 0.12, 0.35),
+    "jar": _n(_JAR, ANY_COLOUR, 0.05, 0.25),
+    "carton": _n(_BOX, ANY_COLOUR, 0.08, 0.3),
+    "box": _n({**_BOX, "open box": 0.8}, ANY_COLOUR, 0.03, 0.6),
+    "cereal box": _n(_BOX, ANY_COLOUR, 0.15, 0.4),
+    "cracker box": _n(_BOX, ANY_COLOUR, 0.1, 0.3),
+    "tissue box": _n(_BOX, ANY_COLOUR, 0.1, 0.3),
+    "shoe box": _n(_BOX, ANY_COLOUR, 0.2, 0.45),
+    "cookie": _n(_BOX, ANY_COLOUR, 0.1, 0.3),  # on a table: a packet or a box of them
+    "cookie box": _n(_BOX, ANY_COLOUR, 0.1, 0.3),
+    "chip": _n({**_BOX, "object": 0.7}, ANY_COLOUR, 0.1, 0.35),
+    "metal box": _n({**_OPEN_BOX, "box": 1.0}, ("grey", "white", "black"), 0.08, 0.4),
+    "lunch box": _n({**_BOX, "open box": 0.9}, ANY_COLOUR, 0.12, 0.3),
+    # kitchenware
+    "bowl": _n(_BOWL, ANY_COLOUR, 0.08, 0.35),
+    "plate": _n(_PLATE, ANY_COLOUR, 0.12, 0.35),
+    "dish": _n({**_PLATE, "bowl": 0.9}, ANY_COLOUR, 0.1, 0.4),
+    "saucer": _n(_PLATE, ANY_COLOUR, 0.1, 0.2),
+    "cup": _n(_CUP, ANY_COLOUR, 0.05, 0.14),
+    "mug": _n(_MUG, ANY_COLOUR, 0.07, 0.16),
+    "glass": _n(_GLASS, ANY_COLOUR, 0.05, 0.2),
+    "tumbler": _n(_GLASS, ANY_COLOUR, 0.05, 0.16),
+    "pot": _n({**_CUP, "bowl": 0.8, "cylinder": 0.7}, ANY_COLOUR, 0.12, 0.4),
+    "pan": _n({**_PLATE, "bowl": 0.8, "long": 0.6}, ANY_COLOUR, 0.15, 0.5),
+    "kettle": _n({**_IRREGULAR, "cylinder": 0.7, "mug": 0.6}, ANY_COLOUR, 0.15, 0.35),
+    "teapot": _n({**_IRREGULAR, "round": 0.7, "mug": 0.6}, ANY_COLOUR, 0.12, 0.3),
+    "vase": _n({**_BOTTLE, "cup": 0.7}, ANY_COLOUR, 0.1, 0.45),
+    "fork": _n(_LONG, ("grey", "white", "black"), 0.12, 0.25),
+    "spoon": _n(_LONG, ("grey", "white", "black"), 0.1, 0.25),
+    "knife": _n(_LONG, ("grey", "white", "black"), 0.12, 0.35),
+    "spatula": _n(_LONG, ANY_COLOUR, 0.2, 0.4),
+    "ladle": _n(_LONG, ANY_COLOUR, 0.2, 0.4),
+    "chopstick": _n(_LONG, ANY_COLOUR, 0.18, 0.3),
+    "cutting board": _n(_TRAY, ("brown", "white"), 0.2, 0.5),
+    "tray": _n(_TRAY, ANY_COLOUR, 0.2, 0.6),
+    "sponge": _n({**_BOX, "flat": 0.9}, ("yellow", "green", "blue", "pink"), 0.06, 0.16),
+    # containers
+    "basket": _n(_OPEN_BOX, ("brown", "white", "black"), 0.15, 0.6),
+    "crate": _n(_OPEN_BOX, ANY_COLOUR, 0.2, 0.6),
+    "bin": _n({**_OPEN_BOX, "cup": 0.8}, ANY_COLOUR, 0.15, 0.6),
+    "bucket": _n({**_CUP, "bowl": 0.6}, ANY_COLOUR, 0.15, 0.4),
+    "container": _n(_CONTAINER, ANY_COLOUR, 0.05, 0.6),
+    "tub": _n({**_CONTAINER, "cylinder": 0.6}, ANY_COLOUR, 0.08, 0.4),
+    # stationery and household
+    "book": _n(_FLAT_BOX, ANY_COLOUR, 0.12, 0.35),
+    "notebook": _n(_FLAT_BOX, ANY_COLOUR, 0.12, 0.35),
+    "magazine": _n({"flat": 1.0, "box": 0.6}, ANY_COLOUR, 0.18, 0.35),
+    "pen": _n(_LONG, ANY_COLOUR, 0.1, 0.18),
+    "pencil": _n(_LONG, ANY_COLOUR, 0.08, 0.2),
+    "marker": _n(_LONG, ANY_COLOUR, 0.1, 0.16),
+    "ruler": _n({"long": 1.0, "flat": 0.8}, ANY_COLOUR, 0.15, 0.35),
+    "scissors": _n({**_LONG, "flat": 0.8, "object": 0.6}, ANY_COLOUR, 0.1, 0.25),
+    "stapler": _n({**_IRREGULAR, "box": 0.7, "long": 0.6}, ANY_COLOUR, 0.1, 0.2),
+    "tape": _n({"cylinder": 1.0, "disc": 0.8, "cup": 0.6, "object": 0.4}, ANY_COLOUR, 0.04, 0.15),
+    "phone": _n({"flat": 1.0, "box": 0.8}, ("black", "white", "grey"), 0.1, 0.18),
+    "remote": _n({"long": 1.0, "flat": 0.8, "box": 0.7}, ("black", "grey", "white"), 0.1, 0.25),
+    "wallet": _n({"flat": 1.0, "box": 0.8}, ("black", "brown"), 0.08, 0.2),
+    "key": _n({**_IRREGULAR, "flat": 0.8, "long": 0.6}, ("grey", "yellow"), 0.03, 0.12),
+    "candle": _n(_CYL, ("white", "red", "yellow"), 0.05, 0.3),
+    "soap": _n(_BOX, ("white", "pink", "green", "yellow", "blue"), 0.05, 0.12),
+    "toothbrush": _n(_LONG, ANY_COLOUR, 0.15, 0.22),
+    "toothpaste": _n({**_LONG, "box": 0.6}, ANY_COLOUR, 0.12, 0.25),
+    "towel": _n({"flat": 1.0, "object": 0.7, "box": 0.5}, ANY_COLOUR, 0.15, 0.6),
+    "cloth": _n({"flat": 1.0, "object": 0.7}, ANY_COLOUR, 0.1, 0.6),
+    "potted plant": _n({**_IRREGULAR, "cup": 0.6, "cylinder": 0.6}, ("green", "brown"), 0.1, 0.6),
+    "plant": _n({**_IRREGULAR, "cup": 0.6, "cylinder": 0.6}, ("green", "brown"), 0.1, 0.6),
+    "lamp": _n(_IRREGULAR, ANY_COLOUR, 0.15, 0.6),
+    "laptop": _n({"flat": 1.0, "box": 0.8}, ("grey", "black", "white"), 0.25, 0.45),
+    "mouse": _n({**_IRREGULAR, "round": 0.7, "box": 0.6}, ("black", "grey", "white"), 0.08, 0.14),
+    "keyboard": _n({"flat": 1.0, "box": 0.7, "long": 0.7}, ("black", "grey", "white"), 0.25, 0.5),
+    "battery": _n(_CYL, ANY_COLOUR, 0.03, 0.08),
+    # tools
+    "hammer": _n({**_LONG, "object": 0.6}, ANY_COLOUR, 0.2, 0.4),
+    "screwdriver": _n(_LONG, ANY_COLOUR, 0.12, 0.3),
+    "wrench": _n({**_LONG, "flat": 0.7}, ("grey", "black", "red", "blue"), 0.12, 0.35),
+    "spanner": _n({**_LONG, "flat": 0.7}, ("grey", "black", "red", "blue"), 0.12, 0.35),
+    "pliers": _n({**_LONG, "object": 0.6}, ANY_COLOUR, 0.12, 0.25),
+    "drill": _n(_IRREGULAR, ANY_COLOUR, 0.15, 0.35),
+    "brush": _n(_LONG, ANY_COLOUR, 0.1, 0.35),
+    "tool": _n({**_LONG, "object": 0.7}, ANY_COLOUR, 0.08, 0.45),
+    # toys
+    "ball": _n(_ROUND, ANY_COLOUR, 0.03, 0.3),
+    "tennis ball": _n(_ROUND, ("yellow", "green"), 0.05, 0.08),
+    "toy": _n(_IRREGULAR, ANY_COLOUR, 0.02, 0.4),
+    "toy car": _n({**_IRREGULAR, "box": 0.6, "long": 0.5}, ANY_COLOUR, 0.05, 0.25),
+    "car": _n({**_IRREGULAR, "box": 0.6, "long": 0.5}, ANY_COLOUR, 0.05, 0.3),
+    "toy robot": _n(_IRREGULAR, ANY_COLOUR, 0.06, 0.35),
+    "robot": _n(_IRREGULAR, ANY_COLOUR, 0.06, 0.4),
+    "teddy bear": _n({**_IRREGULAR, "round": 0.7}, ("brown", "white", "yellow", "pink"), 0.1, 0.45),
+    "bear": _n({**_IRREGULAR, "round": 0.7}, ("brown", "white", "yellow", "pink"), 0.1, 0.45),
+    "doll": _n(_IRREGULAR, ANY_COLOUR, 0.1, 0.45),
+    "duck": _n({**_IRREGULAR, "round": 0.6}, ("yellow",), 0.04, 0.15),
+    "rubber duck": _n({**_IRREGULAR, "round": 0.6}, ("yellow",), 0.04, 0.15),
+    "block": _n({**_BOX, "object": 0.5}, ANY_COLOUR, 0.02, 0.12),
+    "brick": _n({**_BOX, "object": 0.5}, ANY_COLOUR, 0.02, 0.25),
+    "toy brick": _n({**_BOX, "object": 0.5}, ANY_COLOUR, 0.02, 0.12),
+    "cube": _n(_BOX, ANY_COLOUR, 0.02, 0.2),
+    "dice": _n(_BOX, ("white", "red", "black"), 0.01, 0.04),
+    "die": _n(_BOX, ("white", "red", "black"), 0.01, 0.04),
+    # generic
+    "object": _n(_ANY, ANY_COLOUR, 0.0, 10.0),
+    "thing": _n(_ANY, ANY_COLOUR, 0.0, 10.0),
+    "item": _n(_ANY, ANY_COLOUR, 0.0, 10.0),
+    "cylinder": _n({"cylinder": 1.0, "necked": 0.8, "cup": 0.5}, ANY_COLOUR, 0.0, 10.0),
+    "disc": _n({"disc": 1.0, "flat": 0.7}, ANY_COLOUR, 0.0, 10.0),
+}
+SIZE_WIDTH = 0.35  # log-scale tolerance around a noun's extent range
+UNKNOWN_SHAPE = 0.6  # fit of any noun to an object whose shape class is "object"
+OFF_COLOUR = 0.6  # factor for a colour the noun is not typically seen in
+
+
+@lru_cache(maxsize=1)
+def _keys() -> dict[tuple[str, ...], str]:
+    """Lexicon keys in the grounder's canonical word form (singular, lower case)."""
+    from dream2real.language.text import singular
+
+    return {tuple(singular(w) for w in k.split()): k for k in NOUNS}
+
+
+def lookup(words: list[str] | tuple[str, ...]) -> tuple[str, tuple[str, ...]] | None:
+    """The lexicon noun a phrase's content words name, and the words it covers: the entry with the most words
+    all said ("cereal box" before "box"), or None when no noun of the lexicon is said."""
+    said = set(words)
+    best: tuple[str, tuple[str, ...]] | None = None
+    for key, noun in _keys().items():
+        if all(w in said for w in key) and (best is None or len(key) > len(best[1])):
+            best = (noun, key)
+    return best
+
+
+def fit(noun: str, shape: str, colours: tuple[str, ...] | list[str], extent: float) -> float:
+    """How well an object measured as ``shape``, ``colours`` and largest ``extent`` (metres) fits ``noun``."""
+    entry = NOUNS[noun]
+    # "object": perception could not tell its shape, so any noun may fit it, though less than one whose shape
+    # was measured as the noun's
+    s = max(entry.shapes.get(shape, 0.0), UNKNOWN_SHAPE if shape == "object" else 0.0)
+    if s <= 0:
+        return 0.0
+    c = 1.0 if not entry.colours or any(col in entry.colours for col in colours) else OFF_COLOUR
+    lo, hi = entry.extent
+    if extent <= 0 or lo <= extent <= hi:
+        z = 1.0
+    else:
+        off = math.log(lo / extent) if extent < lo else math.log(extent / hi)
+        z = max(0.3, math.exp(-(off / SIZE_WIDTH) ** 2))
+    return s * c * z

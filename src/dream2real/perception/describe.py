@@ -1,0 +1,451 @@
+"""Weight-free descriptions of perceived objects: shape class, colour words, size and place.
+
+What the fused geometry and colours show, without any learned model:
+
+- *shape class*: measured from the object's solid (its surface points plus the carved underside) and its
+  signed-distance field: an enclosed cavity below the rim makes it an open container (a bowl when wider than
+  tall, a cup, a cup with a handle when something sticks out of its round body, an open box when its
+  cross-section is not round); otherwise it is flat, long (curved or straight), a cylinder (one with a neck
+  when its top end is clearly narrower), a box (its surface faces the directions of its principal axes), a
+  round object (as deep as wide, faces in every direction) or just an object;
+- *colour words*: the named colours covering a fair share of its points, after a white balance estimated
+  from the scene's brightest neutral surfaces (so a scene lit warm does not turn a white mug orange);
+- *size*: small, medium-sized or large by its largest extent;
+- *place*: on the table, on a level of a piece of furniture, on or in another object.
+
+These are measurements, not guesses at what the object is: the names they give ("a small red round object")
+are what the language stage grounds an everyday noun against through its lexicon (language.lexicon).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from scipy import ndimage
+
+if TYPE_CHECKING:
+    from dream2real.perception.model import ObjectModel, SceneModel
+
+# shape class -> the words a name uses for it
+SHAPE_WORDS: dict[str, str] = {
+    "round": "round object", "cylinder": "cylinder", "necked": "necked cylinder", "box": "box",
+    "flat": "flat object", "disc": "disc", "long": "long object", "curved": "long curved object",
+    "bowl": "bowl", "cup": "cup", "mug": "cup with a handle", "open box": "open box", "object": "object",
+}
+OPEN_SHAPES = frozenset({"bowl", "cup", "mug", "open box"})
+
+# hue bins (degrees) for colour words, and the named colours' order of preference in a name
+_HUES = [(15, "red"), (40, "orange"), (70, "yellow"), (160, "green"), (200, "teal"), (255, "blue"),
+         (290, "purple"), (335, "pink"), (360, "red")]
+COLOUR_SHARE = 0.2  # a hue covering at least this share of an object's points is said
+NEUTRAL_SHARE = 0.3  # a neutral colour needs more (shadows and highlights are neutral too)
+NEUTRALS = frozenset({"white", "grey", "black"})
+FLAT_MAX = 0.035  # metres: thinner than this (and much thinner than wide) is flat
+
+
+def colour_words(rgb: np.ndarray, white: float = 0.75) -> np.ndarray:
+    """(N,) colour word per (N, 3) colour in [0, 1] (white-balanced); a neutral colour at least ``white`` bright
+    is white (the scene's light sets it: see :func:`white_level`)."""
+    c = np.asarray(rgb, np.float64).reshape(-1, 3)
+    mx, mn = c.max(1), c.min(1)
+    sat = (mx - mn) / np.maximum(mx, 1e-6)
+    r, g, b = c[:, 0], c[:, 1], c[:, 2]
+    d = np.maximum(mx - mn, 1e-6)
+    hue = np.where(mx == r, (g - b) / d % 6, np.where(mx == g, (b - r) / d + 2, (r - g) / d + 4)) * 60.0
+    names = np.full(len(c), "grey", dtype=object)
+    chroma = (sat > 0.18) & (mx > 0.15)
+    for lim, name in reversed(_HUES):
+        names[chroma & (hue < lim)] = name
+    # brown is a dark, duller orange; a red or an orange in shadow keeps its hue and saturation
+    names[chroma & (hue >= 15) & (hue < 45) & (mx < 0.65) & (sat < 0.8)] = "brown"
+    names[~chroma & (mx >= white)] = "white"
+    names[~chroma & (mx < 0.15)] = "black"
+    return names.astype(str)
+
+
+def white_level(colours: np.ndarray, gains: np.ndarray) -> float:
+    """How bright a white surface looks in this scene: 0.8 of its brightest neutral surfaces' level, within
+    [0.5, 0.75] (so under dim light a white mug is still white, and a scene with nothing white keeps its greys)."""
+    c = np.clip(np.asarray(colours, np.float64).reshape(-1, 3) * gains, 0.0, 1.0)
+    mx = c.max(1)
+    near = (mx - c.min(1)) / np.maximum(mx, 1e-6) < 0.1
+    if near.sum() < 50:
+        return 0.75
+    return float(np.clip(0.8 * np.quantile(mx[near], 0.95), 0.5, 0.75))
+
+
+def white_balance(colours: np.ndarray) -> np.ndarray:
+    """(3,) per-channel gains that make the scene's brightest near-neutral surfaces neutral.
+
+    A white-patch estimate restricted to pixels that are already close to grey, so a bright red object does
+    not count as the light's colour; gains are bounded (a scene with nothing neutral keeps its colours).
+    """
+    c = np.asarray(colours, np.float64).reshape(-1, 3)
+    if len(c) < 100:
+        return np.ones(3)
+    mx, mn = c.max(1), c.min(1)
+    near = (mx - mn) / np.maximum(mx, 1e-6) < 0.25
+    if near.sum() < 50:
+        return np.ones(3)
+    bright = c[near]
+    bright = bright[bright.max(1) >= np.quantile(bright.max(1), 0.9)]
+    light = np.median(bright, axis=0)
+    gains = light.mean() / np.maximum(light, 1e-6)
+    return np.clip(gains, 0.8, 1.25)
+
+
+@dataclass
+class Description:
+    """What perception measured about one object (stored in its ``extra["describe"]``)."""
+
+    shape: str  # a key of SHAPE_WORDS
+    colours: list[str]  # colour words, most common first
+    size: list[float]  # extents along its principal axes, largest first (metres)
+    height: float  # metres above its base
+    place: str = ""  # "on the table", "in the blue bowl", ...
+    features: dict[str, float] = field(default_factory=dict)  # the measurements the shape class came from
+
+    @property
+    def size_word(self) -> str:
+        m = max(self.size, default=0.0)
+        return "small" if m < 0.06 else ("large" if m > 0.18 else "medium-sized")
+
+    @property
+    def colour_phrase(self) -> str:
+        return " and ".join(self.colours[:2])
+
+    @property
+    def name(self) -> str:
+        """"blue and white bowl", "red round object": colour words and the shape's words."""
+        return " ".join(w for w in (self.colour_phrase, SHAPE_WORDS[self.shape]) if w)
+
+    def sentence(self) -> str:
+        phrase = " ".join(w for w in (self.size_word, self.colour_phrase, SHAPE_WORDS[self.shape]) if w)
+        text = f"{'an' if phrase[:1] in 'aeiou' else 'a'} {phrase}"
+        return f"{text} {self.place}" if self.place else text
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["size"] = [round(float(v), 4) for v in self.size]
+        d["height"] = round(float(self.height), 4)
+        d["features"] = {k: round(float(v), 3) for k, v in self.features.items()}
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Description:
+        return cls(str(d["shape"]), [str(c) for c in d.get("colours", [])], [float(v) for v in d.get("size", [])],
+                   float(d.get("height", 0.0)), str(d.get("place", "")),
+                   {k: float(v) for k, v in d.get("features", {}).items()})
+
+
+# ------------------------------------------------------------------ shape
+def _cavity(obj: ObjectModel, base: float) -> tuple[float, float]:
+    """(share of the footprint that is an enclosed hollow below the rim, the hollow's depth / height).
+
+    Read from the signed-distance field (space carving marks space free only where some view saw through it,
+    so a closed can is solid however little of its lid was seen): per column, the top of the solid; the hollow
+    is the part of the footprint whose top lies well below the object's top and that the high part encloses.
+    """
+    fld = obj.sdf
+    if fld is None:
+        return 0.0, 0.0
+    solid = _solid_above(obj, base + fld.voxel_size)  # the carved part under the base is no wall
+    z = fld.origin[2] + fld.voxel_size * np.arange(solid.shape[2])
+    cols = solid.any(2)
+    if cols.sum() < 9:
+        return 0.0, 0.0
+    top = np.where(cols, z[solid.shape[2] - 1 - np.argmax(solid[:, :, ::-1], axis=2)], -np.inf)
+    zmax = float(top[cols].max())
+    height = zmax - base
+    if height < 0.015:
+        return 0.0, 0.0
+    # a thin wall is one voxel wide with gaps where the carving nicked it: close them before asking what it encloses
+    high = ndimage.binary_dilation(top >= base + 0.7 * height)
+    holes = ndimage.binary_fill_holes(high) & ~high
+    footprint = ndimage.binary_fill_holes(high | cols)
+    if not holes.any():
+        return 0.0, 0.0
+    depth = (zmax - float(np.median(np.where(cols[holes], top[holes], base)))) / height
+    return float(holes.sum() / max(footprint.sum(), 1)), float(depth)
+
+
+def _curvature(q: np.ndarray, long_axis: np.ndarray, side_axis: np.ndarray) -> float:
+    """How far the middle of a long object's centre line lies off the line through its ends, over its length."""
+    s, t = q @ long_axis, q @ side_axis
+    edges = np.quantile(s, np.linspace(0, 1, 9))
+    mids = []
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        sel = (s >= a) & (s <= b)
+        if sel.sum() < 5:
+            return 0.0
+        mids.append((float(np.median(s[sel])), float(np.median(t[sel]))))
+    m = np.array(mids)
+    (s0, t0), (s1, t1) = m[0], m[-1]
+    line = t0 + (m[:, 0] - s0) * (t1 - t0) / max(s1 - s0, 1e-9)
+    return float(np.max(np.abs(m[:, 1] - line)) / max(float(s.max() - s.min()), 1e-9))
+
+
+def _sloped(normals: np.ndarray) -> float:
+    """Share of surface normals neither near vertical nor near horizontal: a ball's surface faces every way
+    (about half of it is sloped), a can's or a box's faces up or sideways (little is)."""
+    n = np.asarray(normals, np.float64)
+    n = n[np.linalg.norm(n, axis=1) > 0.5]
+    if len(n) < 20:
+        return 0.0
+    nz = np.abs(n[:, 2]) / np.linalg.norm(n, axis=1)
+    return float(np.mean((nz > 0.35) & (nz < 0.9)))
+
+
+def _outline_roundness(xy: np.ndarray) -> float:
+    """Relative rms residual of a circle fitted to the x-y outline (its convex hull, sampled evenly along the
+    perimeter; the fifth furthest off the first fit, a handle, left out): a disc's outline ~0, a square's ~0.06."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        hull = xy[ConvexHull(xy).vertices]
+    except (QhullError, ValueError):
+        return 1.0
+    a, b = hull, np.roll(hull, -1, axis=0)
+    seg = np.linalg.norm(b - a, axis=1)
+    per = float(seg.sum())
+    if per <= 0:
+        return 1.0
+    t = np.linspace(0, per, 96, endpoint=False)
+    k = np.searchsorted(np.cumsum(seg), t, side="right").clip(0, len(seg) - 1)
+    start = np.concatenate([[0.0], np.cumsum(seg)[:-1]])[k]
+    pts = a[k] + (b[k] - a[k]) * ((t - start) / np.maximum(seg[k], 1e-12))[:, None]
+    res = 1.0
+    for _ in range(2):
+        M = np.stack([pts[:, 0], pts[:, 1], np.ones(len(pts))], 1)
+        sol, *_ = np.linalg.lstsq(M, (pts ** 2).sum(1), rcond=None)
+        c = sol[:2] / 2
+        R = float(np.sqrt(max(sol[2] + c @ c, 1e-12)))
+        r = np.linalg.norm(pts - c, axis=1)
+        res = float(np.sqrt(np.mean((r - R) ** 2)) / R)
+        pts = pts[np.abs(r - R) <= np.quantile(np.abs(r - R), 0.8)]
+    return res
+
+
+def _solid_above(obj: ObjectModel, base: float) -> np.ndarray:
+    """The field's solid voxels above the base, in the largest connected part of its footprint and within the
+    observed points' footprint (carving leaves solid slivers where no view looked: behind the object, at its
+    foot)."""
+    fld = obj.sdf
+    assert fld is not None
+    vs = fld.voxel_size
+    z = fld.origin[2] + vs * np.arange(fld.values.shape[2])
+    solid = (fld.values < 0) & (z > base)[None, None, :]
+    if len(obj.points):
+        lo, hi = obj.points[:, :2].min(0) - 0.005, obj.points[:, :2].max(0) + 0.005
+        xs = fld.origin[0] + vs * np.arange(solid.shape[0])
+        ys = fld.origin[1] + vs * np.arange(solid.shape[1])
+        solid &= ((xs >= lo[0]) & (xs <= hi[0]))[:, None, None] & ((ys >= lo[1]) & (ys <= hi[1]))[None, :, None]
+    lab, n = ndimage.label(solid.any(2), structure=np.ones((3, 3)))
+    if n > 1:
+        keep = 1 + int(np.argmax(np.bincount(lab.ravel())[1:]))
+        solid &= (lab == keep)[:, :, None]
+    return solid
+
+
+def _min_rect(xy: np.ndarray) -> float:
+    """Area of the smallest rectangle (any rotation) around 2-D points: rotating calipers over the hull's edges."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        hull = xy[ConvexHull(xy).vertices]
+    except (QhullError, ValueError):
+        return 0.0
+    e = np.roll(hull, -1, axis=0) - hull
+    ang = np.arctan2(e[:, 1], e[:, 0])
+    c, s = np.cos(ang), np.sin(ang)
+    u = hull @ np.stack([c, s])  # (hull points, edges): coordinates along each edge
+    v = hull @ np.stack([-s, c])
+    return float(np.min((u.max(0) - u.min(0)) * (v.max(0) - v.min(0))))
+
+
+def _solid_fills(obj: ObjectModel, base: float) -> tuple[float, float]:
+    """(footprint over its smallest rectangle, volume over footprint x height) of the field's solid above the base.
+
+    A box fills both (~1, ~1), a standing cylinder its rectangle by pi/4 and its prism fully, a ball both by
+    about pi/4 and 2/3: measured on voxels, so it holds for objects too small for their normals to be read.
+    """
+    fld = obj.sdf
+    if fld is None:
+        return 0.0, 0.0
+    vs = fld.voxel_size
+    solid = _solid_above(obj, base)
+    z = fld.origin[2] + vs * np.arange(fld.values.shape[2])
+    # an open container's floor is thinner than a voxel above its base: its footprint is what its walls enclose
+    cols = ndimage.binary_fill_holes(solid.any(2))
+    if cols.sum() < 9:
+        return 0.0, 0.0
+    ij = np.argwhere(cols).astype(np.float64)
+    corners = np.concatenate([ij + d for d in ((0, 0), (0, 1), (1, 0), (1, 1))]) * vs
+    rect = _min_rect(corners)
+    has = solid.any(2)
+    top = z[solid.shape[2] - 1 - np.argmax(solid[:, :, ::-1], axis=2)][has]
+    height = float(top.max() - base)
+    area = float(cols.sum()) * vs * vs
+    volume = float(np.count_nonzero(solid)) * vs ** 3
+    return area / max(rect, 1e-12), volume / max(area * height, 1e-12)
+
+
+def shape_features(obj: ObjectModel, base: float) -> dict[str, float]:
+    """The measurements the shape class is decided from (all scale-free except ``thin`` and ``height``)."""
+    from dream2real.imagination.orientation import _radius_profile, object_axes
+    from dream2real.perception.model import solid_points
+
+    P = solid_points(obj).astype(np.float64)
+    P = P[P[:, 2] >= base - 0.002]
+    if len(P) < 30:
+        return {}
+    ax = object_axes(P, obj.points, obj.normals)
+    q = P - P.mean(0)
+    A = np.stack([ax.long, np.cross(ax.thin, ax.long), ax.thin], 1)
+    ext = np.sort(ax.extents)[::-1]
+    hollow, depth = _cavity(obj, base)
+    height = float(P[:, 2].max() - base)
+    f = {"e1": ext[0], "e2": ext[1], "e3": ext[2], "height": height, "hollow": hollow, "hollow_depth": depth,
+         "round_axis": float(ax.round), "standing": float(ax.standing), "handle": float(ax.handle is not None),
+         "sloped": _sloped(obj.normals), "outline": _outline_roundness(P[:, :2]),
+         "curvature": _curvature(q, ax.long, A[:, 1]) if ext[0] > 2 * ext[1] else 0.0}
+    f["footprint_fill"], f["prism_fill"] = _solid_fills(obj, base)
+    if ax.round:
+        lo, hi = _radius_profile(q, ax.up)
+        f["neck"] = float(hi / max(lo, 1e-9))  # top end's radius over the bottom end's (ax.up: its top)
+        f["axis_length"] = float((q @ ax.up).max() - (q @ ax.up).min())
+    return f
+
+
+def classify(f: dict[str, float]) -> str:
+    """The shape class of the measurements ``f`` (see the module's docstring)."""
+    if not f:
+        return "object"
+    e1, e2, e3 = f["e1"], f["e2"], f["e3"]
+    # seen from above, a disc fills pi/4 of its smallest rectangle and a box all of it
+    round_outline = f["outline"] < 0.08 and f["footprint_fill"] < 0.88
+    if e1 > 3 * e2:
+        return "curved" if f["curvature"] > 0.08 else "long"
+    if e3 < FLAT_MAX and e3 < 0.3 * e2:
+        return "disc" if round_outline and e2 > 0.8 * e1 else "flat"
+    if f["hollow"] >= 0.15 and f["hollow_depth"] >= 0.35:
+        if round_outline or f["handle"] > 0.5:
+            if e2 >= 1.6 * f["height"]:
+                return "bowl"
+            return "mug" if f["handle"] > 0.5 else "cup"
+        return "open box"
+    if f["round_axis"] > 0.5 and f.get("neck", 1.0) < 0.75 and f.get("axis_length", 0.0) >= 2.0 * e3:
+        return "necked"  # a bottle, standing or lying: a round body and a narrower top end
+    if e1 > 2.5 * e2:
+        return "curved" if f["curvature"] > 0.08 else "long"
+    # a ball: round seen from above, as tall as wide, and its solid bulges (fills 2/3 of its prism, not all)
+    ball = round_outline and f["prism_fill"] < 0.8 and f["height"] > 0.6 * e1
+    if f["round_axis"] > 0.5 and not ball and f["prism_fill"] >= 0.75:
+        return "cylinder"
+    if ball:
+        return "round"
+    # a box: its footprint fills its rectangle and its solid the prism over it (voxels round a small one's corners)
+    if not round_outline and f["footprint_fill"] >= 0.78 and f["prism_fill"] >= 0.78:
+        return "box"
+    return "object"
+
+
+# ------------------------------------------------------------------ colour, place
+def object_colours(obj: ObjectModel, gains: np.ndarray, white: float = 0.75) -> list[str]:
+    """Colour words covering a fair share of the object's points, most common first: a hue at least
+    COLOUR_SHARE, a neutral (white, grey, black: also shadows, highlights, a rim's edge) at least NEUTRAL_SHARE."""
+    if not len(obj.colors):
+        return []
+    words = colour_words(np.clip(np.asarray(obj.colors, np.float64) * gains, 0.0, 1.0), white)
+    vals, counts = np.unique(words, return_counts=True)
+    order = np.argsort(-counts, kind="stable")
+    share = counts[order] / counts.sum()
+    out = [str(vals[i]) for i, s in zip(order, share, strict=True)
+           if s >= (NEUTRAL_SHARE if vals[i] in NEUTRALS else COLOUR_SHARE)]
+    return out or [str(vals[order[0]])]
+
+
+def _ordinal(k: int, n: int) -> str:
+    if n == 2:
+        return ("lower", "upper")[k]
+    if k == n - 1:
+        return "top"
+    return ("bottom", "second", "third", "fourth", "fifth")[k] if k < 5 else f"level {k + 1}"
+
+
+def places(model: SceneModel, descriptions: dict[int, Description]) -> dict[int, str]:
+    """Per object: where it is ("on the table", "in the blue bowl", "on the top level of the open box")."""
+    from dream2real.perception.model import support_height
+    from dream2real.perception.supports import object_base, scene_levels
+
+    table = support_height(model)
+    levels = scene_levels(model)
+    boxes = {o.id: (o.points.min(0), o.points.max(0)) for o in model.objects if len(o.points)}
+    out: dict[int, str] = {}
+    for o in model.objects:
+        if o.id not in boxes:
+            continue
+        base = object_base(model, o)
+        c = o.centroid
+        for other in model.objects:  # inside or on top of another object
+            if other.id == o.id or other.id not in boxes:
+                continue
+            lo, hi = boxes[other.id]
+            if not (lo[0] < c[0] < hi[0] and lo[1] < c[1] < hi[1]) or base is None:
+                continue
+            name = descriptions[other.id].name if other.id in descriptions else other.name
+            if descriptions.get(other.id) and descriptions[other.id].shape in OPEN_SHAPES and base < hi[2] - 0.005 \
+                    and base > lo[2] - 0.01:
+                out[o.id] = f"in the {name}"
+                break
+            if abs(base - hi[2]) < 0.02:
+                out[o.id] = f"on the {name}"
+                break
+        if o.id in out or base is None:
+            continue
+        own = [lv for lv in levels.get(o.id, []) if abs(lv.z - base) < 0.015]
+        if abs(base - table) < 0.015:
+            out[o.id] = "on the table"
+        elif own:
+            # a level of the background's furniture under it: which one, counted from the bottom
+            zs = sorted({round(lv.z, 2) for lv in model_levels(model)})
+            k = int(np.argmin([abs(z - own[0].z) for z in zs])) if zs else 0
+            out[o.id] = f"on the {_ordinal(k, len(zs))} shelf" if len(zs) > 1 else "on a raised surface"
+    return out
+
+
+def model_levels(model: SceneModel) -> list:
+    """The background's raised levels (a shelf's boards), lowest first."""
+    from dream2real.perception.model import support_height
+    from dream2real.perception.supports import support_levels
+
+    if not len(model.support.points):
+        return []
+    return support_levels(model.support.points, model.support.normals, support_height(model))
+
+
+def describe_objects(model: SceneModel) -> dict[int, Description]:
+    """Every object's description (shape, colours, size, place), deterministic for a given model."""
+    from dream2real.perception.model import support_height
+    from dream2real.perception.supports import object_base
+
+    table = support_height(model)
+    every = [o.colors for o in [model.support, *model.objects] if len(o.colors)]
+    allc = np.concatenate(every) if every else np.zeros((0, 3))
+    gains = white_balance(allc)
+    white = white_level(allc, gains)
+    out: dict[int, Description] = {}
+    for o in model.objects:
+        if not len(o.points):
+            continue
+        base = object_base(model, o)
+        base = table if base is None else base
+        f = shape_features(o, base)
+        size = [f["e1"], f["e2"], f["e3"]] if f else sorted(np.asarray(o.size, float).tolist(), reverse=True)
+        out[o.id] = Description(classify(f), object_colours(o, gains, white), size,
+                                f.get("height", float(o.points[:, 2].max() - base)), "", f)
+    for oid, where in places(model, out).items():
+        out[oid].place = where
+    return out
