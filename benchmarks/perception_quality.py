@@ -13,6 +13,9 @@ ground truth (evaluation code may read masks/ and scene.json):
   (regenerated with dream2real.sim.assets.generate, placed at scene.json's pose), and
   the reverse (true surface -> fused) over the true surface that some view saw;
 - whole objects: true objects split over several perceived ones, perceived objects merging several;
+- everyday names: each true object with a name unique in its scene, looked for by that name ("the box of
+  cookies") among the objects as weight-free perception names them (measured shape, colour, size, through
+  the lexicon): found, ambiguous, wrong, not found; and the shape classes measured per true kind;
 - time to build the SceneModel.
 
     python benchmarks/perception_quality.py [--scenes shopping pool shelf] [--views 30] [--width 640 --height 480]
@@ -66,6 +69,39 @@ def true_mesh(o: dict):
     m = a.mesh.copy()
     m.vertices = m.vertices @ R.T + np.asarray(o["position"])
     return m
+
+
+def naming(model, objs: list[dict], match: dict[int, int]) -> tuple[dict, dict]:
+    """Can an instruction find each object by its everyday name? Each true object whose name is unique in the
+    scene once numbers are dropped ("tomato 2" is a twin) is looked for with that name ("the box of cookies")
+    among the perceived objects as weight-free perception names them; also, per true kind, the shape classes
+    perception measured for it."""
+    import re
+    from collections import Counter, defaultdict
+
+    from dream2real.errors import UserError
+    from dream2real.language.grounding import GROUND_STOP, Grounder
+    from dream2real.language.text import content_words, tokenize
+    from dream2real.pipeline import scene_objects
+
+    g = Grounder(scene_objects(model))
+    base = Counter(re.sub(r" \d+$", "", o["name"]) for o in objs)
+    out: Counter = Counter()
+    shapes: dict[str, Counter] = defaultdict(Counter)
+    for i, o in enumerate(objs):
+        kind = o.get("shape", {}).get("type", o["name"])
+        po = model.objects[match[i]] if i in match else None
+        if po is not None and po.extra.get("describe"):
+            shapes[kind][po.extra["describe"]["shape"]] += 1
+        if base[re.sub(r" \d+$", "", o["name"])] > 1:
+            out["twins"] += 1
+            continue
+        try:
+            got = g.one(o["name"], content_words(tokenize(o["name"]), GROUND_STOP)).ids
+            out["correct" if po is not None and got == [po.id] else "wrong"] += 1
+        except UserError as exc:
+            out["ambiguous" if "ambiguous" in str(exc) else "not_found"] += 1
+    return dict(out), {k: dict(v) for k, v in shapes.items()}
 
 
 def evaluate(scan_dir: Path, model) -> dict:
@@ -128,6 +164,7 @@ def evaluate(scan_dir: Path, model) -> dict:
                 # completeness only over true surface some camera saw (the underside never is)
                 seen = comp < 0.02
                 surf[o["name"]] = (float(acc.mean()), float(comp[seen].mean()) if seen.any() else float("nan"))
+    names, shapes = naming(model, objs, match)
     pairs = np.asarray(pairs)
     accs = [a for a, _ in surf.values()]
     comps = [c for _, c in surf.values() if np.isfinite(c)]
@@ -140,6 +177,7 @@ def evaluate(scan_dir: Path, model) -> dict:
         "surface_acc_mm": round(1000 * float(np.mean(accs)) if accs else float("nan"), 2),
         "surface_acc_max_mm": round(1000 * float(np.max(accs)) if accs else float("nan"), 2),
         "surface_comp_mm": round(1000 * float(np.mean(comps)) if comps else float("nan"), 2),
+        "naming": names, "shapes_by_kind": shapes,
         "per_object": per_obj,
         "surface_per_object_mm": {k: [round(1000 * a, 2), round(1000 * c, 2)] for k, (a, c) in surf.items()},
     }
@@ -205,6 +243,15 @@ def main(argv: list[str] | None = None) -> int:
               f"({100 * tot['recovered'] / max(1, tot['gt_objects']):.1f}%), {n_split} split "
               f"({100 * n_split / max(1, tot['gt_objects']):.1f}%), {n_merged} merged perceived objects, "
               f"{tot['extra_objects']} extra perceived objects (furniture pieces included)", flush=True)
+        nm: dict[str, int] = {}
+        for r in results.values():
+            for k, v in r["naming"].items():
+                nm[k] = nm.get(k, 0) + v
+        asked = sum(v for k, v in nm.items() if k != "twins")
+        print(f"everyday names (weight-free): {nm.get('correct', 0)}/{asked} objects found by their name "
+              f"({100 * nm.get('correct', 0) / max(1, asked):.1f}%); {nm.get('ambiguous', 0)} ambiguous, "
+              f"{nm.get('wrong', 0)} wrong, {nm.get('not_found', 0)} not found; {nm.get('twins', 0)} twins not asked",
+              flush=True)
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + "\n")
     else:

@@ -111,3 +111,23 @@ def test_config_options_are_checked(perceived, tmp_path, capsys):
     code, _, err = run_cli(capsys, "imagine", perceived, APPLE, "--out", tmp_path / "r", "--config", bad)
     assert_one_line_error(code, err, "unknown key imagination.gird")
     assert not (tmp_path / "r").exists()
+
+
+def test_without_privileged_names_the_apple_goes_into_the_bowl(shop: Path, tmp_path: Path, capsys):
+    """Weight-free perception names objects by their looks; "the apple" and "the bowl" still ground (through the
+    lexicon) and the goal lies inside the bowl (checked against the simulator's pose: evaluation only)."""
+    import shutil
+
+    scan = tmp_path / "scan"
+    shutil.copytree(shop, scan, ignore=shutil.ignore_patterns("scene_model*"))
+    code, out, err = run_cli(capsys, "perceive", scan, "--labels", "basic")
+    assert code == 0, err
+    assert "dream2real name" in out  # the suggestion to name objects perceived only by their looks
+    code, _, err = run_cli(capsys, "imagine", scan, APPLE, "--out", tmp_path / "run")
+    assert code == 0, err
+    result = json.loads((tmp_path / "run" / "result.json").read_text())
+    truth = {o["name"]: o for o in json.loads((scan / "scene.json").read_text())["objects"]}
+    assert result["movable"]["name"] == "red round object"  # the apple, as perception measured it
+    goal = _goal(tmp_path / "run")
+    bowl = np.asarray(truth["bowl"]["position"])
+    assert np.linalg.norm(goal[:2] - bowl[:2]) < 0.05, (goal, bowl)

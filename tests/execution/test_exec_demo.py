@@ -46,7 +46,7 @@ def test_demo_end_to_end_with_stand_in_stages(tmp_path: Path, capsys, monkeypatc
         seen["scan"], seen["labels"] = Path(scan_dir), self.config.perception.labels
         obj = SimpleNamespace(id=1, name="box", description="a small box", centroid=surface[0].mean(0),
                               size=np.ptp(surface[0], 0))
-        return SimpleNamespace(objects=[obj])
+        return SimpleNamespace(objects=[obj], config={"labeler": "basic"})
 
     def parse(self, model, text):
         seen["parse"] = (text, [o.name for o in model.objects], self.config.language.parser)
@@ -77,8 +77,9 @@ def test_demo_end_to_end_with_stand_in_stages(tmp_path: Path, capsys, monkeypatc
     text = capsys.readouterr().out
     assert rc == 0, text
     assert seen["parse"] == ("put the box beside the bowl", ["box"], "rules")
-    assert seen["labels"] == "oracle"  # simulated scan: the simulator's labels name the objects, and it says so
-    assert "privileged" in text
+    # no privileged names unless asked for: the configured labeller (auto: CLIP where present, else basic), said
+    assert seen["labels"] == "auto"
+    assert "named by basic (measured shape and colour" in text and "privileged" not in text
     assert (out / "scan" / "scene.json").is_file()
     rec = json.loads((out / "run" / "execution.json").read_text())
     assert rec["outcome"] == "success"

@@ -41,6 +41,7 @@ from dream2real.language.text import (
     typo_budget,
 )
 
+RESTORE_MARGIN = 0.25  # how much less a lying object may fit a phrase and still be the one a goal stands up
 PLACEHOLDER = re.compile(r"^@(\d+)$")  # a referring expression resolved to one object (language.referring)
 
 # Words never used to tell objects apart. Relation words go too ("the bowl on the
@@ -109,7 +110,8 @@ def object_words(obj: ObjectInfo) -> ObjectWords:
         desc_head=description_head(desc_tokens),
         colours=frozenset(canon_colour(w) for w in all_words if w in COLOURS),
         digits=frozenset(w for w in name_words if w.isdigit()),
-        displaced=bool((all_words | set(desc_tokens)) & DISPLACED_WORDS),
+        # a description of how it looks says "flat object"; only its pose ("lying on its side") is a state
+        displaced=("lying" in desc_tokens) if obj.described else bool((all_words | set(desc_tokens)) & DISPLACED_WORDS),
     )
 
 
@@ -306,11 +308,22 @@ class Grounder:
         return warnings
 
     def one(self, phrase: str, words: list[str], prefer_displaced: bool = False,
-            exclude: set[int] | frozenset[int] = frozenset()) -> Grounded:
-        """Ground a singular phrase to exactly one object (never one in ``exclude``), or raise."""
+            exclude: set[int] | frozenset[int] = frozenset(), restore: bool = False) -> Grounded:
+        """Ground a singular phrase to exactly one object (never one in ``exclude``), or raise.
+
+        ``restore``: the goal stands the object up, so the phrase means one that is not standing: a lying
+        object that fits it (within RESTORE_MARGIN of the best) is chosen over standing ones, saying so."""
         matches = [m for m in self.rank(words) if m.id not in exclude]
         if not matches or matches[0].score < self.min_score:
             raise self.not_found(phrase, matches)
+        if restore and not matches[0].obj.displaced:
+            lying = [m for m in matches if m.obj.displaced
+                     and m.score >= max(self.min_score, matches[0].score - RESTORE_MARGIN)]
+            if len(lying) == 1:
+                standing = ", ".join(m.name for m in self.ties(matches))
+                return Grounded([lying[0].id], lying[0].score * 0.95, phrase, [
+                    f'"{phrase}" fits {standing} best, but the goal stands it up: chose {lying[0].name}, '
+                    "whose description says it is lying"] + lying[0].notes)
         ties = self.ties(matches)
         warnings: list[str] = []
         score = matches[0].score

@@ -23,7 +23,7 @@ from dream2real.errors import UserError
 from dream2real.frame import ViewFrame
 from dream2real.language.build import build_taskspec
 from dream2real.language.clauses import read_clauses
-from dream2real.language.cues import RESULTATIVE
+from dream2real.language.cues import RESULTATIVE, wants_upright
 from dream2real.language.embed import get_embedder
 from dream2real.language.errors import AmbiguityError, GroundingError, InstructionError
 from dream2real.language.goal import goal_constraints, with_names
@@ -111,6 +111,7 @@ class RulesParser:
 
     def __init__(self, config: RulesConfig | None = None) -> None:
         self.config = config or RulesConfig()
+        self._restore = False  # set per instruction by _parse_goal
 
     def _grounder(self, objects: list[ObjectInfo]) -> Grounder:
         c = self.config
@@ -164,6 +165,8 @@ class RulesParser:
     def _parse_goal(self, tokens: list[str], g: Grounder, objects: list[ObjectInfo], view: ViewFrame | None,
                     instruction: str) -> _Parsed:
         vocab = {w for o in g.objects for w in o.words}
+        # "stand the bottle upright": the bottle meant is one that is not standing (see Grounder.one)
+        self._restore = wants_upright(instruction)
 
         def has_goal(toks: list[str]) -> bool:
             return bool(relation_spans(toks)) or bool(read_clauses(toks, vocab).clauses) \
@@ -328,7 +331,7 @@ class RulesParser:
                 raise _Failure(1, prior, InstructionError(
                     f'one object can be moved at a time, but "{_clip(phrase)}" names {names}; {g.scene()}'))
         try:
-            return g.one(phrase, words, prefer_displaced=True)
+            return g.one(phrase, words, prefer_displaced=True, restore=self._restore)
         except GroundingError as e:
             raise _Failure(0, prior, e) from None
 

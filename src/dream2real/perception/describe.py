@@ -65,6 +65,29 @@ def colour_words(rgb: np.ndarray, white: float = 0.75) -> np.ndarray:
     return names.astype(str)
 
 
+def white_balance(colours: np.ndarray) -> np.ndarray:
+    """(3,) per-channel gains that make the scene's brightest near-neutral surfaces neutral.
+
+    A white-patch estimate over pixels that are close to grey (a bright red object is no measure of the light),
+    refined: each round corrects by the light found and looks again, with a tighter idea of "close to grey",
+    so a strongly tinted light is found too. Gains are bounded; a scene with nothing neutral keeps its colours.
+    """
+    c = np.asarray(colours, np.float64).reshape(-1, 3)
+    gains = np.ones(3)
+    if len(c) < 100:
+        return gains
+    for limit in (0.35, 0.2, 0.12):
+        cc = np.clip(c * gains, 0.0, 1.0)
+        mx = cc.max(1)
+        near = (mx - cc.min(1)) / np.maximum(mx, 1e-6) < limit
+        if near.sum() < 50:
+            break
+        bright = near & (mx >= np.quantile(mx[near], 0.9))
+        light = np.median(c[bright], axis=0)
+        gains = np.clip(light.mean() / np.maximum(light, 1e-6), 0.7, 1.4)
+    return gains
+
+
 def white_level(colours: np.ndarray, gains: np.ndarray) -> float:
     """How bright a white surface looks in this scene: 0.8 of its brightest neutral surfaces' level, within
     [0.5, 0.75] (so under dim light a white mug is still white, and a scene with nothing white keeps its greys)."""
@@ -74,26 +97,6 @@ def white_level(colours: np.ndarray, gains: np.ndarray) -> float:
     if near.sum() < 50:
         return 0.75
     return float(np.clip(0.8 * np.quantile(mx[near], 0.95), 0.5, 0.75))
-
-
-def white_balance(colours: np.ndarray) -> np.ndarray:
-    """(3,) per-channel gains that make the scene's brightest near-neutral surfaces neutral.
-
-    A white-patch estimate restricted to pixels that are already close to grey, so a bright red object does
-    not count as the light's colour; gains are bounded (a scene with nothing neutral keeps its colours).
-    """
-    c = np.asarray(colours, np.float64).reshape(-1, 3)
-    if len(c) < 100:
-        return np.ones(3)
-    mx, mn = c.max(1), c.min(1)
-    near = (mx - mn) / np.maximum(mx, 1e-6) < 0.25
-    if near.sum() < 50:
-        return np.ones(3)
-    bright = c[near]
-    bright = bright[bright.max(1) >= np.quantile(bright.max(1), 0.9)]
-    light = np.median(bright, axis=0)
-    gains = light.mean() / np.maximum(light, 1e-6)
-    return np.clip(gains, 0.8, 1.25)
 
 
 @dataclass
@@ -121,10 +124,14 @@ class Description:
         """"blue and white bowl", "red round object": colour words and the shape's words."""
         return " ".join(w for w in (self.colour_phrase, SHAPE_WORDS[self.shape]) if w)
 
+    @property
+    def pose(self) -> str:
+        """"lying on its side" for a round object whose axis is horizontal (a knocked-over bottle or can)."""
+        return "lying on its side" if self.features.get("lying", 0.0) > 0.5 else ""
+
     def sentence(self) -> str:
         phrase = " ".join(w for w in (self.size_word, self.colour_phrase, SHAPE_WORDS[self.shape]) if w)
-        text = f"{'an' if phrase[:1] in 'aeiou' else 'a'} {phrase}"
-        return f"{text} {self.place}" if self.place else text
+        return " ".join(w for w in (f"{'an' if phrase[:1] in 'aeiou' else 'a'} {phrase}", self.pose, self.place) if w)
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -309,6 +316,7 @@ def shape_features(obj: ObjectModel, base: float) -> dict[str, float]:
     height = float(P[:, 2].max() - base)
     f = {"e1": ext[0], "e2": ext[1], "e3": ext[2], "height": height, "hollow": hollow, "hollow_depth": depth,
          "round_axis": float(ax.round), "standing": float(ax.standing), "handle": float(ax.handle is not None),
+         "lying": float(ax.round and not ax.standing),
          "sloped": _sloped(obj.normals), "outline": _outline_roundness(P[:, :2]),
          "curvature": _curvature(q, ax.long, A[:, 1]) if ext[0] > 2 * ext[1] else 0.0}
     f["footprint_fill"], f["prism_fill"] = _solid_fills(obj, base)
@@ -326,6 +334,8 @@ def classify(f: dict[str, float]) -> str:
     e1, e2, e3 = f["e1"], f["e2"], f["e3"]
     # seen from above, a disc fills pi/4 of its smallest rectangle and a box all of it
     round_outline = f["outline"] < 0.08 and f["footprint_fill"] < 0.88
+    if f["round_axis"] > 0.5 and f.get("neck", 1.0) < 0.75 and f.get("axis_length", 0.0) >= 2.0 * e3:
+        return "necked"  # a bottle, standing or lying: a round body and a narrower top end
     if e1 > 3 * e2:
         return "curved" if f["curvature"] > 0.08 else "long"
     if e3 < FLAT_MAX and e3 < 0.3 * e2:
@@ -336,12 +346,11 @@ def classify(f: dict[str, float]) -> str:
                 return "bowl"
             return "mug" if f["handle"] > 0.5 else "cup"
         return "open box"
-    if f["round_axis"] > 0.5 and f.get("neck", 1.0) < 0.75 and f.get("axis_length", 0.0) >= 2.0 * e3:
-        return "necked"  # a bottle, standing or lying: a round body and a narrower top end
     if e1 > 2.5 * e2:
         return "curved" if f["curvature"] > 0.08 else "long"
-    # a ball: round seen from above, as tall as wide, and its solid bulges (fills 2/3 of its prism, not all)
-    ball = round_outline and f["prism_fill"] < 0.8 and f["height"] > 0.6 * e1
+    # a ball: round seen from above, as tall as wide, its solid bulging (it fills 2/3 of its prism, not all) and
+    # its surface facing every way (a can's faces up or sideways)
+    ball = round_outline and f["prism_fill"] < 0.8 and f["height"] > 0.6 * e1 and f["sloped"] > 0.3
     if f["round_axis"] > 0.5 and not ball and f["prism_fill"] >= 0.75:
         return "cylinder"
     if ball:

@@ -349,7 +349,8 @@ def make_labeler(cfg: PerceptionConfig, scan: Scan) -> tuple[Labeler, str]:
         try:
             return LABELERS.create("clip", cfg, scan), "clip"
         except WeightsNotFoundError as exc:
-            print(f"notice: CLIP weights unavailable, naming objects by colour instead ({str(exc).split(';')[0]}); "
-                  "pass --labels clip with --clip-model PATH for names", file=sys.stderr)
+            print(f"notice: CLIP weights unavailable, naming objects by their measured shape and colour instead "
+                  f"({str(exc).split(';')[0]}); pass --labels clip with --clip-model PATH for learned names",
+                  file=sys.stderr)
             return LABELERS.create("basic", cfg, scan), "basic"
     return LABELERS.create(cfg.labels, cfg, scan), cfg.labels

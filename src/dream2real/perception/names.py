@@ -152,7 +152,6 @@ def name_objects(scan_root: Path, model: SceneModel, assign: dict[int, str], cle
             have = ", ".join(str(i) for i in sorted(ids)) or "none"
             raise UserError(f"the scene model has no object {oid} (ids: {have}); see overview.png")
     current = {n.id: n for n in read_names(scan_root)}
-    # names stored under an id that now means another object (after a rebuild) are keyed by where they match
     for oid in clear:
         current.pop(oid, None)
     for oid, name in assign.items():

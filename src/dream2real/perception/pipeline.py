@@ -301,5 +301,11 @@ def draw_overview(rgb: np.ndarray, lab: np.ndarray, names: list[tuple[int, str]]
 
 
 def save_overview(model: SceneModel, scan: Scan, path: Path) -> Path:
-    overview_image(model, scan.rgb(0)).save(path)
+    import io
+
+    from dream2real.utils.io import replace_file
+
+    buf = io.BytesIO()
+    overview_image(model, scan.rgb(0)).save(buf, format="PNG")
+    replace_file(Path(path), buf.getvalue())  # `name` redraws it in a model folder in use
     return path

@@ -79,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     from dream2real.sim.scanner import ScanConfig, scan_scene
     from dream2real.sim.scene import load_scene
     from dream2real.sim.world import RenderConfig
-    from dream2real.utils.config import apply, from_args
+    from dream2real.utils.config import from_args
     from dream2real.utils.io import atomic_output_dir, check_output_dir
 
     scene = load_scene(args.scene)
@@ -98,12 +98,9 @@ def run(args: argparse.Namespace) -> int:
         out.parent.mkdir(parents=True, exist_ok=True)
     check_output_dir(out, args.overwrite)
     cfg, chosen = from_args(Dream2RealConfig, args)
-    if "perception.labels" not in chosen:
-        # a simulated scan: object names from the simulator's labels (the privileged `oracle` back-end, as the
-        # design allows for simulated scans); segmentation and geometry are still perception's own
-        cfg = apply(cfg, {"perception.labels": "oracle"})
-        chosen.add("perception.labels")
-    pipe = Pipeline(cfg, chosen)
+    # object names: the configured labeller (auto: CLIP where its weights are present, else names measured from
+    # shape and colour, grounded through the lexicon); never the simulator's unless --labels oracle says so
+    pipe = Pipeline(cfg, chosen | {"perception.labels"})
 
     t_all = time.perf_counter()
     with atomic_output_dir(out, args.overwrite) as tmp:
@@ -119,8 +116,11 @@ def run(args: argparse.Namespace) -> int:
         _stage(f"2/5 building the scene model (segmentation, association, geometry; labels: {labels}"
                + (", privileged simulator names" if labels == "oracle" else "") + ") ...")
         model = pipe.perceive(scan_dir)
-        _stage(f"    {len(model.objects)} objects in {time.perf_counter() - t0:.1f} s: "
-               + ", ".join(o.name for o in model.objects))
+        labels = str(model.config.get("labeler", labels))
+        _stage(f"    {len(model.objects)} objects in {time.perf_counter() - t0:.1f} s, named by {labels}"
+               + {"oracle": " (privileged: the simulator's names)",
+                  "basic": " (measured shape and colour; nouns grounded through the lexicon)"}.get(labels, "")
+               + ": " + ", ".join(o.name for o in model.objects))
         _stage(f"3/5 parsing {instruction!r} ...")
         task = pipe.parse(model, instruction)
         t0 = time.perf_counter()

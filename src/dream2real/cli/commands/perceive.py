@@ -60,4 +60,10 @@ def run(args: argparse.Namespace) -> int:
         print("(no objects found)")
     print(f"objects: {folder / 'objects.json'}")
     print(f"overview: {folder / 'overview.png'}")
+    described = [o for o in model.objects if o.label_source == "basic"]
+    if described:
+        example = described[0]
+        print(f"{len(described)} object(s) are named by how they look (no learned labels): instructions may use "
+              f"everyday nouns (\"the apple\"), matched to shape, colour and size; to say what they are, name them "
+              f"by id: dream2real name {args.scan} {example.id}=\"...\"")
     return 0

@@ -1,0 +1,119 @@
+"""Grounding everyday nouns without weights: the lexicon against what perception measured."""
+
+from __future__ import annotations
+
+import pytest
+
+from dream2real.errors import UserError
+from dream2real.language import parse_instruction
+from dream2real.language.grounding import GROUND_STOP, Grounder
+from dream2real.language.lexicon import NOUNS, OFF_COLOUR, UNKNOWN_SHAPE, fit, lookup
+from dream2real.language.objects import ObjectInfo, objects_from_data
+from dream2real.language.text import content_words, tokenize
+
+
+def _obj(i: int, name: str, shape: str, colours: tuple[str, ...], extent: float, x: float = 0.0,
+         desc: str = "") -> ObjectInfo:
+    return ObjectInfo(i, name, desc or f"a {name} on the table", (x, 0.3, 0.04), (extent, extent, extent),
+                      shape=shape, colours=colours, extent=extent, label_source="basic")
+
+
+# a shopping-like table as weight-free perception names it
+SCENE = [
+    _obj(1, "red round object", "round", ("red",), 0.075, 0.0),
+    _obj(2, "red cylinder", "cylinder", ("red",), 0.11, 0.1),
+    _obj(3, "orange round object", "round", ("orange",), 0.07, 0.2),
+    _obj(4, "blue and white bowl", "bowl", ("blue", "white"), 0.16, 0.3),
+    _obj(5, "brown open box", "open box", ("brown",), 0.22, 0.4),
+    _obj(6, "grey open box", "open box", ("grey",), 0.13, 0.5),
+    _obj(7, "yellow long curved object", "curved", ("yellow",), 0.17, 0.6),
+    _obj(8, "teal cup with a handle", "mug", ("teal",), 0.1, 0.7),
+    _obj(9, "blue and red box", "box", ("blue", "red"), 0.12, 0.8),
+    _obj(10, "blue box", "box", ("blue",), 0.065, 0.9),
+]
+
+
+def _ground(phrase: str, scene=SCENE) -> list[int]:
+    return Grounder(scene).one(phrase, content_words(tokenize(phrase), GROUND_STOP)).ids
+
+
+@pytest.mark.parametrize(("phrase", "expected"), [
+    ("the apple", 1), ("the red apple", 1), ("the soda can", 2), ("the can", 2), ("the orange", 3),
+    ("the bowl", 4), ("the wicker basket", 5), ("the square metal box", 6), ("the banana", 7),
+    ("the mug", 8), ("the cup", 8), ("the box of cookies", 9), ("the cookies", 9), ("the toy brick", 10),
+    ("the blue and white bowl", 4),
+])
+def test_everyday_nouns_ground_to_what_was_measured(phrase, expected):
+    assert _ground(phrase) == [expected]
+
+
+def test_the_shopping_instructions_parse_without_simulator_names():
+    for text, movable, ref in [("put the apple inside the blue and white bowl", 1, 4),
+                               ("put the orange inside the blue and white bowl", 3, 4),
+                               ("put the cookies inside the square metal box", 9, 6),
+                               ("put the banana inside the wicker basket", 7, 5)]:
+        task = parse_instruction(text, SCENE, parser="rules")
+        assert task.movable == movable and task.relation.references == [ref], text
+        assert any("its shape, colour and size" in w for w in task.warnings)  # says how it read the noun
+
+
+def test_equally_fitting_objects_are_listed_with_their_descriptions():
+    scene = [_obj(1, "red round object 1", "round", ("red",), 0.07, 0.0, "a medium-sized red round object"),
+             _obj(2, "red round object 2", "round", ("red",), 0.07, 0.2, "a medium-sized red round object"),
+             _obj(3, "blue bowl", "bowl", ("blue",), 0.16, 0.4)]
+    with pytest.raises(UserError) as exc:
+        _ground("the apple", scene)
+    msg = str(exc.value)
+    assert "ambiguous" in msg and "red round object 1 (a medium-sized red round object)" in msg
+    assert "dream2real name" in msg
+    with pytest.raises(UserError, match="no object in the scene matches"):
+        _ground("the hammer", scene)
+
+
+def test_fit_weighs_shape_colour_and_size():
+    assert fit("apple", "round", ("red",), 0.07) == 1.0
+    assert fit("apple", "cylinder", ("red",), 0.07) < 0.6  # an apple is seldom measured as a cylinder
+    assert fit("apple", "round", ("blue",), 0.07) == pytest.approx(OFF_COLOUR)
+    assert fit("apple", "round", ("red",), 0.3) < 0.5  # far too big
+    assert fit("apple", "bowl", ("red",), 0.07) == 0.0
+    assert fit("apple", "object", ("red",), 0.07) == pytest.approx(UNKNOWN_SHAPE)  # shape not told: may be
+    assert fit("ball", "round", ("purple",), 0.2) == 1.0  # balls come in any colour and many sizes
+
+
+def test_lookup_prefers_the_longest_noun_said():
+    assert lookup(["cereal", "box"]) == ("cereal box", ("cereal", "box"))
+    assert lookup(["box"])[0] == "box"
+    assert lookup(["cookie"])[0] == "cookie"
+    assert lookup(["widget"]) is None
+    assert all(0 <= lo < hi for n in NOUNS.values() for lo, hi in [n.extent])
+
+
+def test_named_objects_do_not_use_the_lexicon():
+    # an object with a real name ("tomato", from a labeller or a user) is grounded by its name as before
+    named = [ObjectInfo(1, "tomato", "a red tomato", shape="round", colours=("red",), extent=0.07,
+                        label_source="oracle"),
+             ObjectInfo(2, "red round object", "a red round object", shape="round", colours=("red",), extent=0.07,
+                        label_source="basic")]
+    assert _ground("the tomato", named) == [1]
+
+
+def test_objects_json_round_trips_the_measurements():
+    rows = [o.to_dict() for o in SCENE]
+    back = objects_from_data(rows)
+    assert back[3].shape == "bowl" and back[3].colours == ("blue", "white") and back[3].described
+    with pytest.raises(UserError, match="colours"):
+        objects_from_data([{**rows[0], "colours": "red"}])
+
+
+def test_a_goal_that_stands_the_object_up_means_the_lying_one():
+    scene = [_obj(1, "green necked cylinder 1", "necked", ("green",), 0.25, 0.0),
+             _obj(2, "green necked cylinder 2", "necked", ("green",), 0.25, 0.1),
+             ObjectInfo(3, "green cylinder", "a medium-sized green cylinder lying on its side on the table",
+                        (0.3, 0.3, 0.03), (0.25, 0.07, 0.07), shape="cylinder", colours=("green",), extent=0.25,
+                        label_source="basic"),
+             _obj(4, "red box", "box", ("red",), 0.2, 0.5)]
+    task = parse_instruction("stand the bottle upright in front of the red box", scene, parser="rules")
+    assert task.movable == 3 and any("lying" in w for w in task.warnings)
+    # without a goal that stands it up, three bottles fit and the user is asked which
+    with pytest.raises(UserError, match="ambiguous"):
+        parse_instruction("put the bottle in front of the red box", scene, parser="rules")

@@ -1,0 +1,118 @@
+"""Weight-free descriptions: shape classes, colour words under the scene's light, sizes and places."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from dream2real.perception.describe import (
+    SHAPE_WORDS,
+    Description,
+    classify,
+    colour_words,
+    white_balance,
+    white_level,
+)
+
+# the shopping scene's objects, by their simulator names (evaluation only: matched by position), and what their
+# fused geometry and colours must show
+EXPECTED = {
+    "apple": ({"round"}, "red"), "orange": ({"round"}, "orange"), "can": ({"cylinder"}, "red"),
+    "bowl": ({"bowl"}, "blue"), "basket": ({"open box"}, "brown"), "metal box": ({"open box"}, "grey"),
+    "banana": ({"curved", "long"}, "yellow"), "mug": ({"mug", "cup"}, "teal"), "cookies": ({"box"}, None),
+}
+
+
+def _by_truth(scan_root, model) -> dict[str, object]:
+    gt = json.loads((scan_root / "scene.json").read_text())["objects"]
+    out = {}
+    for o in model.objects:
+        g = min(gt, key=lambda g: float(np.linalg.norm(np.asarray(g["position"][:2]) - o.centroid[:2])))
+        out[g["name"]] = o
+    return out
+
+
+def test_shopping_objects_are_described_by_shape_and_colour(shop_scan, shop_model):
+    objs = _by_truth(shop_scan, shop_model)
+    for name, (shapes, colour) in EXPECTED.items():
+        d = Description.from_dict(objs[name].extra["describe"])
+        assert d.shape in shapes, f"{name}: measured {d.shape} ({d.features})"
+        if colour is not None:
+            assert d.colours[0] == colour or colour in d.colours, f"{name}: colours {d.colours}"
+        assert d.place == "on the table", f"{name}: {d.place!r}"
+    # the bowl is blue and white, and says so; names are what was measured, and unique
+    assert objs["bowl"].name == "blue and white bowl"
+    names = [o.name for o in shop_model.objects]
+    assert len(set(names)) == len(names)
+    assert all(o.label_source == "basic" and o.description.startswith(("a ", "an ")) for o in shop_model.objects)
+
+
+def test_objects_json_carries_what_was_measured(shop_scan, shop_model):
+    rows = json.loads((shop_scan / "scene_model" / "objects.json").read_text())
+    assert all(r["shape"] in SHAPE_WORDS and r["colours"] and r["extent"] > 0 for r in rows)
+
+
+def test_colour_words_name_hues_and_neutrals():
+    cols = np.array([[0.85, 0.1, 0.1], [0.4, 0.05, 0.05], [0.1, 0.2, 0.85], [0.5, 0.32, 0.16], [0.95, 0.5, 0.08],
+                     [0.5, 0.25, 0.04], [0.62, 0.62, 0.61], [0.4, 0.4, 0.41], [0.05, 0.05, 0.05]])
+    words = colour_words(cols, white=0.6).tolist()
+    # a red in shadow stays red, a dark orange of full saturation stays orange, a dull dark one is brown
+    assert words == ["red", "red", "blue", "brown", "orange", "orange", "white", "grey", "black"]
+
+
+def test_white_balance_undoes_a_coloured_light():
+    rng = np.random.default_rng(0)
+    white = np.tile([0.9, 0.9, 0.9], (300, 1)) + rng.normal(0, 0.01, (300, 3))
+    grey = np.tile([0.45, 0.45, 0.45], (300, 1))
+    red = np.tile([0.8, 0.1, 0.1], (300, 1))
+    light = np.array([1.15, 1.0, 0.82])  # a warm lamp
+    seen = np.clip(np.concatenate([white, grey, red]) * light, 0, 1)
+    assert colour_words(seen[:300], 0.75)[0] != "white"  # uncorrected, the white card looks coloured
+    gains = white_balance(seen)
+    fixed = np.clip(seen * gains, 0, 1)
+    wl = white_level(seen, gains)
+    words = colour_words(fixed, wl)
+    assert set(words[:300]) == {"white"} and set(words[300:600]) == {"grey"} and set(words[600:]) == {"red"}
+    # nothing neutral in the scene: the colours are left as they are
+    assert np.allclose(white_balance(np.tile([0.8, 0.1, 0.1], (500, 1))), 1.0)
+
+
+def _f(**kw) -> dict[str, float]:
+    base = {"e1": 0.1, "e2": 0.09, "e3": 0.08, "height": 0.08, "hollow": 0.0, "hollow_depth": 0.0,
+            "round_axis": 0.0, "standing": 1.0, "handle": 0.0, "sloped": 0.1, "outline": 0.2, "curvature": 0.0,
+            "footprint_fill": 0.95, "prism_fill": 0.95}
+    return {**base, **kw}
+
+
+@pytest.mark.parametrize(("features", "shape"), [
+    (_f(), "box"),
+    (_f(round_axis=1.0, outline=0.02, footprint_fill=0.78, prism_fill=0.95), "cylinder"),
+    (_f(round_axis=1.0, outline=0.02, footprint_fill=0.78, prism_fill=0.66, height=0.09, e1=0.09, sloped=0.5),
+     "round"),
+    (_f(round_axis=1.0, outline=0.05, footprint_fill=0.8, prism_fill=0.79, height=0.1, e1=0.11, sloped=0.08),
+     "cylinder"),
+    (_f(round_axis=1.0, e1=0.25, e2=0.07, e3=0.07, height=0.25, neck=0.5, axis_length=0.25), "necked"),
+    (_f(hollow=0.7, hollow_depth=0.9, outline=0.02, footprint_fill=0.78, e1=0.16, e2=0.16, height=0.06), "bowl"),
+    (_f(hollow=0.7, hollow_depth=0.9, outline=0.02, footprint_fill=0.78, e2=0.08, height=0.1), "cup"),
+    (_f(hollow=0.7, hollow_depth=0.9, outline=0.05, handle=1.0, e2=0.08, height=0.1), "mug"),
+    (_f(hollow=0.7, hollow_depth=0.9, e1=0.25, e2=0.15, height=0.08), "open box"),
+    (_f(e1=0.2, e2=0.15, e3=0.02, height=0.02), "flat"),
+    (_f(e1=0.2, e2=0.19, e3=0.02, height=0.02, outline=0.02, footprint_fill=0.78), "disc"),
+    (_f(e1=0.2, e2=0.04, e3=0.03), "long"),
+    (_f(e1=0.2, e2=0.04, e3=0.03, curvature=0.15), "curved"),
+    (_f(footprint_fill=0.6, prism_fill=0.5, outline=0.12), "object"),
+    ({}, "object"),
+])
+def test_shape_classes_from_measurements(features, shape):
+    assert classify(features) == shape
+
+
+def test_description_round_trips_and_reads_well():
+    d = Description("mug", ["teal"], [0.1, 0.08, 0.08], 0.09, "on the table", {"hollow": 0.6})
+    assert d.name == "teal cup with a handle"
+    assert d.sentence() == "a medium-sized teal cup with a handle on the table"
+    again = Description.from_dict(json.loads(json.dumps(d.to_dict())))
+    assert again.name == d.name and again.place == d.place and again.shape == "mug"
+    assert Description("round", ["orange"], [0.07], 0.07).sentence() == "a medium-sized orange round object"
