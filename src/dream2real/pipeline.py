@@ -57,6 +57,11 @@ class Pipeline:
     def __init__(self, config: Dream2RealConfig | None = None, chosen: Iterable[str] = ()) -> None:
         self.config = config or Dream2RealConfig()
         self.chosen = set(chosen)
+        for device in (self.config.perception.device, self.config.imagination.clip.device):
+            if device not in ("auto", "cpu"):  # a device asked for must exist, whichever stage would use it
+                from dream2real.imagination.scorers import resolve_device
+
+                resolve_device(device)
 
     @property
     def perception_chosen(self) -> bool:

@@ -83,20 +83,46 @@ def _corrupt(scan_dir, how):
         (scan_dir / "images" / "rgb_0001.png").write_bytes(b"not a png")
     elif how == "no folder":
         shutil.rmtree(scan_dir)
+    elif how == "nan intrinsic":
+        cam = json.loads((scan_dir / "camera.json").read_text())
+        cam["cx"] = float("nan")
+        (scan_dir / "camera.json").write_text(json.dumps(cam))
+    elif how == "truncated image":
+        data = (scan_dir / "images" / "rgb_0001.png").read_bytes()
+        (scan_dir / "images" / "rgb_0001.png").write_bytes(data[: len(data) // 2])
+    elif how == "reflection":
+        rows = np.loadtxt(scan_dir / "poses.txt")
+        rows[0, [0, 4, 8]] *= -1  # one axis of the first pose flipped: determinant -1
+        np.savetxt(scan_dir / "poses.txt", rows)
+    elif how == "word in poses":
+        rows = (scan_dir / "poses.txt").read_text().splitlines()
+        (scan_dir / "poses.txt").write_text(rows[0] + "\n" + rows[1].replace(rows[1].split()[2], "oops", 1) + "\n")
+    elif how == "short pose row":
+        rows = (scan_dir / "poses.txt").read_text().splitlines()
+        (scan_dir / "poses.txt").write_text(rows[0] + "\n" + " ".join(rows[1].split()[:12]) + "\n")
+    elif how == "a file":
+        shutil.rmtree(scan_dir)
+        scan_dir.write_text("not a folder")
 
 
 @pytest.mark.parametrize("how, needle", [
     ("missing depth", "depth images"), ("extra pose", "3 poses"), ("8-bit depth", "16-bit"),
     ("wrong size", "camera.json says"), ("bad camera", "not valid json"), ("camera field", "fx"),
     ("non-rigid pose", "orthonormal"), ("nan pose", "finite"), ("corrupt png", "cannot read"),
-    ("no folder", "does not exist"),
+    ("no folder", "does not exist"), ("nan intrinsic", "cx must be finite"), ("truncated image", "cannot read"),
+    ("reflection", "reflection"), ("word in poses", "line 2: 'oops' is not a number"),
+    ("short pose row", "line 2: 12 numbers, expected 16"), ("a file", "is a file, not a scan folder"),
 ])
-def test_invalid_scans_give_one_line_errors(scan_dir, how, needle):
+def test_invalid_scans_give_one_line_errors(scan_dir, how, needle, capsys):
     _corrupt(scan_dir, how)
     with pytest.raises(ScanError) as err:
         load_scan(scan_dir)
     msg = str(err.value)
     assert "\n" not in msg and needle.lower() in msg.lower(), msg
+    assert "usecols" not in msg and "numpy" not in msg.lower()  # the user's file's terms, not a library's
+    # info checks what perceive will need: the two agree on every scan
+    code, _, err_text = run_cli(capsys, "info", scan_dir)
+    assert code != 0 and needle.lower() in err_text.lower()
 
 
 def test_write_scan_is_atomic(tmp_path):

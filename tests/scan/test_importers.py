@@ -522,10 +522,16 @@ def test_overwrite(tmp_path, capsys):
     rc, _, err = run_cli(capsys, "folder", src, "--out", out)
     assert rc != 0 and "--overwrite" in err and len(err.strip().splitlines()) == 1
     assert (out / "keep.txt").read_text() == "mine"  # untouched
+    # --overwrite replaces only a folder dream2real wrote: the user's folder stays as it is
     rc, _, err = run_cli(capsys, "folder", src, "--out", out, "--overwrite")
+    assert rc != 0 and "not written by dream2real" in err and (out / "keep.txt").read_text() == "mine"
+    ours = tmp_path / "ours"
+    assert run_cli(capsys, "folder", src, "--out", ours)[0] == 0
+    (ours / "stale.txt").write_text("from before")
+    rc, _, err = run_cli(capsys, "folder", src, "--out", ours, "--overwrite")
     assert rc == 0, err
-    assert not (out / "keep.txt").exists()
-    load_scan(out)
+    assert not (ours / "stale.txt").exists()
+    load_scan(ours)
 
 
 # ----------------------------------------------------------------------------- realsense (no camera here)

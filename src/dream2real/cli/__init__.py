@@ -1,7 +1,8 @@
 """The ``dream2real`` command line.
 
 Each sub-command is a module in :mod:`dream2real.cli.commands` that defines
-``NAME``, ``HELP``, ``ORDER``, ``add_arguments(parser)`` and ``run(args) -> int``.
+``NAME``, ``HELP``, ``ORDER``, ``add_arguments(parser)`` and ``run(args) -> int``, and
+``INPUTS``: the names of its arguments that are paths it reads (outputs may not touch them).
 Modules are discovered at start-up, so a stage adds its command without
 editing this file. Heavy imports happen inside ``run`` to keep ``--help`` fast.
 """
@@ -40,7 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     for mod in _command_modules():
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP))
         mod.add_arguments(p)
-        p.set_defaults(_run=mod.run)
+        p.set_defaults(_run=mod.run, _inputs=tuple(getattr(mod, "INPUTS", ())))
     return parser
 
 
@@ -50,8 +51,13 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "_run", None):
         parser.print_help()
         return 1
+    from dream2real.utils.io import protect
+
+    # the paths the command reads (its module's INPUTS: argument names): no output may be, hold or lie in them
+    inputs = [getattr(args, name, None) for name in getattr(args, "_inputs", ())]
     try:
-        return int(args._run(args) or 0)
+        with protect(*[p for v in inputs for p in (v if isinstance(v, list) else [v])]):
+            return int(args._run(args) or 0)
     except UserError as exc:
         print(f"dream2real {args.command}: error: {exc}", file=sys.stderr)
         return exc.exit_code

@@ -49,11 +49,23 @@ SCORERS: Registry[Scorer] = Registry("scorer")
 
 
 def resolve_device(device: str) -> str:
-    if device != "auto":
-        return device
+    """``auto`` -> cuda when there is one, else cpu; an explicit device must exist here (never silently ignored)."""
+    import re
+
     import torch
 
-    return "cuda" if torch.cuda.is_available() else "cpu"
+    if device == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if device == "cpu":
+        return device
+    m = re.fullmatch(r"cuda(?::(\d+))?", device)
+    if m is None:
+        raise UserError(f"--device {device!r}: use auto, cpu, cuda or cuda:N")
+    count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+    if int(m.group(1) or 0) >= count:
+        have = f"{count} CUDA device(s)" if count else "no CUDA device"
+        raise UserError(f"--device {device}: this machine has {have}; use --device auto or cpu")
+    return device
 
 
 # ---------------------------------------------------------------------------- relations

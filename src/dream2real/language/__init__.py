@@ -49,9 +49,15 @@ def parse_instruction(instruction: str, objects: list[ObjectInfo], parser: str =
     if not isinstance(instruction, str) or not instruction.strip():
         raise UserError("the instruction is empty; say what to move and where, "
                         'e.g. "put the apple inside the bowl"')
+    if len(instruction) > MAX_INSTRUCTION:
+        raise UserError(f"the instruction is {len(instruction)} characters long (\"{instruction[:40]}...\"); keep it "
+                        f"to {MAX_INSTRUCTION}: one object and where it goes")
     if not objects:
         raise UserError("the scene has no objects to rearrange")
     return PARSERS.create(parser, **cfg).parse(instruction, list(objects), view)
+
+
+MAX_INSTRUCTION = 500  # characters: an instruction moves one object; longer input is a mistake (a pasted file)
 
 
 __all__ = [

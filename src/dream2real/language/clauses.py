@@ -142,9 +142,9 @@ def read_clauses(tokens: list[str], object_words: set[str]) -> Read:
                                                                 "direction": _FACE_DIR[m.group("dir")]}))
         text = _cut(text, m.start(), m.end())
 
-    for kind, rx in _STATE_RES:
+    for kind, rx in _STATE_RES:  # every state said is kept: two that exclude each other are refused later
         m = rx.search(text)
-        if m and not any(c.type in ("upright", "upside_down", "on_side", "flat") for c in clauses):
+        if m:
             before = text[:m.start("m")].split()
             said = m.group("m").startswith(("so ", ", so "))
             if before and before[-1] in _DESCRIBING and not said:

@@ -84,6 +84,8 @@ def goal_constraints(parsed: Any, clauses: list[Clause], g: Grounder, objects: l
             out.append(Relation("offset", refs[:1], dict(offset.params)))
         else:
             out.append(Relation(rel, refs))
+    for kind, ids in getattr(parsed, "more_places", []):
+        out.append(Relation(kind, list(ids)))
     for c in clauses:
         if c.type == "offset":
             if not rel:
@@ -103,4 +105,28 @@ def goal_constraints(parsed: Any, clauses: list[Clause], g: Grounder, objects: l
     if not out:
         raise InstructionError(f"no goal: say where the {by_id[parsed.movable].name} should go or how it should "
                                f"be turned; {g.scene()}")
+    check_consistent(out, by_id[parsed.movable].name, {o.id: o.name for o in objects})
     return out
+
+
+# place relations that cannot hold together with the same references, and orientations that exclude each other
+_OPPOSITE = {frozenset(p) for p in (("left_of", "right_of"), ("in_front_of", "behind"), ("on", "under"),
+                                    ("inside", "away_from"), ("near", "away_from"), ("beside", "away_from"),
+                                    ("inside", "under"))}
+_TURNS = {"upright", "upside_down", "on_side", "flat"}
+
+
+def check_consistent(constraints: list[Relation], movable: str, names: dict[int, str]) -> None:
+    """Refuse a goal whose constraints cannot hold together ("inside the bowl and outside the bowl")."""
+    def said(r: Relation) -> str:
+        refs = " and ".join(f"the {names.get(i, i)}" for i in r.references)
+        return f"{r.type.replace('_', ' ')} {refs}".strip()
+
+    for i, a in enumerate(constraints):
+        for b in constraints[i + 1:]:
+            opposite = frozenset((a.type, b.type)) in _OPPOSITE and set(a.references) == set(b.references)
+            turns = a.type in _TURNS and b.type in _TURNS and a.type != b.type
+            same_dir = a.type == b.type == "facing" and a.params != b.params
+            if opposite or turns or same_dir:
+                raise InstructionError(f'the goal cannot hold: the {movable} cannot be both "{said(a)}" and '
+                                       f'"{said(b)}"; say one of them')

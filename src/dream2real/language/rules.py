@@ -97,6 +97,8 @@ class _Parsed:
     fit: float = 1.0  # how well this reading of the sentence fits, to choose between readings
     pattern_refs: list[int] | None = None  # for patterns: the members that form it (subset of references)
     constraints: list[Relation] = field(default_factory=list)  # the goal's other constraints (clauses)
+    # further places for the same object ("left of the bowl and in front of the mug"): (type, reference ids)
+    more_places: list[tuple[str, list[int]]] = field(default_factory=list)
 
 
 @dataclass
@@ -270,9 +272,28 @@ class RulesParser:
         best = max(failures, key=lambda f: (f.progress, f.prior))
         raise best.error
 
+    @staticmethod
+    def _split_places(y: list[str]) -> tuple[list[str], list[tuple[_Span, list[str]]]]:
+        """"the bowl and in front of the mug": the first reference, then each further place said for the same
+        object (a conjunction followed by a spatial phrase), so no part of a compound goal is lost."""
+        for k, t in enumerate(y):
+            if t not in _CONJ or k == 0:
+                continue
+            rest = y[k + 1:]
+            while rest[:1] and rest[0] in ("and", "also", "but", "then"):
+                rest = rest[1:]
+            inner = relation_spans(rest)
+            if inner and inner[0].start == 0 and inner[0].type not in ("to", "between") \
+                    and content_words(rest[inner[0].end:], GROUND_STOP):
+                head, more = RulesParser._split_places(rest[inner[0].end:])
+                return y[:k], [(inner[0], head), *more]
+        return y, []
+
     def _evaluate(self, sp: _Span, x: list[str], y: list[str], g: Grounder) -> _Parsed:
         movable = self._ground_movable(x, g, sp.prior)
+        y, more = self._split_places(y) if sp.type not in ("between", "centre_of") else (y, [])
         refs = self._ground_refs(y, sp, movable.ids[0], g)
+        extra = [(msp.type, self._ground_refs(my, msp, movable.ids[0], g)) for msp, my in more]
         ref_ids: list[int] = []
         for r in refs:
             ref_ids += [i for i in r.ids if i not in ref_ids]
@@ -293,7 +314,17 @@ class RulesParser:
             warnings.append(f'read "to the {ref.info.name}" as "{rel}"')
             score *= 0.9
         fit = sp.prior * movable.score * min(r.score for r in refs)
-        return _Parsed(movable.ids[0], ref_ids, rel, score, warnings, fit)
+        places = []
+        for kind, grounded in extra:
+            ids = [i for r in grounded for i in r.ids]
+            if movable.ids[0] in ids:
+                raise _Failure(1, sp.prior, InstructionError(
+                    f"{g.by_id[movable.ids[0]].info.name} is both the object to move and where it should go; "
+                    f"{g.scene()}"))
+            warnings += [w for r in grounded for w in r.warnings]
+            score = min([score] + [r.score for r in grounded])
+            places.append((kind, ids))
+        return _Parsed(movable.ids[0], ref_ids, rel, score, warnings, fit, more_places=places)
 
     def _ground_movable(self, x: list[str], g: Grounder, prior: float) -> Grounded:
         stop = GROUND_STOP | RESULTATIVE

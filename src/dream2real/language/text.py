@@ -287,6 +287,7 @@ def _relation_phrases() -> list[tuple[tuple[str, ...], str, float]]:
         ("in the gap between", "between", 1.0), ("in the space between", "between", 1.0),
         ("betwixt", "between", 1.0),
         ("far from", "away_from", 1.0), ("far away from", "away_from", 1.0), ("away from", "away_from", 1.0),
+        ("outside", "away_from", 0.85), ("outside of", "away_from", 0.85),  # not in it: placed clear of it
         ("well away from", "away_from", 1.0), ("a long way from", "away_from", 1.0),
         ("as far as possible from", "away_from", 1.0), ("far apart from", "away_from", 1.0),
         ("in the centre of", "centre_of", 1.0), ("at the centre of", "centre_of", 1.0),

@@ -209,7 +209,7 @@ def _build(scan: Scan, cfg: PerceptionConfig, folder: Path) -> SceneModel:
     model = build_scene_model(scan, cfg)
     apply_names(model, read_names(scan.root))  # the user's names outlive the model they were given in
     folder.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_output_dir(folder, overwrite=True) as tmp:
+    with atomic_output_dir(folder, overwrite=True, owned=True) as tmp:
         model.save(tmp)
         save_overview(model, scan, tmp / "overview.png")
     model.config["cached"] = False

@@ -58,8 +58,11 @@ def check_pose(T: np.ndarray, where: str, tol: float = 1e-3) -> None:
         raise ScanError(f"{where}: pose's last row is {T[3].round(4).tolist()}, expected [0, 0, 0, 1]")
     R = T[:3, :3]
     err = np.abs(R.T @ R - np.eye(3)).max()
-    if err > tol or np.linalg.det(R) < 0:
+    if err > tol:
         raise ScanError(f"{where}: pose rotation is not orthonormal (error {err:.2g}); poses must be rigid")
+    if np.linalg.det(R) < 0:
+        raise ScanError(f"{where}: pose rotation is a reflection (determinant -1), not a rotation: one axis is "
+                        "flipped (a left-handed frame?); poses must be proper rigid transforms")
 
 
 @dataclass
@@ -133,9 +136,45 @@ def _read_depth(path: Path) -> np.ndarray:
     return arr
 
 
+def _pose_rows(path: Path) -> np.ndarray:
+    """poses.txt as (N, 16) floats; the first bad line is named (in the file's terms, not numpy's)."""
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScanError(f"cannot read {path} as text ({type(exc).__name__})") from None
+    rows = []
+    for k, line in enumerate(lines, 1):
+        text = line.split("#", 1)[0].strip()
+        if not text:
+            continue
+        parts = text.replace(",", " ").split()
+        if len(parts) != 16:
+            raise ScanError(f"{path} line {k}: {len(parts)} numbers, expected 16 (a flattened 4x4 camera-to-world "
+                            "matrix per line)")
+        try:
+            vals = [float(v) for v in parts]
+        except ValueError:
+            word = next(v for v in parts if not _is_number(v))
+            raise ScanError(f"{path} line {k}: {word[:20]!r} is not a number") from None
+        rows.append(vals)
+    if not rows:
+        raise ScanError(f"{path} has no poses (one flattened 4x4 camera-to-world matrix per line)")
+    return np.asarray(rows, np.float64)
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
+
+
 def load_scan(root: str | Path, check_images: bool = True) -> Scan:
     """Load and validate a scan folder; raise :class:`ScanError` with a one-line reason."""
     root = Path(root)
+    if root.is_file():
+        raise ScanError(f"{root} is a file, not a scan folder; give the folder that holds camera.json and poses.txt")
     if not root.is_dir():
         raise ScanError(f"scan folder {root} does not exist; create one with `dream2real scan` or `dream2real import`")
     cam = read_json(root / "camera.json", "camera file", ScanError)
@@ -149,18 +188,18 @@ def load_scan(root: str | Path, check_images: bool = True) -> Scan:
     if cam.get("convention", CONVENTION) != CONVENTION:
         raise ScanError(f"{root / 'camera.json'}: convention {cam['convention']!r} is not supported; "
                         f"use {CONVENTION!r} (import other formats with `dream2real import`)")
+    values = {"fx": intr.fx, "fy": intr.fy, "cx": intr.cx, "cy": intr.cy, "depth_scale": depth_scale}
+    bad = [k for k, v in values.items() if not np.isfinite(v)]
+    if bad:
+        raise ScanError(f"{root / 'camera.json'}: {', '.join(bad)} must be finite numbers (got "
+                        f"{', '.join(str(values[k]) for k in bad)})")
     if depth_scale <= 0 or intr.width <= 0 or intr.height <= 0 or intr.fx <= 0 or intr.fy <= 0:
         raise ScanError(f"{root / 'camera.json'}: width, height, fx, fy and depth_scale must be positive")
 
     poses_path = root / "poses.txt"
     if not poses_path.is_file():
         raise ScanError(f"missing {poses_path} (one flattened 4x4 camera-to-world matrix per row)")
-    try:
-        rows = np.loadtxt(poses_path, ndmin=2)
-    except ValueError as exc:
-        raise ScanError(f"{poses_path} is not a table of numbers: {exc}") from None
-    if rows.size == 0 or rows.shape[1] != 16:
-        raise ScanError(f"{poses_path} must have 16 numbers per row (got shape {rows.shape})")
+    rows = _pose_rows(poses_path)
     poses = rows.reshape(-1, 4, 4)
     for i, T in enumerate(poses):
         check_pose(T, f"{poses_path} row {i + 1}")
@@ -184,12 +223,14 @@ def load_scan(root: str | Path, check_images: bool = True) -> Scan:
 
 
 def _image_size(path: Path) -> tuple[int, int]:
+    """The image's size, after decoding all of it (a truncated file fails here, not in the middle of perceive)."""
     if not path.is_file():
         raise ScanError(f"missing image {path}")
     try:
         with Image.open(path) as im:
+            im.load()
             return im.size
-    except OSError as exc:
+    except (OSError, SyntaxError, ValueError) as exc:
         raise ScanError(f"cannot read image {path}: {exc}") from None
 
 

@@ -87,6 +87,10 @@ def _roll(deg: float) -> np.ndarray:
     return T
 
 
+MAX_VIEWS = 1000  # a mistyped count (100000000) is refused rather than run for days
+MAX_SIZE = 4096
+
+
 def capture(world: SimWorld, cfg: ScanConfig) -> tuple[list[Frame], ScanReport]:
     """Record RGB-D frames along the trajectory; views the arm cannot reach are skipped."""
     if cfg.views < 1:
@@ -144,6 +148,10 @@ def scan_scene(scene: SceneSpec, out: Path, cfg: ScanConfig, overwrite: bool = F
     from dream2real.utils.io import check_output_dir
 
     check_output_dir(out, overwrite)  # fail before the (slow) capture
+    if not 1 <= cfg.views <= MAX_VIEWS:
+        raise UserError(f"--views {cfg.views}: a scan takes 1 to {MAX_VIEWS} views (16-32 are plenty)")
+    if not (16 <= cfg.width <= MAX_SIZE and 16 <= cfg.height <= MAX_SIZE):
+        raise UserError(f"image size {cfg.width}x{cfg.height}: width and height must be 16 to {MAX_SIZE} pixels")
     with SimWorld(scene, with_robot=cfg.camera == "arm", render=cfg.render) as world:
         frames, report = capture(world, cfg)
         gt = world.ground_truth()

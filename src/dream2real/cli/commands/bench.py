@@ -118,6 +118,11 @@ def _list() -> None:
     print("scorers: " + ", ".join(SCORERS))
 
 
+# what a bench folder holds (written by the benchmark): anything else in --out is the user's
+BENCH_ENTRIES = frozenset({"suite", "scans", "runs", "results.sqlite", "results.csv", "results.md", "success.png",
+                           "results.sqlite-journal", "results.sqlite-wal", "results.sqlite-shm"})
+
+
 def run(args: argparse.Namespace) -> int:
     from dream2real.benchmark.methods import make_variants
     from dream2real.benchmark.report import bar_chart, markdown_report, write_csv
@@ -148,6 +153,12 @@ def run(args: argparse.Namespace) -> int:
     out: Path = args.out
     if out.exists() and not out.is_dir():
         check_output_dir(out, False)
+    # a bench folder is resumed; any other non-empty folder is the user's, and the bench does not write into it
+    foreign = sorted(p.name for p in out.iterdir() if p.name not in BENCH_ENTRIES) if out.is_dir() else []
+    if foreign:
+        raise UserError(f"--out {out} is not a benchmark folder (it holds {', '.join(foreign[:3])}"
+                        f"{', ...' if len(foreign) > 3 else ''}); choose a new or empty folder, or a bench folder to "
+                        "resume")
     if not out.resolve().parent.is_dir():
         raise UserError(f"parent folder {out.resolve().parent} of --out does not exist; create it first")
     if (args.report_only or args.reevaluate) and not (out / "results.sqlite").is_file():

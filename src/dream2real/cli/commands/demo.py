@@ -12,6 +12,7 @@ HELP = "run everything end to end offline on a simulated scene: scan, perceive, 
 DESCRIPTION = (HELP + ". Writes OUT/scan (the RGB-D scan and scene model) and OUT/run (goal pose, score heatmap, "
                "before/after images, motion.gif, report.html).")
 ORDER = 5
+INPUTS = ("scene", "config")  # paths it reads (no output may touch them)
 
 DEFAULT_INSTRUCTION = {
     "shopping": "put the apple inside the blue and white bowl",

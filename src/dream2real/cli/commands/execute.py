@@ -11,6 +11,7 @@ DESCRIPTION = (HELP + ". Reads RUN/result.json (from `dream2real imagine`) and S
                "simulated world of SCAN, executes, and writes execution.json, before/after images, motion.gif and "
                "an execution section of the report into RUN.")
 ORDER = 60
+INPUTS = ("scan",)  # paths it reads (no output may touch them)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

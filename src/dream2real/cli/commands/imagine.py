@@ -8,6 +8,7 @@ from pathlib import Path
 NAME = "imagine"
 HELP = "imagine rearrangements of a scanned scene and pick the best goal pose for an instruction"
 ORDER = 50
+INPUTS = ("scan", "config")  # paths it reads (no output may touch them)
 DESCRIPTION = (HELP + ". Uses the scan's perceived scene model (from `dream2real perceive`; built on first use). "
                "Writes result.json (goal position/quaternion/transform of the movable object's frame: origin at "
                "its scanned centroid, world axes), config.yaml (the whole config, to rerun with --config), "

@@ -12,6 +12,7 @@ from dream2real.errors import UserError
 NAME = "import"
 HELP = "import a real RGB-D capture (TUM, 7-Scenes, nerfstudio, Redwood, folder, RealSense) as a scan"
 ORDER = 25
+INPUTS = ("src", "intrinsics", "color_intrinsics", "depth_to_color", "poses")  # paths it reads
 # Listed here (not read from the registry) so `--help` does not import numpy and friends;
 # tests check that the two agree.
 FORMATS = ("tum", "7scenes", "nerfstudio", "redwood", "folder", "realsense")

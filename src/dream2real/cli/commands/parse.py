@@ -15,6 +15,7 @@ DESCRIPTION = (
     "from SCAN/scene_model/objects.json (written by `dream2real perceive`) or from --objects."
 )
 ORDER = 40
+INPUTS = ("scan", "objects")  # paths it reads (no output may touch them)
 OBJECTS_FILE = Path("scene_model") / "objects.json"
 
 
@@ -61,8 +62,10 @@ def run(args: argparse.Namespace) -> int:
     from dream2real.config import Dream2RealConfig
     from dream2real.language import load_objects, parse_instruction
     from dream2real.utils.config import from_args
-    from dream2real.utils.io import write_json
+    from dream2real.utils.io import check_output_file, replace_file
 
+    if args.out is not None:
+        check_output_file(args.out)  # before any work: a missing folder, a folder, or one of the inputs
     lang = from_args(Dream2RealConfig, args)[0].language
     objects = load_objects(objects_path(Path(args.scan), args.objects))
     spec = parse_instruction(args.instruction, objects, parser=lang.parser, view=_view(Path(args.scan)),
@@ -71,6 +74,6 @@ def run(args: argparse.Namespace) -> int:
     for w in spec.warnings:
         print(f"dream2real parse: warning: {w}", file=sys.stderr)
     if args.out is not None:
-        write_json(args.out, data)
+        replace_file(Path(args.out), (json.dumps(data, indent=2) + "\n").encode())
     print(json.dumps(data, indent=2))
     return 0

@@ -9,6 +9,7 @@ from pathlib import Path
 NAME = "scan"
 HELP = "scan a simulated scene (RGB-D frames, camera poses, ground truth) into a scan folder"
 ORDER = 20
+INPUTS = ("scene",)  # paths it reads (no output may touch them)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -55,6 +55,9 @@ def run(args: argparse.Namespace) -> int:
     out = args.out or target / "view.rrd"
     if out.suffix != ".rrd":
         raise UserError(f"--out {out}: a rerun recording ends in .rrd")
+    from dream2real.utils.io import check_output_file
+
+    check_output_file(out)
     path, notes = Pipeline(cfg, chosen).view(scan, out, run_dir)
     for n in notes:
         print(f"note: {n}", file=sys.stderr)
