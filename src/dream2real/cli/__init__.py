@@ -51,7 +51,13 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "_run", None):
         parser.print_help()
         return 1
+    import warnings
+
     from dream2real.utils.io import protect
+
+    # numerical libraries' own warnings (and their advice) are not the user's business: errors say what to do
+    for lib in ("numpy", "scipy", "open3d", "trimesh"):
+        warnings.filterwarnings("ignore", module=rf"{lib}(\.|$)")
 
     # the paths the command reads (its module's INPUTS: argument names): no output may be, hold or lie in them
     inputs = [getattr(args, name, None) for name in getattr(args, "_inputs", ())]

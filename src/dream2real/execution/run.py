@@ -16,7 +16,7 @@ from dream2real.execution.config import ExecutionConfig
 from dream2real.execution.pick_place import PickPlace
 from dream2real.execution.result import ExecutionResult
 from dream2real.execution.views import overview_camera
-from dream2real.utils.io import read_json, replace_file
+from dream2real.utils.io import read_json, replace_file, require_dir
 
 
 @dataclass
@@ -162,8 +162,7 @@ def execute_run(scan_root: Path, run_dir: Path, cfg: ExecutionConfig | None = No
 
     cfg = cfg or ExecutionConfig()
     scan_root, run_dir = Path(scan_root), Path(run_dir)
-    if not run_dir.is_dir():
-        raise UserError(f"run folder {run_dir} does not exist; create it with `dream2real imagine`")
+    require_dir(run_dir, "run folder", "create it with `dream2real imagine SCAN \"...\" --out RUN`")
     if not os.access(run_dir, os.W_OK):
         raise UserError(f"cannot write in run folder {run_dir}")
     scan = load_scan(scan_root, check_images=False)

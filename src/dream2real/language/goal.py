@@ -33,6 +33,9 @@ def _furniture(o: ObjectInfo) -> bool:
     return any(covered for _, covered, _ in o.levels)
 
 
+SHELF_GAP = 0.08  # metres between a piece of furniture's lowest and highest level, at least
+
+
 def support(clause: Clause, g: Grounder, objects: list[ObjectInfo], movable: int) -> Relation:
     """The ``on_support`` constraint a support clause names."""
     if clause.level_noun is None:  # the table
@@ -45,10 +48,15 @@ def support(clause: Clause, g: Grounder, objects: list[ObjectInfo], movable: int
         noun = clause.level_noun
         ranked = [m for m in g.rank([noun]) if m.id != movable and m.head >= 0.8 and by_id[m.id].levels]
         with_levels = [o.id for o in objects if o.id != movable and len(o.levels) >= 2]
+        # furniture: levels one above another (shelves a hand apart), not a plate's rim and floor
+        stacked = [i for i in with_levels if max(z for z, _, _ in by_id[i].levels)
+                   - min(z for z, _, _ in by_id[i].levels) >= SHELF_GAP]
         if ranked:
             owner = ranked[0].id
         elif len(with_levels) == 1:
             owner = with_levels[0]
+        elif len(stacked) == 1:
+            owner = stacked[0]
         elif not with_levels:
             raise GroundingError(f'"{clause.text}": no furniture with levels (a shelf, a cabinet) was found in '
                                  f"the scene; {g.scene()}")

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 from dream2real.language.errors import AmbiguityError, GroundingError, scene_list
-from dream2real.language.lexicon import fit, lookup
+from dream2real.language.lexicon import fit, lexicon_words, lookup
 from dream2real.language.objects import ObjectInfo
 from dream2real.language.text import (
     COLOURS,
@@ -95,9 +95,20 @@ def description_head(tokens: list[str]) -> str | None:
     return head
 
 
+def look_tokens(obj: ObjectInfo) -> list[str]:
+    """The description's tokens; for an object described by its looks, only the look ("a small red round object"):
+    its place ("on the table", "in the bowl") is geometry the referring resolver reads, and its words ("table",
+    "shelf") must not make every object a match for the table or a shelf."""
+    tokens = tokenize(obj.description)
+    if obj.described:
+        cut = next((i for i, t in enumerate(tokens) if i > 0 and t in ("on", "in", "lying")), len(tokens))
+        return tokens[:cut] + (["lying"] if "lying" in tokens[cut:] else [])
+    return tokens
+
+
 def object_words(obj: ObjectInfo) -> ObjectWords:
     name_tokens = tokenize(obj.name)
-    desc_tokens = tokenize(obj.description)
+    desc_tokens = look_tokens(obj)
     name_words = tuple(content_words(name_tokens, GROUND_STOP))
     desc_words = tuple(content_words(desc_tokens, GROUND_STOP))
     alpha_name = [w for w in name_words if not w.isdigit()]
@@ -183,7 +194,9 @@ class Grounder:
         self.ambiguity_margin = ambiguity_margin
         self.close_margin = close_margin
         self.vocabulary = {w for o in self.objects for w in o.words}
-        self.vocabulary |= {t for o in self.objects for t in tokenize(o.info.name + " " + o.info.description)}
+        self.vocabulary |= {t for o in self.objects for t in tokenize(o.info.name) + look_tokens(o.info)}
+        if any(o.info.described for o in self.objects):  # objects named by looks: everyday nouns name them too
+            self.vocabulary |= lexicon_words()
         self.heads = {h for o in self.objects for h in (o.name_head, o.desc_head) if h}
         self.embed_floor = self.embedder.baseline([w for o in self.objects for w in o.words if not w.isdigit()]) \
             if self.embedder is not None else None

@@ -207,6 +207,12 @@ def _keys() -> dict[tuple[str, ...], str]:
     return {tuple(singular(w) for w in k.split()): k for k in NOUNS}
 
 
+@lru_cache(maxsize=1)
+def lexicon_words() -> frozenset[str]:
+    """Every word of the lexicon's nouns (canonical form), for parsers that must know them as object words."""
+    return frozenset(w for key in _keys() for w in key)
+
+
 def lookup(words: list[str] | tuple[str, ...]) -> tuple[str, tuple[str, ...]] | None:
     """The lexicon noun a phrase's content words name, and the words it covers: the entry with the most words
     all said ("cereal box" before "box"), or None when no noun of the lexicon is said."""

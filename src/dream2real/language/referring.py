@@ -20,6 +20,7 @@ from dream2real.language.clauses import LEVEL_NOUNS
 from dream2real.language.errors import AmbiguityError, GroundingError
 from dream2real.language.goal import on_table
 from dream2real.language.grounding import Grounder
+from dream2real.language.lexicon import lexicon_words
 from dream2real.language.objects import ObjectInfo
 from dream2real.language.text import COLOURS, ORDINALS, canon_colour, singular
 
@@ -58,6 +59,8 @@ class Resolver:
         self.by_id = {o.id: o for o in objects}
         self.view = view or ViewFrame()
         self.vocab = {singular(w) for o in grounder.objects for w in o.words} | set(COLOURS)
+        if any(o.info.described for o in grounder.objects):  # "the leftmost apple" among objects named by looks
+            self.vocab |= lexicon_words()
         self.has_goal = has_goal
         bottoms = [o.bottom for o in objects if o.bottom is not None]
         self.floor = min(bottoms) if bottoms else 0.0

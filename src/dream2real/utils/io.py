@@ -116,6 +116,15 @@ def atomic_output_dir(out: Path, overwrite: bool = False, owned: bool = False) -
         shutil.rmtree(trash, ignore_errors=True)
 
 
+def require_dir(path: Path, what: str, hint: str) -> None:
+    """A one-line error unless ``path`` is a folder: a file there is named as a file, not as missing."""
+    path = Path(path)
+    if path.is_file():
+        raise UserError(f"{path} is a file, not a {what}; {hint}")
+    if not path.is_dir():
+        raise UserError(f"{what} {path} does not exist; {hint}")
+
+
 def write_json(path: Path, data: Any) -> None:
     Path(path).write_text(json.dumps(data, indent=2) + "\n")
 

@@ -39,6 +39,9 @@ def run(args: argparse.Namespace) -> int:
     assign = parse_assignments(args.names)
     scan_dir = Path(args.scan)
     folder = scan_dir / CACHE_DIR
+    from dream2real.utils.io import require_dir
+
+    require_dir(scan_dir, "scan folder", "give a perceived scan folder")
     if not (folder / "model.json").is_file():
         from dream2real.errors import UserError
 

@@ -33,13 +33,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def objects_path(scan: Path, override: Path | None) -> Path:
     from dream2real.errors import UserError
+    from dream2real.utils.io import require_dir
 
     if override is not None:
+        if override.is_dir():
+            raise UserError(f"--objects {override} is a folder; give an objects.json file")
         if not override.is_file():
             raise UserError(f"object list {override} not found (given with --objects)")
         return override
-    if not scan.is_dir():
-        raise UserError(f"scan folder {scan} does not exist; create one with `dream2real scan` or `dream2real import`")
+    require_dir(scan, "scan folder", "create one with `dream2real scan` or `dream2real import`")
     path = scan / OBJECTS_FILE
     if not path.is_file():
         raise UserError(f"{path} not found: build the scene model first with `dream2real perceive {scan}`, "

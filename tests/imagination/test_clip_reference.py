@@ -1,0 +1,101 @@
+"""The CLIP scorer against a straightforward re-computation of the paper's formula, on a tiny random CLIP of the
+real architecture: embeddings normalised, logit scale, goal caption over normalising caption, mean over views.
+Fails if the formula, the caption order, an ablation or batching is broken."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from dream2real.imagination import ImagineConfig
+from dream2real.imagination.config import ClipScorerConfig
+from dream2real.imagination.scorers import OPENAI_MEAN, OPENAI_STD, ClipScorer, ScoringContext
+from tests.imagination.test_scorers import tiny_clip  # noqa: F401  (the fixture: a random CLIP saved locally)
+
+torch = pytest.importorskip("torch")
+GOAL, NORM = "an apple inside a blue bowl", "an apple and a blue bowl"
+
+
+def _scorer(model_dir, goal=GOAL, norm=NORM, batch=32, **kw) -> tuple[ClipScorer, ScoringContext]:
+    cfg = ImagineConfig(scorer="clip", clip=ClipScorerConfig(model=str(model_dir), batch_size=batch, device="cpu"),
+                        **kw)
+    ctx = ScoringContext(model=None, task=SimpleNamespace(goal_caption=goal, normalising_caption=norm), grid=None,
+                         cfg=cfg)
+    return ClipScorer(ctx), ctx
+
+
+def _images(n: int, views: int, size: int = 32, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    return torch.from_numpy(rng.integers(0, 256, (n, views, 3, size, size), dtype=np.uint8))
+
+
+def _reference(model_dir, images, goal=GOAL, norm=NORM) -> np.ndarray:
+    """(N, V, 2) scaled cosine similarities to (goal, norm), computed directly with transformers."""
+    from transformers import AutoTokenizer, CLIPModel
+
+    model = CLIPModel.from_pretrained(str(model_dir)).eval()
+    tok = AutoTokenizer.from_pretrained(str(model_dir))
+    n, v = images.shape[:2]
+    x = images.reshape(n * v, 3, 32, 32).float() / 255.0
+    x = (x - torch.tensor(OPENAI_MEAN).view(1, 3, 1, 1)) / torch.tensor(OPENAI_STD).view(1, 3, 1, 1)
+    with torch.no_grad():
+        img = model.get_image_features(pixel_values=x)
+        img = img if isinstance(img, torch.Tensor) else img.pooler_output
+        enc = tok([goal, norm], padding=True, return_tensors="pt")
+        txt = model.get_text_features(**enc)
+        txt = txt if isinstance(txt, torch.Tensor) else txt.pooler_output
+    img = img / img.norm(dim=-1, keepdim=True)
+    txt = txt / txt.norm(dim=-1, keepdim=True)
+    return (model.logit_scale.exp() * img @ txt.T).detach().numpy().reshape(n, v, 2).astype(np.float64)
+
+
+def test_scores_are_the_papers_formula(tiny_clip):  # noqa: F811
+    images = _images(8, 2)
+    ref = _reference(tiny_clip, images)
+    s, ctx = _scorer(tiny_clip)
+    got = s.score(ctx, np.arange(8), images)
+    np.testing.assert_allclose(got, (ref[..., 0] / ref[..., 1]).mean(1), rtol=1e-4, atol=1e-6)
+
+
+def test_swapping_the_captions_inverts_each_score(tiny_clip):  # noqa: F811
+    images = _images(8, 1)
+    a, ctx = _scorer(tiny_clip)
+    b, _ = _scorer(tiny_clip, goal=NORM, norm=GOAL)
+    sa, sb = a.score(ctx, np.arange(8), images), b.score(ctx, np.arange(8), images)
+    np.testing.assert_allclose(sa * sb, 1.0, rtol=1e-4)  # goal/norm against norm/goal, view by view
+    assert not np.allclose(sa, sb)
+
+
+def test_the_ablations_give_what_they_are_defined_to_give(tiny_clip):  # noqa: F811
+    images = _images(6, 3)
+    ref = _reference(tiny_clip, images)
+    no_norm, ctx = _scorer(tiny_clip, use_norm=False)
+    np.testing.assert_allclose(no_norm.score(ctx, np.arange(6), images), ref[..., 0].mean(1), rtol=1e-4, atol=1e-6)
+    prior, ctx = _scorer(tiny_clip, vis_prior=True)  # the visual prior: the normalising caption alone
+    np.testing.assert_allclose(prior.score(ctx, np.arange(6), images), ref[..., 1].mean(1), rtol=1e-4, atol=1e-6)
+
+
+def test_scores_do_not_depend_on_batch_size_or_candidate_order(tiny_clip):  # noqa: F811
+    images = _images(10, 2, seed=3)
+    base, ctx = _scorer(tiny_clip, batch=64)
+    want = base.score(ctx, np.arange(10), images)
+    for batch in (1, 3, 7):
+        s, c = _scorer(tiny_clip, batch=batch)
+        np.testing.assert_allclose(s.score(c, np.arange(10), images), want, rtol=1e-4, atol=1e-6)
+    perm = np.random.default_rng(0).permutation(10)
+    np.testing.assert_allclose(base.score(ctx, np.arange(10), images[perm]), want[perm], rtol=1e-4, atol=1e-6)
+
+
+def test_models_command_lists_every_backend_and_checks_present_ones(tiny_clip, capsys):  # noqa: F811
+    from dream2real.cli import main
+
+    assert main(["models"]) == 0
+    out = capsys.readouterr().out
+    for name in ("CLIP scorer", "CLIP object labels", "SAM segmentation", "sentence embedder", "language model"):
+        assert name in out
+    assert "huggingface-cli download facebook/sam-vit-base" in out  # missing here: how to fetch it
+    assert main(["models", "--clip-model", str(tiny_clip), "--check"]) == 0
+    out = capsys.readouterr().out
+    assert "present:  yes" in out and "check:    ok (image and text embeddings" in out
