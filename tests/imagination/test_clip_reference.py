@@ -99,3 +99,67 @@ def test_models_command_lists_every_backend_and_checks_present_ones(tiny_clip, c
     assert main(["models", "--clip-model", str(tiny_clip), "--check"]) == 0
     out = capsys.readouterr().out
     assert "present:  yes" in out and "check:    ok (image and text embeddings" in out
+
+
+# ----------------------------------------------------------------------------- SigLIP, through the same interface
+@pytest.fixture(scope="module")
+def tiny_siglip(tiny_clip, tmp_path_factory):  # noqa: F811
+    """A random SigLIP of the real architecture (tiny sizes), with the tiny CLIP's character tokenizer."""
+    import shutil
+
+    from transformers import AutoTokenizer, SiglipConfig, SiglipModel
+
+    tok = AutoTokenizer.from_pretrained(str(tiny_clip))
+    cfg = SiglipConfig(
+        text_config=dict(vocab_size=len(tok), hidden_size=32, intermediate_size=37, num_hidden_layers=2,
+                         num_attention_heads=2, max_position_embeddings=24, pad_token_id=tok.pad_token_id,
+                         bos_token_id=tok.bos_token_id, eos_token_id=tok.eos_token_id),
+        vision_config=dict(image_size=32, patch_size=8, hidden_size=32, intermediate_size=37, num_hidden_layers=2,
+                           num_attention_heads=2))
+    torch.manual_seed(0)
+    model = SiglipModel(cfg)
+    with torch.no_grad():
+        model.logit_scale.fill_(2.0)
+        model.logit_bias.fill_(-3.0)  # as trained SigLIPs: most pairs unlikely, so the bias is negative
+    out = tmp_path_factory.mktemp("tiny-siglip") / "model"
+    model.save_pretrained(out)
+    tok.save_pretrained(out)
+    shutil.rmtree(out / "unused", ignore_errors=True)
+    return out
+
+
+def _siglip_reference(model_dir, images, goal=GOAL, norm=NORM) -> np.ndarray:
+    """(N, V, 2) SigLIP logits: scale x cosine + bias, texts padded to the model's full length, pixels (x-0.5)/0.5."""
+    from transformers import AutoTokenizer, SiglipModel
+
+    model = SiglipModel.from_pretrained(str(model_dir)).eval()
+    tok = AutoTokenizer.from_pretrained(str(model_dir))
+    n, v = images.shape[:2]
+    x = (images.reshape(n * v, 3, 32, 32).float() / 255.0 - 0.5) / 0.5
+    with torch.no_grad():
+        img = model.get_image_features(pixel_values=x)
+        img = img if isinstance(img, torch.Tensor) else img.pooler_output
+        enc = tok([goal, norm], padding="max_length", max_length=24, return_tensors="pt")
+        txt = model.get_text_features(**enc)
+        txt = txt if isinstance(txt, torch.Tensor) else txt.pooler_output
+        img = img / img.norm(dim=-1, keepdim=True)
+        txt = txt / txt.norm(dim=-1, keepdim=True)
+        logits = model.logit_scale.exp() * img @ txt.T + model.logit_bias
+    return logits.numpy().reshape(n, v, 2).astype(np.float64)
+
+
+def test_siglip_scores_are_the_logit_difference_and_pass_the_same_checks(tiny_siglip):
+    images = _images(8, 2, seed=5)
+    ref = _siglip_reference(tiny_siglip, images)
+    s, ctx = _scorer(tiny_siglip)
+    assert s.family == "siglip" and s.bias == pytest.approx(-3.0)
+    got = s.score(ctx, np.arange(8), images)
+    np.testing.assert_allclose(got, (ref[..., 0] - ref[..., 1]).mean(1), rtol=1e-4, atol=1e-5)
+    swapped, _ = _scorer(tiny_siglip, goal=NORM, norm=GOAL)  # swapping the captions negates every score
+    np.testing.assert_allclose(swapped.score(ctx, np.arange(8), images), -got, rtol=1e-4, atol=1e-5)
+    no_norm, c = _scorer(tiny_siglip, use_norm=False)
+    np.testing.assert_allclose(no_norm.score(c, np.arange(8), images), ref[..., 0].mean(1), rtol=1e-4, atol=1e-5)
+    prior, c = _scorer(tiny_siglip, vis_prior=True)
+    np.testing.assert_allclose(prior.score(c, np.arange(8), images), ref[..., 1].mean(1), rtol=1e-4, atol=1e-5)
+    small, c = _scorer(tiny_siglip, batch=3)
+    np.testing.assert_allclose(small.score(c, np.arange(8), images), got, rtol=1e-4, atol=1e-5)

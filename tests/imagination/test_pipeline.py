@@ -51,7 +51,9 @@ def test_write_run(scene, tmp_path):
     r = imagine(scene, make_task(), CFG, show_progress=False)
     out = write_run(r, tmp_path / "run")
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["best.png", "heatmap.png", "report.html", "result.json", "scores.npz", "topk.png"]
+    # the run's files, and the marker that lets a later --overwrite replace this folder (dream2real's own)
+    assert names == [".dream2real-output", "best.png", "heatmap.png", "report.html", "result.json", "scores.npz",
+                     "topk.png"]
     d = json.loads((out / "result.json").read_text())
     assert len(d["goal"]["position"]) == 3 and len(d["goal"]["quaternion"]) == 4
     assert np.array(d["goal"]["transform"]).shape == (4, 4)
@@ -95,11 +97,17 @@ def fake_perception(monkeypatch, scene):
     return calls
 
 
+def _scan(tmp_path):
+    """The scan's folder (its model comes from fake_perception); outputs go beside it, never inside."""
+    (tmp_path / "scan").mkdir(exist_ok=True)
+    return tmp_path / "scan"
+
+
 def test_cli_imagine(tmp_path, fake_perception, capsys):
     from dream2real.cli import main
 
     out = tmp_path / "run"
-    rc = main(["imagine", str(tmp_path), "put the ball next to the block", "--out", str(out), "--scorer",
+    rc = main(["imagine", str(_scan(tmp_path)), "put the ball next to the block", "--out", str(out), "--scorer",
                "relations", "--grid", "31x31x3", "--segmenter", "sam"])
     assert rc == 0, capsys.readouterr().err
     d = json.loads((out / "result.json").read_text())
@@ -112,7 +120,7 @@ def test_cli_missing_weights_writes_nothing(tmp_path, fake_perception, capsys):
     from dream2real.cli import main
 
     out = tmp_path / "run"
-    rc = main(["imagine", str(tmp_path), "put the ball next to the block", "--out", str(out), "--scorer", "clip",
+    rc = main(["imagine", str(_scan(tmp_path)), "put the ball next to the block", "--out", str(out), "--scorer", "clip",
                "--clip-model", str(tmp_path / "no-such-model"), "--grid", "11x11x1"])
     err = capsys.readouterr().err
     assert rc == 2 and "no-such-model" in err and len(err.strip().splitlines()) == 1
@@ -122,7 +130,7 @@ def test_cli_missing_weights_writes_nothing(tmp_path, fake_perception, capsys):
 def test_cli_bad_grid(tmp_path, fake_perception, capsys):
     from dream2real.cli import main
 
-    rc = main(["imagine", str(tmp_path), "put the ball next to the block", "--out", str(tmp_path / "r"),
+    rc = main(["imagine", str(_scan(tmp_path)), "put the ball next to the block", "--out", str(tmp_path / "r"),
                "--grid", "huge"])
     assert rc == 2 and "--grid" in capsys.readouterr().err
 

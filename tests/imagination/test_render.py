@@ -120,7 +120,8 @@ def test_cli_visual_model_option(scene, tmp_path, monkeypatch, capsys):
 
     monkeypatch.setattr(perception, "load_or_build", lambda scan_root, cfg=None, rebuild=False: scene, raising=False)
     out = tmp_path / "run"
-    rc = main(["imagine", str(tmp_path), "put the ball next to the block", "--out", str(out), "--scorer",
+    (tmp_path / "scan").mkdir()  # the scan (its model comes from the patched perception); the run beside it
+    rc = main(["imagine", str(tmp_path / "scan"), "put the ball next to the block", "--out", str(out), "--scorer",
                "relations", "--grid", "11x11x1", "--visual-model", "points"])
     assert rc == 0, capsys.readouterr().err
     assert json.loads((out / "result.json").read_text())["config"]["render"]["visual_model"] == "points"

@@ -10,6 +10,7 @@ import pytest
 from dream2real.perception import PerceptionConfig, SceneModel, build_scene_model, load_or_build
 from dream2real.perception.pipeline import CACHE_DIR
 from dream2real.scan.format import load_scan
+from dream2real.utils.io import MARKER
 
 
 def _gt_matches(model: SceneModel, scan_root) -> dict[str, float]:
@@ -96,7 +97,7 @@ def test_interrupted_build_keeps_the_previous_cache(shop_scan, shop_model, monke
     with pytest.raises(KeyboardInterrupt):
         load_or_build(shop_scan, PerceptionConfig(labels="basic", voxel_size=0.008), rebuild=True)
     assert sorted(p.name for p in (shop_scan / CACHE_DIR).iterdir()) == before
-    assert not [p for p in shop_scan.iterdir() if p.name.startswith(".")]
+    assert not [p for p in shop_scan.iterdir() if p.name.startswith(".") and p.name != MARKER]  # no partial folder
     monkeypatch.undo()
     again = load_or_build(shop_scan, PerceptionConfig(labels="basic"))
     assert again.config.get("cached") is True

@@ -202,6 +202,26 @@ def _missing(name: str) -> WeightsNotFoundError:
         f"`huggingface-cli download {name}` and copy the cache, or pass --clip-model /path/to/saved/model")
 
 
+# image-text model families the scorer takes, with their default pixel statistics (a model folder's
+# preprocessor_config.json overrides them)
+FAMILIES = {"clip": (OPENAI_MEAN, OPENAI_STD), "siglip": ((0.5, 0.5, 0.5), (0.5, 0.5, 0.5)),
+            "siglip2": ((0.5, 0.5, 0.5), (0.5, 0.5, 0.5))}
+
+
+def _preprocessor_config(name: str) -> Path | None:
+    """The model's preprocessor_config.json: in its folder, or in the hub cache (never downloaded)."""
+    p = Path(name).expanduser() / "preprocessor_config.json"
+    if p.is_file():
+        return p
+    try:
+        from huggingface_hub import try_to_load_from_cache
+
+        got = try_to_load_from_cache(name, "preprocessor_config.json")
+        return Path(got) if isinstance(got, str) else None
+    except Exception:
+        return None
+
+
 class ClipScorer:
     name = "clip"
     needs_images = True
@@ -218,15 +238,20 @@ class ClipScorer:
         if not clip_weights_available(name):
             raise _missing(name)
         try:
-            from transformers import AutoTokenizer, CLIPModel
+            from transformers import AutoModel, AutoTokenizer
 
-            self.model = CLIPModel.from_pretrained(name, local_files_only=True).to(self.device).eval()
+            self.model = AutoModel.from_pretrained(name, local_files_only=True).to(self.device).eval()
             self.tokenizer = AutoTokenizer.from_pretrained(name, local_files_only=True)
         except (OSError, ValueError) as exc:
             raise _missing(name) from exc
-        mean, std = OPENAI_MEAN, OPENAI_STD
-        pp = Path(name).expanduser() / "preprocessor_config.json"
-        if pp.is_file():
+        # CLIP (softmax-trained) or SigLIP (sigmoid-trained): the same interface, different logits (see score)
+        self.family = str(getattr(self.model.config, "model_type", "clip"))
+        if self.family not in FAMILIES:
+            raise UserError(f"{name!r} is a {self.family!r} model; the image-text scorer takes "
+                            f"{' or '.join(FAMILIES)} models")
+        mean, std = FAMILIES[self.family]
+        pp = _preprocessor_config(name)
+        if pp is not None:
             import json
 
             d = json.loads(pp.read_text())
@@ -237,12 +262,17 @@ class ClipScorer:
         self.batch = cfg.clip.batch_size
         self.use_norm, self.vis_prior = cfg.use_norm, cfg.vis_prior
         caps = [ctx.task.goal_caption, ctx.task.normalising_caption]
+        # SigLIP was trained on texts padded to its full length; CLIP on texts padded to the longest in the batch
+        pad = dict(padding="max_length", max_length=int(self.model.config.text_config.max_position_embeddings)) \
+            if self.family != "clip" else dict(padding=True)
         with torch.no_grad():
-            tok = self.tokenizer(caps, padding=True, truncation=True, return_tensors="pt").to(self.device)
+            tok = self.tokenizer(caps, truncation=True, return_tensors="pt", **pad).to(self.device)
             tf = self.model.get_text_features(**tok)
             tf = tf if isinstance(tf, torch.Tensor) else tf.pooler_output
             self.text = torch.nn.functional.normalize(tf.float(), dim=-1)
         self.scale = float(self.model.logit_scale.detach().exp())
+        bias = getattr(self.model, "logit_bias", None)
+        self.bias = float(bias.detach().reshape(-1)[0]) if bias is not None and self.family != "clip" else 0.0
 
     def preprocess(self, images):
         """uint8/float (N, 3, H, W) tensors -> normalised model input (resize on the tensor, no PIL)."""
@@ -257,7 +287,7 @@ class ClipScorer:
         return (x - self.mean) / self.std
 
     def similarities(self, images):
-        """(N, 2) scaled cosine similarities to (goal, normalising) captions."""
+        """(N, 2) logits for (goal, normalising) captions: scaled cosine similarities (+ SigLIP's bias)."""
         import torch
 
         out = []
@@ -265,7 +295,7 @@ class ClipScorer:
             for s in range(0, len(images), self.batch):
                 f = self.model.get_image_features(pixel_values=self.preprocess(images[s:s + self.batch]))
                 f = f if isinstance(f, torch.Tensor) else f.pooler_output
-                out.append(self.scale * torch.nn.functional.normalize(f.float(), dim=-1) @ self.text.T)
+                out.append(self.scale * torch.nn.functional.normalize(f.float(), dim=-1) @ self.text.T + self.bias)
         return torch.cat(out).cpu().numpy().astype(np.float64)
 
     def score(self, ctx: ScoringContext, flat: np.ndarray, images: Any | None) -> np.ndarray:
@@ -276,8 +306,13 @@ class ClipScorer:
         goal, norm = sims[..., 0], sims[..., 1]
         if self.vis_prior:
             s = norm
+        elif self.use_norm and self.family == "clip":
+            s = goal / np.where(np.abs(norm) < 1e-6, 1e-6, norm)  # the paper's ratio of CLIP similarities
         elif self.use_norm:
-            s = goal / np.where(np.abs(norm) < 1e-6, 1e-6, norm)
+            # SigLIP scores each caption on its own, through a sigmoid: the ratio of the two probabilities is
+            # about exp(goal - norm) where both are small, so the normalised score is the logits' difference
+            # (defined whatever their signs, which CLIP's ratio of similarities is not)
+            s = goal - norm
         else:
             s = goal
         return s.mean(1)

@@ -189,13 +189,13 @@ class ClipModel:
         self.name, self.device = name, device
         try:
             import torch  # noqa: F401
-            from transformers import AutoTokenizer, CLIPModel
+            from transformers import AutoModel, AutoTokenizer
         except ImportError as exc:
             raise WeightsNotFoundError("the clip labeler needs transformers: pip install 'dream2real[clip]'") from exc
         local = Path(name).expanduser()
         src = str(local) if local.is_dir() else name
         try:
-            self.model = CLIPModel.from_pretrained(src, local_files_only=True).eval().to(device)
+            self.model = AutoModel.from_pretrained(src, local_files_only=True).eval().to(device)
             self.tok = AutoTokenizer.from_pretrained(src, local_files_only=True)
         except (OSError, ValueError) as exc:
             where = str(local) if local.is_dir() else f"{local} (not a folder) and the Hugging Face hub cache"
@@ -204,6 +204,13 @@ class ClipModel:
                 f"`huggingface-cli download {name}` on a machine with internet, or pass a local folder with "
                 f"--clip-model PATH, or use --labels basic ({type(exc).__name__})") from None
         self.size = int(self.model.config.vision_config.image_size)
+        # CLIP or SigLIP (same interface; a softmax over the vocabulary ranks either's logits, SigLIP's bias is
+        # the same for every entry); SigLIP wants its texts padded to full length and pixels in [-1, 1]
+        self.family = str(getattr(self.model.config, "model_type", "clip"))
+        if self.family not in ("clip", "siglip", "siglip2"):
+            raise WeightsNotFoundError(f"{name!r} is a {self.family!r} model; labels take a CLIP or SigLIP model")
+        if self.family != "clip":
+            self.MEAN = self.STD = np.array([0.5, 0.5, 0.5], np.float32)
 
     def image_features(self, crops: list[np.ndarray]):
         import torch
@@ -222,7 +229,9 @@ class ClipModel:
         import torch
         import torch.nn.functional as F
 
-        enc = self.tok(prompts, padding=True, truncation=True, return_tensors="pt")
+        pad = dict(padding="max_length", max_length=int(self.model.config.text_config.max_position_embeddings)) \
+            if self.family != "clip" else dict(padding=True)
+        enc = self.tok(prompts, truncation=True, return_tensors="pt", **pad)
         with torch.no_grad():
             out = self.model.get_text_features(input_ids=enc["input_ids"].to(self.device),
                                                attention_mask=enc["attention_mask"].to(self.device))
