@@ -69,6 +69,48 @@ def test_clip_labels_from_the_vocabulary(tiny_clip, shop_scan, shop_model, label
     assert len({o.name for o in objs}) == len(objs)  # names are unique
 
 
+def test_clip_labels_choose_what_a_direct_computation_chooses(tiny_clip, shop_scan, shop_model):
+    """Per object: the crops the labeller scores, embedded directly with transformers; the name is the vocabulary
+    entry with the highest mean (over views) log-probability, the documented aggregation."""
+    import numpy as np
+    import torch
+    import torch.nn.functional as F
+    from transformers import AutoTokenizer, CLIPModel
+
+    from dream2real.perception.labels import ClipModel, _crop_views
+
+    vocab = ["apple", "bowl", "banana", "toy duck", "box", "mug"]
+    clip = ClipLabelsConfig(model=str(tiny_clip), vocabulary=vocab, colours=["red", "blue"], materials=["metal"])
+    cfg = PerceptionConfig(labels="clip", clip=clip)
+    objs, ctx = _ctx(shop_scan, shop_model)
+    ctx.cfg = cfg
+    LABELERS.create("clip", cfg).label(objs, ctx)
+    model = CLIPModel.from_pretrained(str(tiny_clip)).eval()
+    tok = AutoTokenizer.from_pretrained(str(tiny_clip))
+    size = model.config.vision_config.image_size
+    with torch.no_grad():
+        enc = tok([f"a photo of {'an' if v[0] in 'aeiou' else 'a'} {v}." for v in vocab], padding=True,
+                  return_tensors="pt")
+        t = model.get_text_features(**enc)
+        t = F.normalize(t if isinstance(t, torch.Tensor) else t.pooler_output, dim=-1)
+        checked = 0
+        for o in objs:
+            crops = _crop_views(o, ctx, False, clip.max_views)
+            if not crops:
+                continue
+            x = torch.cat([F.interpolate(torch.from_numpy(np.ascontiguousarray(c)).permute(2, 0, 1)[None].float()
+                                         / 255, size=(size, size), mode="bilinear", align_corners=False,
+                                         antialias=True) for c in crops])
+            x = (x - torch.from_numpy(ClipModel.MEAN)[:, None, None]) / torch.from_numpy(ClipModel.STD)[:, None, None]
+            f = model.get_image_features(pixel_values=x)
+            f = F.normalize(f if isinstance(f, torch.Tensor) else f.pooler_output, dim=-1)
+            logp = (model.logit_scale.exp() * f @ t.T).log_softmax(-1).mean(0)
+            assert o.extra["clip"]["name"] == vocab[int(logp.argmax())], o.id
+            assert o.extra["clip"]["views"] == len(crops)
+            checked += 1
+    assert checked >= 5
+
+
 def test_missing_clip_weights_name_the_model_and_the_fix(tmp_path):
     missing = tmp_path / "no-such-clip"
     with pytest.raises(WeightsNotFoundError) as exc:

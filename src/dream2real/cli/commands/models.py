@@ -105,11 +105,15 @@ def check(b: Backend) -> str:
             v = TextEmbedder(b.weights).embed(["cup"])
             return f"ok (embedding of size {v.shape[-1]})"
         if b.name.startswith("SAM"):
+            from PIL import Image
+
             from dream2real.perception.config import PerceptionConfig, SamConfig
             from dream2real.perception.segment import SEGMENTERS
 
             seg = SEGMENTERS.create("sam", PerceptionConfig(segmenter="sam", sam=SamConfig(model=b.weights)))
-            return f"ok (loaded {type(seg).__name__})"
+            # transformers' automatic mask generation post-processes with torchvision's box NMS
+            res = seg._load()(Image.fromarray(np.zeros((48, 64, 3), np.uint8)), points_per_batch=16)
+            return f"ok ({len(res['masks'])} masks on a blank image)"
         from dream2real.perception.labels import ClipModel
 
         m = ClipModel(b.weights)
@@ -117,7 +121,7 @@ def check(b: Backend) -> str:
         txt = m.text_features(["a photo of a cup."])
         return f"ok (image and text embeddings of size {img.shape[-1]}, similarity {float(img @ txt.T):+.3f})"
     except Exception as exc:  # a broken model folder: say what happened, keep checking the others
-        return f"FAILED: {type(exc).__name__}: {str(exc).splitlines()[0][:160]}"
+        return f"FAILED: {type(exc).__name__}: {' '.join(str(exc).split())[:200]}"
 
 
 def run(args: argparse.Namespace) -> int:
