@@ -7,14 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from dream2real.perception.describe import (
-    SHAPE_WORDS,
-    Description,
-    classify,
-    colour_words,
-    white_balance,
-    white_level,
-)
+from dream2real.perception.colour import colour_words, white_balance, white_level
+from dream2real.perception.describe import SHAPE_WORDS, Description, classify
 
 # the shopping scene's objects, by their simulator names (evaluation only: matched by position), and what their
 # fused geometry and colours must show

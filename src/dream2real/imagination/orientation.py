@@ -48,7 +48,7 @@ def _principal(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return v[:, order], ext[order]
 
 
-def _radius_profile(q: np.ndarray, axis: np.ndarray) -> tuple[float, float]:
+def radius_profile(q: np.ndarray, axis: np.ndarray) -> tuple[float, float]:
     """Mean radial distance from the axis in the lowest and highest fifth along it."""
     s = q @ axis
     r = np.linalg.norm(q - np.outer(s, axis), axis=1)
@@ -136,7 +136,7 @@ def object_axes(points: np.ndarray, surface: np.ndarray | None = None, normals: 
         if up[2] < 0 and standing:
             up = -up
         if not standing:
-            ra, rb = _radius_profile(q, up)  # low end (along -up) vs high end
+            ra, rb = radius_profile(q, up)  # low end (along -up) vs high end
             if max(ra, rb) > 1.15 * min(ra, rb):
                 up = up if rb < ra else -up  # the narrower end is the top
             else:

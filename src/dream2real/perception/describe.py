@@ -8,7 +8,7 @@ What the fused geometry and colours show, without any learned model:
   cross-section is not round); otherwise it is flat, long (curved or straight), a cylinder (one with a neck
   when its top end is clearly narrower), a box (its surface faces the directions of its principal axes), a
   round object (as deep as wide, faces in every direction) or just an object;
-- *colour words*: the named colours covering a fair share of its points, after a white balance estimated
+- *colour words* (perception/colour.py): the named colours covering a fair share of its points, after a white balance estimated
   from the scene's brightest neutral surfaces (so a scene lit warm does not turn a white mug orange);
 - *size*: small, medium-sized or large by its largest extent;
 - *place*: on the table, on a level of a piece of furniture, on or in another object.
@@ -25,6 +25,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from scipy import ndimage
 
+from dream2real.perception.colour import object_colours, white_balance, white_level
+
 if TYPE_CHECKING:
     from dream2real.perception.model import ObjectModel, SceneModel
 
@@ -36,67 +38,7 @@ SHAPE_WORDS: dict[str, str] = {
 }
 OPEN_SHAPES = frozenset({"bowl", "cup", "mug", "open box"})
 
-# hue bins (degrees) for colour words, and the named colours' order of preference in a name
-_HUES = [(15, "red"), (40, "orange"), (70, "yellow"), (160, "green"), (200, "teal"), (255, "blue"),
-         (290, "purple"), (335, "pink"), (360, "red")]
-COLOUR_SHARE = 0.2  # a hue covering at least this share of an object's points is said
-NEUTRAL_SHARE = 0.3  # a neutral colour needs more (shadows and highlights are neutral too)
-NEUTRALS = frozenset({"white", "grey", "black"})
 FLAT_MAX = 0.035  # metres: thinner than this (and much thinner than wide) is flat
-
-
-def colour_words(rgb: np.ndarray, white: float = 0.75) -> np.ndarray:
-    """(N,) colour word per (N, 3) colour in [0, 1] (white-balanced); a neutral colour at least ``white`` bright
-    is white (the scene's light sets it: see :func:`white_level`)."""
-    c = np.asarray(rgb, np.float64).reshape(-1, 3)
-    mx, mn = c.max(1), c.min(1)
-    sat = (mx - mn) / np.maximum(mx, 1e-6)
-    r, g, b = c[:, 0], c[:, 1], c[:, 2]
-    d = np.maximum(mx - mn, 1e-6)
-    hue = np.where(mx == r, (g - b) / d % 6, np.where(mx == g, (b - r) / d + 2, (r - g) / d + 4)) * 60.0
-    names = np.full(len(c), "grey", dtype=object)
-    chroma = (sat > 0.18) & (mx > 0.15)
-    for lim, name in reversed(_HUES):
-        names[chroma & (hue < lim)] = name
-    # brown is a dark, duller orange; a red or an orange in shadow keeps its hue and saturation
-    names[chroma & (hue >= 15) & (hue < 45) & (mx < 0.65) & (sat < 0.8)] = "brown"
-    names[~chroma & (mx >= white)] = "white"
-    names[~chroma & (mx < 0.15)] = "black"
-    return names.astype(str)
-
-
-def white_balance(colours: np.ndarray) -> np.ndarray:
-    """(3,) per-channel gains that make the scene's brightest near-neutral surfaces neutral.
-
-    A white-patch estimate over pixels that are close to grey (a bright red object is no measure of the light),
-    refined: each round corrects by the light found and looks again, with a tighter idea of "close to grey",
-    so a strongly tinted light is found too. Gains are bounded; a scene with nothing neutral keeps its colours.
-    """
-    c = np.asarray(colours, np.float64).reshape(-1, 3)
-    gains = np.ones(3)
-    if len(c) < 100:
-        return gains
-    for limit in (0.35, 0.2, 0.12):
-        cc = np.clip(c * gains, 0.0, 1.0)
-        mx = cc.max(1)
-        near = (mx - cc.min(1)) / np.maximum(mx, 1e-6) < limit
-        if near.sum() < 50:
-            break
-        bright = near & (mx >= np.quantile(mx[near], 0.9))
-        light = np.median(c[bright], axis=0)
-        gains = np.clip(light.mean() / np.maximum(light, 1e-6), 0.7, 1.4)
-    return gains
-
-
-def white_level(colours: np.ndarray, gains: np.ndarray) -> float:
-    """How bright a white surface looks in this scene: 0.8 of its brightest neutral surfaces' level, within
-    [0.5, 0.75] (so under dim light a white mug is still white, and a scene with nothing white keeps its greys)."""
-    c = np.clip(np.asarray(colours, np.float64).reshape(-1, 3) * gains, 0.0, 1.0)
-    mx = c.max(1)
-    near = (mx - c.min(1)) / np.maximum(mx, 1e-6) < 0.1
-    if near.sum() < 50:
-        return 0.75
-    return float(np.clip(0.8 * np.quantile(mx[near], 0.95), 0.5, 0.75))
 
 
 @dataclass
@@ -301,7 +243,8 @@ def _solid_fills(obj: ObjectModel, base: float) -> tuple[float, float]:
 
 def shape_features(obj: ObjectModel, base: float) -> dict[str, float]:
     """The measurements the shape class is decided from (all scale-free except ``thin`` and ``height``)."""
-    from dream2real.imagination.orientation import _radius_profile, object_axes
+    # the object's axes, roundness and handle: the same analysis the orientation goals use (one definition)
+    from dream2real.imagination.orientation import object_axes, radius_profile
     from dream2real.perception.model import solid_points
 
     P = solid_points(obj).astype(np.float64)
@@ -321,7 +264,7 @@ def shape_features(obj: ObjectModel, base: float) -> dict[str, float]:
          "curvature": _curvature(q, ax.long, A[:, 1]) if ext[0] > 2 * ext[1] else 0.0}
     f["footprint_fill"], f["prism_fill"] = _solid_fills(obj, base)
     if ax.round:
-        lo, hi = _radius_profile(q, ax.up)
+        lo, hi = radius_profile(q, ax.up)
         f["neck"] = float(hi / max(lo, 1e-9))  # top end's radius over the bottom end's (ax.up: its top)
         f["axis_length"] = float((q @ ax.up).max() - (q @ ax.up).min())
     return f
@@ -362,20 +305,6 @@ def classify(f: dict[str, float]) -> str:
 
 
 # ------------------------------------------------------------------ colour, place
-def object_colours(obj: ObjectModel, gains: np.ndarray, white: float = 0.75) -> list[str]:
-    """Colour words covering a fair share of the object's points, most common first: a hue at least
-    COLOUR_SHARE, a neutral (white, grey, black: also shadows, highlights, a rim's edge) at least NEUTRAL_SHARE."""
-    if not len(obj.colors):
-        return []
-    words = colour_words(np.clip(np.asarray(obj.colors, np.float64) * gains, 0.0, 1.0), white)
-    vals, counts = np.unique(words, return_counts=True)
-    order = np.argsort(-counts, kind="stable")
-    share = counts[order] / counts.sum()
-    out = [str(vals[i]) for i, s in zip(order, share, strict=True)
-           if s >= (NEUTRAL_SHARE if vals[i] in NEUTRALS else COLOUR_SHARE)]
-    return out or [str(vals[order[0]])]
-
-
 def _ordinal(k: int, n: int) -> str:
     if n == 2:
         return ("lower", "upper")[k]

@@ -14,8 +14,9 @@ from typing import Protocol
 import numpy as np
 
 from dream2real.errors import ScanError, UserError, WeightsNotFoundError
+from dream2real.perception.colour import colour_words
 from dream2real.perception.config import PerceptionConfig
-from dream2real.perception.describe import Description, colour_words
+from dream2real.perception.describe import Description
 from dream2real.perception.geometry import View
 from dream2real.perception.model import ObjectModel
 from dream2real.registry import Registry

@@ -1,0 +1,90 @@
+"""Colour words for perceived objects, measured under the scene's light.
+
+A white balance from the scene's brightest near-neutral surfaces, a scene-relative level for "white", then a
+hue bin per point (neutral points are white, grey or black; brown is a dark, duller orange). Used by the
+weight-free descriptions (perception/describe.py) and the ``basic`` labeller.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from dream2real.perception.model import ObjectModel
+
+# hue bins (degrees) for colour words, and the named colours' order of preference in a name
+_HUES = [(15, "red"), (40, "orange"), (70, "yellow"), (160, "green"), (200, "teal"), (255, "blue"),
+         (290, "purple"), (335, "pink"), (360, "red")]
+COLOUR_SHARE = 0.2  # a hue covering at least this share of an object's points is said
+NEUTRAL_SHARE = 0.3  # a neutral colour needs more (shadows and highlights are neutral too)
+NEUTRALS = frozenset({"white", "grey", "black"})
+
+
+def colour_words(rgb: np.ndarray, white: float = 0.75) -> np.ndarray:
+    """(N,) colour word per (N, 3) colour in [0, 1] (white-balanced); a neutral colour at least ``white`` bright
+    is white (the scene's light sets it: see :func:`white_level`)."""
+    c = np.asarray(rgb, np.float64).reshape(-1, 3)
+    mx, mn = c.max(1), c.min(1)
+    sat = (mx - mn) / np.maximum(mx, 1e-6)
+    r, g, b = c[:, 0], c[:, 1], c[:, 2]
+    d = np.maximum(mx - mn, 1e-6)
+    hue = np.where(mx == r, (g - b) / d % 6, np.where(mx == g, (b - r) / d + 2, (r - g) / d + 4)) * 60.0
+    names = np.full(len(c), "grey", dtype=object)
+    chroma = (sat > 0.18) & (mx > 0.15)
+    for lim, name in reversed(_HUES):
+        names[chroma & (hue < lim)] = name
+    # brown is a dark, duller orange; a red or an orange in shadow keeps its hue and saturation
+    names[chroma & (hue >= 15) & (hue < 45) & (mx < 0.65) & (sat < 0.8)] = "brown"
+    names[~chroma & (mx >= white)] = "white"
+    names[~chroma & (mx < 0.15)] = "black"
+    return names.astype(str)
+
+
+def white_balance(colours: np.ndarray) -> np.ndarray:
+    """(3,) per-channel gains that make the scene's brightest near-neutral surfaces neutral.
+
+    A white-patch estimate over pixels that are close to grey (a bright red object is no measure of the light),
+    refined: each round corrects by the light found and looks again, with a tighter idea of "close to grey",
+    so a strongly tinted light is found too. Gains are bounded; a scene with nothing neutral keeps its colours.
+    """
+    c = np.asarray(colours, np.float64).reshape(-1, 3)
+    gains = np.ones(3)
+    if len(c) < 100:
+        return gains
+    for limit in (0.35, 0.2, 0.12):
+        cc = np.clip(c * gains, 0.0, 1.0)
+        mx = cc.max(1)
+        near = (mx - cc.min(1)) / np.maximum(mx, 1e-6) < limit
+        if near.sum() < 50:
+            break
+        bright = near & (mx >= np.quantile(mx[near], 0.9))
+        light = np.median(c[bright], axis=0)
+        gains = np.clip(light.mean() / np.maximum(light, 1e-6), 0.7, 1.4)
+    return gains
+
+
+def white_level(colours: np.ndarray, gains: np.ndarray) -> float:
+    """How bright a white surface looks in this scene: 0.8 of its brightest neutral surfaces' level, within
+    [0.5, 0.75] (so under dim light a white mug is still white, and a scene with nothing white keeps its greys)."""
+    c = np.clip(np.asarray(colours, np.float64).reshape(-1, 3) * gains, 0.0, 1.0)
+    mx = c.max(1)
+    near = (mx - c.min(1)) / np.maximum(mx, 1e-6) < 0.1
+    if near.sum() < 50:
+        return 0.75
+    return float(np.clip(0.8 * np.quantile(mx[near], 0.95), 0.5, 0.75))
+
+
+def object_colours(obj: ObjectModel, gains: np.ndarray, white: float = 0.75) -> list[str]:
+    """Colour words covering a fair share of the object's points, most common first: a hue at least
+    COLOUR_SHARE, a neutral (white, grey, black: also shadows, highlights, a rim's edge) at least NEUTRAL_SHARE."""
+    if not len(obj.colors):
+        return []
+    words = colour_words(np.clip(np.asarray(obj.colors, np.float64) * gains, 0.0, 1.0), white)
+    vals, counts = np.unique(words, return_counts=True)
+    order = np.argsort(-counts, kind="stable")
+    share = counts[order] / counts.sum()
+    out = [str(vals[i]) for i, s in zip(order, share, strict=True)
+           if s >= (NEUTRAL_SHARE if vals[i] in NEUTRALS else COLOUR_SHARE)]
+    return out or [str(vals[order[0]])]
