@@ -6,10 +6,11 @@ What the fused geometry and colours show, without any learned model:
   signed-distance field: an enclosed cavity below the rim makes it an open container (a bowl when wider than
   tall, a cup, a cup with a handle when something sticks out of its round body, an open box when its
   cross-section is not round); otherwise it is flat, long (curved or straight), a cylinder (one with a neck
-  when its top end is clearly narrower), a box (its surface faces the directions of its principal axes), a
-  round object (as deep as wide, faces in every direction) or just an object;
-- *colour words* (perception/colour.py): the named colours covering a fair share of its points, after a white balance estimated
-  from the scene's brightest neutral surfaces (so a scene lit warm does not turn a white mug orange);
+  when its top end is clearly narrower), a box (its solid fills the prism over its rectangular footprint), a
+  round object (as tall as wide, bulging, its surface facing every way) or just an object;
+- *colour words* (perception/colour.py): the named colours covering a fair share of its points, after a
+  white balance estimated from the scene's brightest neutral surfaces (so a scene lit warm does not turn a
+  white mug orange);
 - *size*: small, medium-sized or large by its largest extent;
 - *place*: on the table, on a level of a piece of furniture, on or in another object.
 
