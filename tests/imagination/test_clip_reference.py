@@ -51,26 +51,36 @@ def _reference(model_dir, images, goal=GOAL, norm=NORM) -> np.ndarray:
     return (model.logit_scale.exp() * img @ txt.T).detach().numpy().reshape(n, v, 2).astype(np.float64)
 
 
+def _sims(s: ClipScorer, images) -> np.ndarray:
+    n, v = images.shape[:2]
+    return s.similarities(images.reshape(n * v, *images.shape[2:])).reshape(n, v, 2)
+
+
 def test_scores_are_the_papers_formula(tiny_clip):  # noqa: F811
     images = _images(8, 2)
     ref = _reference(tiny_clip, images)
     s, ctx = _scorer(tiny_clip)
+    sims = _sims(s, images)
+    # the embeddings, normalised and scaled, against the direct computation (a ratio of two similarities is
+    # ill-conditioned where the normalising one is near zero, so the similarities are compared, then the formula)
+    np.testing.assert_allclose(sims, ref, rtol=1e-4, atol=1e-4)
     got = s.score(ctx, np.arange(8), images)
-    np.testing.assert_allclose(got, (ref[..., 0] / ref[..., 1]).mean(1), rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(got, (sims[..., 0] / sims[..., 1]).mean(1), rtol=1e-9)
 
 
 def test_swapping_the_captions_inverts_each_score(tiny_clip):  # noqa: F811
     images = _images(8, 1)
     a, ctx = _scorer(tiny_clip)
     b, _ = _scorer(tiny_clip, goal=NORM, norm=GOAL)
+    np.testing.assert_allclose(_sims(b, images), _sims(a, images)[..., ::-1], rtol=1e-5, atol=1e-5)
     sa, sb = a.score(ctx, np.arange(8), images), b.score(ctx, np.arange(8), images)
-    np.testing.assert_allclose(sa * sb, 1.0, rtol=1e-4)  # goal/norm against norm/goal, view by view
+    np.testing.assert_allclose(sa * sb, 1.0, rtol=1e-3)  # goal/norm against norm/goal, view by view
     assert not np.allclose(sa, sb)
 
 
 def test_the_ablations_give_what_they_are_defined_to_give(tiny_clip):  # noqa: F811
     images = _images(6, 3)
-    ref = _reference(tiny_clip, images)
+    ref = _reference(tiny_clip, images)  # plain similarities: well-conditioned, compared directly
     no_norm, ctx = _scorer(tiny_clip, use_norm=False)
     np.testing.assert_allclose(no_norm.score(ctx, np.arange(6), images), ref[..., 0].mean(1), rtol=1e-4, atol=1e-6)
     prior, ctx = _scorer(tiny_clip, vis_prior=True)  # the visual prior: the normalising caption alone
@@ -79,13 +89,13 @@ def test_the_ablations_give_what_they_are_defined_to_give(tiny_clip):  # noqa: F
 
 def test_scores_do_not_depend_on_batch_size_or_candidate_order(tiny_clip):  # noqa: F811
     images = _images(10, 2, seed=3)
-    base, ctx = _scorer(tiny_clip, batch=64)
-    want = base.score(ctx, np.arange(10), images)
-    for batch in (1, 3, 7):
-        s, c = _scorer(tiny_clip, batch=batch)
-        np.testing.assert_allclose(s.score(c, np.arange(10), images), want, rtol=1e-4, atol=1e-6)
+    base, _ = _scorer(tiny_clip, batch=64)
+    want = _sims(base, images)
+    for batch in (1, 3, 7):  # the similarities each score is made of (the ratio would amplify rounding)
+        s, _ = _scorer(tiny_clip, batch=batch)
+        np.testing.assert_allclose(_sims(s, images), want, rtol=1e-4, atol=1e-4)
     perm = np.random.default_rng(0).permutation(10)
-    np.testing.assert_allclose(base.score(ctx, np.arange(10), images[perm]), want[perm], rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(_sims(base, images[perm]), want[perm], rtol=1e-4, atol=1e-4)
 
 
 def test_models_command_lists_every_backend_and_checks_present_ones(tiny_clip, capsys):  # noqa: F811
