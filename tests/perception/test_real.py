@@ -104,3 +104,22 @@ def test_real_frame_separates_the_objects_on_the_table(real_tabletop_dir, tmp_pa
     for o in model.objects:
         assert o.sdf is not None and len(o.points) > 0
         assert float(np.max(o.size)) < 0.5
+
+
+# what a person calls the colour of objects in frame 0 whose colour the camera shows plainly (the mustard
+# bottle reads orange in this camera's image, and the dark-blue mug near black: not asserted)
+COLOURS = {"white bowl": "white", "teal bowl": "teal", "cracker box": "red", "drill": "red", "white mug": "white"}
+
+
+def test_real_frame_objects_are_described_in_the_colours_a_person_sees(real_tabletop_dir, tmp_path):
+    from dream2real.perception.describe import Description
+
+    scan = load_scan(real_frame_scan(real_tabletop_dir, 0, tmp_path / "s"))
+    model = build_scene_model(scan, PerceptionConfig(labels="basic", voxel_size=0.006))
+    lab = model.labels[0].astype(np.int32)
+    by_id = {o.id: o for o in model.objects}
+    for name, colour in COLOURS.items():
+        oid = _label_at(lab, *OBJECTS[0][name][0])
+        d = Description.from_dict(by_id[oid].extra["describe"])
+        assert d.colours[0] == colour, f"{name}: {d.colours}"
+        assert by_id[oid].name.startswith(colour) and by_id[oid].label_source == "basic"
