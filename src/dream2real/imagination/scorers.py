@@ -173,7 +173,7 @@ def _random(ctx: ScoringContext) -> Scorer:
 
 
 # ---------------------------------------------------------------------------- clip
-def _hf_cache_dir() -> str:
+def hf_cache_dir() -> str:
     try:
         from huggingface_hub.constants import HF_HUB_CACHE
 
@@ -198,7 +198,7 @@ def clip_weights_available(name: str) -> bool:
 def _missing(name: str) -> WeightsNotFoundError:
     return WeightsNotFoundError(
         f"CLIP weights {name!r} not found (looked in the folder {Path(name).expanduser()} and the Hugging Face "
-        f"cache {_hf_cache_dir()}; downloads are disabled); on a connected machine run "
+        f"cache {hf_cache_dir()}; downloads are disabled); on a connected machine run "
         f"`huggingface-cli download {name}` and copy the cache, or pass --clip-model /path/to/saved/model")
 
 

@@ -42,6 +42,11 @@ OPEN_SHAPES = frozenset({"bowl", "cup", "mug", "open box"})
 FLAT_MAX = 0.035  # metres: thinner than this (and much thinner than wide) is flat
 
 
+def size_word(extent: float) -> str:
+    """small, medium-sized or large, by the largest extent in metres."""
+    return "small" if extent < 0.06 else ("large" if extent > 0.18 else "medium-sized")
+
+
 @dataclass
 class Description:
     """What perception measured about one object (stored in its ``extra["describe"]``)."""
@@ -55,8 +60,7 @@ class Description:
 
     @property
     def size_word(self) -> str:
-        m = max(self.size, default=0.0)
-        return "small" if m < 0.06 else ("large" if m > 0.18 else "medium-sized")
+        return size_word(max(self.size, default=0.0))
 
     @property
     def colour_phrase(self) -> str:
@@ -314,19 +318,21 @@ def _ordinal(k: int, n: int) -> str:
     return ("bottom", "second", "third", "fourth", "fifth")[k] if k < 5 else f"level {k + 1}"
 
 
-def places(model: SceneModel, descriptions: dict[int, Description]) -> dict[int, str]:
-    """Per object: where it is ("on the table", "in the blue bowl", "on the top level of the open box")."""
+def places(model: SceneModel, descriptions: dict[int, Description], bases: dict[int, float | None]) -> dict[int, str]:
+    """Per object: where it is ("on the table", "in the blue bowl", "on the lower shelf"); ``bases``: each object's
+    lowest point (supports.object_base), computed once by the caller."""
     from dream2real.perception.model import support_height
-    from dream2real.perception.supports import object_base, scene_levels
+    from dream2real.perception.supports import scene_levels
 
     table = support_height(model)
     levels = scene_levels(model)
+    shelves: list[float] | None = None  # the background's level heights, computed when first needed
     boxes = {o.id: (o.points.min(0), o.points.max(0)) for o in model.objects if len(o.points)}
     out: dict[int, str] = {}
     for o in model.objects:
         if o.id not in boxes:
             continue
-        base = object_base(model, o)
+        base = bases.get(o.id)
         c = o.centroid
         for other in model.objects:  # inside or on top of another object
             if other.id == o.id or other.id not in boxes:
@@ -349,7 +355,9 @@ def places(model: SceneModel, descriptions: dict[int, Description]) -> dict[int,
             out[o.id] = "on the table"
         elif own:
             # a level of the background's furniture under it: which one, counted from the bottom
-            zs = sorted({round(lv.z, 2) for lv in model_levels(model)})
+            if shelves is None:
+                shelves = sorted({round(lv.z, 2) for lv in model_levels(model)})
+            zs = shelves
             k = int(np.argmin([abs(z - own[0].z) for z in zs])) if zs else 0
             out[o.id] = f"on the {_ordinal(k, len(zs))} shelf" if len(zs) > 1 else "on a raised surface"
     return out
@@ -376,15 +384,15 @@ def describe_objects(model: SceneModel) -> dict[int, Description]:
     gains = white_balance(allc)
     white = white_level(allc, gains)
     out: dict[int, Description] = {}
+    bases = {o.id: object_base(model, o) for o in model.objects}
     for o in model.objects:
         if not len(o.points):
             continue
-        base = object_base(model, o)
-        base = table if base is None else base
+        base = table if bases[o.id] is None else bases[o.id]
         f = shape_features(o, base)
         size = [f["e1"], f["e2"], f["e3"]] if f else sorted(np.asarray(o.size, float).tolist(), reverse=True)
         out[o.id] = Description(classify(f), object_colours(o, gains, white), size,
                                 f.get("height", float(o.points[:, 2].max() - base)), "", f)
-    for oid, where in places(model, out).items():
+    for oid, where in places(model, out, bases).items():
         out[oid].place = where
     return out

@@ -16,7 +16,7 @@ import numpy as np
 from dream2real.errors import ScanError, UserError, WeightsNotFoundError
 from dream2real.perception.colour import colour_words
 from dream2real.perception.config import PerceptionConfig
-from dream2real.perception.describe import Description
+from dream2real.perception.describe import Description, size_word
 from dream2real.perception.geometry import View
 from dream2real.perception.model import ObjectModel
 from dream2real.registry import Registry
@@ -44,11 +44,6 @@ def colour_name(rgb: np.ndarray) -> str:
         return "grey"
     vals, counts = np.unique(colour_words(rgb), return_counts=True)
     return str(vals[np.argmax(counts)])
-
-
-def _size_word(size: np.ndarray) -> str:
-    m = float(np.max(size)) if len(size) else 0.0
-    return "small" if m < 0.06 else ("large" if m > 0.18 else "medium-sized")
 
 
 def _unique_names(names: list[str]) -> list[str]:
@@ -79,8 +74,8 @@ class BasicLabeler:
             if d is not None:
                 o.name, o.description = d.name, d.sentence()
             else:  # nothing measurable (too few points): its colour alone
-                col = colour_name(o.colors)
-                o.name, o.description = f"{col} object", f"a {_size_word(o.size)} {col} object"
+                col, extent = colour_name(o.colors), float(np.max(o.size)) if len(o.size) else 0.0
+                o.name, o.description = f"{col} object", f"a {size_word(extent)} {col} object"
             o.label_source, o.label_confidence = "basic", 0.0
         names = _unique_names([o.name for o in objects])
         for o, n in zip(objects, names, strict=True):

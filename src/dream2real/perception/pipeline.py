@@ -152,7 +152,6 @@ def build_scene_model(scan: Scan, cfg: PerceptionConfig | None = None) -> SceneM
     t = time.perf_counter()
     labeler.label(objects, LabelContext(scan, views, labels, cfg, descriptions))
     timings["labels"] = time.perf_counter() - t
-    model.__dict__.pop("_levels_cache", None)  # levels are geometry, but drop anything computed before naming
     timings["total"] = time.perf_counter() - t0
     return model
 

@@ -43,22 +43,22 @@ def _clash(out: Path, inputs: list[Path]) -> str | None:
     return None
 
 
-def check_not_input(out: Path, what: str = "output", inputs: list[Path] | None = None) -> None:
-    """Refuse an output path that is, contains or lies inside something the command reads."""
-    clash = _clash(Path(out), _INPUTS + list(inputs or []))
+def check_not_input(out: Path, what: str = "output") -> None:
+    """Refuse an output path that is, contains or lies inside something the command reads (see ``protect``)."""
+    clash = _clash(Path(out), _INPUTS)
     if clash:
         raise UserError(f"{what} {out} {clash}; a command never writes over or into what it reads: "
                         "choose another output path")
 
 
-def check_output_dir(out: Path, overwrite: bool, inputs: list[Path] | None = None, owned: bool = False) -> None:
+def check_output_dir(out: Path, overwrite: bool, owned: bool = False) -> None:
     """Fail early (before any work) if ``out`` cannot be written.
 
     ``owned``: the caller's own cache folder (a scan's scene model: inside the scan by design), replaced whether or
     not it carries the marker."""
     out = Path(out)
     if not owned:
-        check_not_input(out, "output folder", inputs)
+        check_not_input(out, "output folder")
     if out.exists() and not out.is_dir():
         raise OutputExistsError(f"output path {out} exists and is a file; choose another --out")
     if out.is_dir() and any(out.iterdir()):

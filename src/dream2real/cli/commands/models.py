@@ -69,14 +69,14 @@ def present(b: Backend) -> bool:
 
 
 def where(b: Backend) -> str:
-    from dream2real.imagination.scorers import _hf_cache_dir
+    from dream2real.imagination.scorers import hf_cache_dir
 
     if b.kind == "endpoint":
         return "an OpenAI-compatible server"
     if b.kind == "folder":
         return str(Path(b.weights).expanduser()) if b.weights else "(no folder given)"
     p = Path(b.weights).expanduser()
-    return str(p) if p.is_dir() else f"the folder {p}, or the Hugging Face cache {_hf_cache_dir()}"
+    return str(p) if p.is_dir() else f"the folder {p}, or the Hugging Face cache {hf_cache_dir()}"
 
 
 def fetch(b: Backend) -> str:
