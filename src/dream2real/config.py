@@ -21,8 +21,7 @@ from typing import Any
 
 from dream2real.execution.config import ExecutionConfig
 from dream2real.imagination.config import ImagineConfig
-from dream2real.language.llm import LLMConfig
-from dream2real.language.rules import RulesConfig
+from dream2real.language.config import LLMConfig, RulesConfig
 from dream2real.perception.config import PerceptionConfig
 from dream2real.utils import config as config_tree
 from dream2real.utils.config import opt, sub

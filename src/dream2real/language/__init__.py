@@ -8,16 +8,29 @@ Back-ends (``PARSERS``): ``rules`` (default, no weights, no network) and
 
 from __future__ import annotations
 
-from typing import Protocol
+import importlib
+from typing import TYPE_CHECKING, Any, Protocol
 
 from dream2real.errors import UserError
-from dream2real.frame import ViewFrame
-from dream2real.language.errors import AmbiguityError, GroundingError, InstructionError
-from dream2real.language.llm import LLMConfig, LLMParser
-from dream2real.language.objects import ObjectInfo, load_objects, objects_from_data
-from dream2real.language.rules import RulesConfig, RulesParser
-from dream2real.language.taskspec import PATTERN_TYPES, RELATION_TYPES, Relation, TaskSpec
+from dream2real.language.config import LLMConfig, RulesConfig
 from dream2real.registry import Registry
+
+if TYPE_CHECKING:
+    from dream2real.frame import ViewFrame
+    from dream2real.language.objects import ObjectInfo
+    from dream2real.language.taskspec import TaskSpec
+
+# the parsers and scene types load on first use (numpy, scipy): the config tree imports this package's configs
+# for every command's --help (PEP 562 lazy attributes)
+_LAZY = {"AmbiguityError": "errors", "GroundingError": "errors", "InstructionError": "errors", "LLMParser": "llm",
+         "ObjectInfo": "objects", "load_objects": "objects", "objects_from_data": "objects", "RulesParser": "rules",
+         "PATTERN_TYPES": "taskspec", "RELATION_TYPES": "taskspec", "Relation": "taskspec", "TaskSpec": "taskspec"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class InstructionParser(Protocol):
@@ -31,11 +44,15 @@ PARSERS: Registry[InstructionParser] = Registry("instruction parser")
 
 @PARSERS.register("rules")
 def _rules(**cfg) -> InstructionParser:
+    from dream2real.language.rules import RulesParser
+
     return RulesParser(RulesConfig.make(**cfg))
 
 
 @PARSERS.register("llm")
 def _llm(**cfg) -> InstructionParser:
+    from dream2real.language.llm import LLMParser
+
     return LLMParser(LLMConfig.make(**cfg))
 
 

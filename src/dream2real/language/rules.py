@@ -17,12 +17,13 @@ Two sentence shapes cover what rearrangement users type:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 from dream2real.errors import UserError
 from dream2real.frame import ViewFrame
 from dream2real.language.build import build_taskspec
 from dream2real.language.clauses import read_clauses
+from dream2real.language.config import RulesConfig
 from dream2real.language.cues import RESULTATIVE, wants_upright
 from dream2real.language.embed import get_embedder
 from dream2real.language.errors import AmbiguityError, GroundingError, InstructionError
@@ -64,27 +65,6 @@ from dream2real.language.text import (
     tokenize,
     typo_budget,
 )
-from dream2real.utils.config import opt
-
-
-@dataclass
-class RulesConfig:
-    embedder: str | None = opt(None, "local sentence-embedding model folder (else $DREAM2REAL_TEXT_EMBEDDER)",
-                               flag="--embedder", metavar="DIR")
-    min_score: float = 0.55  # below this a phrase matches nothing
-    weak_score: float = 0.8  # below this a match is reported as weak
-    ambiguity_margin: float = 0.04  # two objects this close are a tie: refuse to choose
-    close_margin: float = 0.12  # a runner-up this close is mentioned in the warnings
-    fix_typos: bool = True
-
-    @classmethod
-    def make(cls, **cfg) -> RulesConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(cfg) - known)
-        if unknown:
-            raise UserError(f"unknown rules-parser option(s) {', '.join(unknown)}; "
-                            f"known: {', '.join(sorted(known))}")
-        return cls(**cfg)
 
 
 @dataclass

@@ -1,6 +1,6 @@
 """Scene understanding: scan -> SceneModel (segmentation, association, labels, geometry, visual models).
 
-Public API (cheap to import; heavy libraries load inside the functions)::
+Public API (cheap to import: names load on first use, heavy libraries inside the functions)::
 
     from dream2real.perception import PerceptionConfig, build_scene_model, load_or_build
     model = load_or_build(Path("SCAN"), PerceptionConfig(labels="oracle"))
@@ -11,11 +11,24 @@ Back-ends are chosen by name from :data:`SEGMENTERS` (geometric, sam, oracle) an
 
 from __future__ import annotations
 
-from dream2real.perception.config import PerceptionConfig, PerceptionWarning
-from dream2real.perception.labels import LABELERS
-from dream2real.perception.model import SUPPORT_ID, ObjectModel, SceneModel, VoxelField
-from dream2real.perception.pipeline import CACHE_DIR, build_scene_model, load_or_build, overview_image
-from dream2real.perception.segment import SEGMENTERS
+import importlib
+from typing import Any
 
-__all__ = ["CACHE_DIR", "LABELERS", "SEGMENTERS", "SUPPORT_ID", "ObjectModel", "PerceptionConfig",
-           "PerceptionWarning", "SceneModel", "VoxelField", "build_scene_model", "load_or_build", "overview_image"]
+from dream2real.perception.config import PerceptionConfig, PerceptionWarning
+
+# the modules behind the rest of the public names: importing them pulls scipy and the segmenters, which the
+# config tree (and so ``dream2real --help``) must not pay for (PEP 562 lazy attributes)
+_LAZY = {
+    "LABELERS": "labels", "SEGMENTERS": "segment", "SUPPORT_ID": "model", "ObjectModel": "model",
+    "SceneModel": "model", "VoxelField": "model", "CACHE_DIR": "pipeline", "build_scene_model": "pipeline",
+    "load_or_build": "pipeline", "overview_image": "pipeline",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+__all__ = ["PerceptionConfig", "PerceptionWarning", *_LAZY]

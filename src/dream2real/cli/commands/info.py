@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-
 NAME = "info"
 HELP = "validate a scan folder and print a summary (views, camera, depth range, ground truth)"
 ORDER = 22
@@ -17,6 +15,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from dream2real.scan.format import load_scan
 
     scan = load_scan(args.scan)

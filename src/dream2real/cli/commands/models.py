@@ -95,7 +95,7 @@ def check(b: Backend) -> str:
 
     try:
         if b.kind == "endpoint":
-            from dream2real.language.llm import LLMConfig
+            from dream2real.language.config import LLMConfig
 
             LLMConfig.make().check()
             return "endpoint configured (not called)"

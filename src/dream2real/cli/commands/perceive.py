@@ -6,8 +6,6 @@ import argparse
 import time
 from pathlib import Path
 
-import numpy as np
-
 NAME = "perceive"
 HELP = "build the scene model of a scan (objects, names, meshes, distance fields), cached in SCAN/scene_model"
 ORDER = 30
@@ -24,6 +22,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from dream2real.config import Dream2RealConfig
     from dream2real.errors import UserError
     from dream2real.perception import LABELERS, SEGMENTERS
