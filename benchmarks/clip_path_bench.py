@@ -66,6 +66,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--device", default="auto")
     ap.add_argument("--grid", default="shopping")
     ap.add_argument("--batch-size", type=int, default=32)
+    ap.add_argument("--image-budget", type=int, default=None,
+                    help="most poses the search scores (default: the config's; 0: the offline scorers' rule)")
     ap.add_argument("--work", type=Path, default=None)
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
@@ -73,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     from dream2real.imagination import imagine
-    from dream2real.imagination.config import ClipScorerConfig, ImagineConfig, parse_grid
+    from dream2real.imagination.config import ClipScorerConfig, ImagineConfig, SearchConfig, parse_grid
     from dream2real.imagination.scorers import resolve_device
     from dream2real.language import parse_instruction
     from dream2real.perception import PerceptionConfig, load_or_build
@@ -91,7 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     model = load_or_build(scan, PerceptionConfig(labels="basic"))
     task = parse_instruction("put the apple inside the blue and white bowl", scene_objects(model))
     shape, orients = parse_grid(args.grid)
-    cfg = ImagineConfig(grid=shape, scorer="clip",
+    search = {} if args.image_budget is None else {"search": SearchConfig(image_budget=args.image_budget)}
+    cfg = ImagineConfig(grid=shape, scorer="clip", **search,
                         clip=ClipScorerConfig(model=model_dir, batch_size=args.batch_size, device=device),
                         **({"orientations": orients} if orients else {}))
     t0 = time.perf_counter()
@@ -102,7 +105,9 @@ def main(argv: list[str] | None = None) -> int:
     res = {"device": card, "arch": "real weights" if args.clip_model else f"random {args.arch}",
            "model": model_dir, "grid": args.grid, "renders_scored": scored,
            "renders_per_s": round(scored / score_s, 1) if score_s else None,
-           "instruction_to_goal_s": round(total, 1), "timings": {k: round(v, 2) for k, v in result.timings.items()}}
+           "instruction_to_goal_s": round(total, 1), "timings": {k: round(v, 2) for k, v in result.timings.items()},
+           "image_budget": cfg.search.image_budget, "search_levels": result.search_levels,
+           "goal_position": [round(float(v), 4) for v in result.goal_position]}
     print(f"{card}: {res['arch']}, {scored} renders scored, {res['renders_per_s']} renders/s, "
           f"instruction to goal {total:.1f} s", flush=True)
     if args.json:

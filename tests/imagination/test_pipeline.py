@@ -31,6 +31,28 @@ def test_deterministic_and_complete(scene):
     assert a.images["best"].shape[2] == 3 and len(a.images["topk"]) == len(a.top)
 
 
+def test_a_scorer_that_renders_nothing_sets_up_no_renderer_until_the_figures(scene, monkeypatch):
+    """The goal costs only what the chosen scorer uses: the relations scorer renders nothing, so the renderer is
+    set up only when the figures are asked for (write_run), and their time is not in the goal's total."""
+    import dream2real.imagination.render as render
+
+    made = []
+    real = render.PointRenderer.__init__
+
+    def counting(self, *a, **k):
+        made.append(1)
+        real(self, *a, **k)
+
+    monkeypatch.setattr(render.PointRenderer, "__init__", counting)
+    r = imagine(scene, make_task(), CFG, show_progress=False)
+    assert made == [] and "render_setup" not in r.timings and "figures" not in r.timings
+    total = r.timings["total"]
+    assert r.images["best"].shape[2] == 3 and made == [1]
+    assert r.timings["figures"] > 0 and r.timings["total"] == total
+    r.images  # noqa: B018 - rendered once
+    assert made == [1]
+
+
 def test_random_scorer_is_seeded(scene):
     cfg = CFG.replace(scorer="random", seed=5)
     a = imagine(scene, make_task(), cfg, show_progress=False)

@@ -94,6 +94,10 @@ class SearchConfig:
     stride: int = opt(0, "coarse stride in grid cells (0: chosen from the budget)")
     modes: int = opt(6, "modes refined per level")
     fraction: float = opt(0.04, "aim to score at most this fraction of the dense grid")
+    # an image scorer pays a render and a network pass per pose (about 23 a second for ViT-B/32 on a 2-core CPU):
+    # its search scores at most about this many poses (orientations taken together at the coarse level)
+    image_budget: int = opt(900, "most poses an image scorer (clip) scores (0: the fraction rule of the "
+                                 "offline scorers)")
     smoothing: bool = opt(True, "D2R-No-Smooth ablation: the score grid is not smoothed", flag="--no-smooth")
     smooth_sigma: float = opt(0.7, "Gaussian sigma in grid cells (the paper's 3x3, 0.7)")
     smooth_size: int = opt(3, "smoothing kernel size in grid cells (odd)")
@@ -106,6 +110,9 @@ class SearchConfig:
             raise UserError("smoothing kernel size must be odd and >= 1 and sigma > 0")
         if self.stride < 0 or self.modes < 1 or not 0 < self.fraction <= 1:
             raise UserError("search stride must be >= 0, modes >= 1 and fraction in (0, 1]")
+        if self.image_budget < 0 or 0 < self.image_budget < 64:
+            raise UserError(f"the image scorer's search budget must be 0 (off) or at least 64 poses, "
+                            f"not {self.image_budget}")
 
 
 @dataclass

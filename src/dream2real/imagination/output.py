@@ -107,13 +107,14 @@ td{{padding:2px 10px}} .row{{display:flex;gap:2em;flex-wrap:wrap}}</style></head
 def write_run(result, out: Path, overwrite: bool = False, extra_files: dict[str, str] | None = None) -> Path:
     """Write the run folder atomically (a failure leaves nothing half-written); ``extra_files``: name -> text."""
     out = Path(out)
+    images = result.images  # rendered now, so that their time is in the timings written
     d = result.to_dict()
     with atomic_output_dir(out, overwrite) as tmp:
         (tmp / "result.json").write_text(json.dumps(d, indent=2) + "\n")
-        Image.fromarray(result.images["heatmap"]).save(tmp / "heatmap.png")
-        Image.fromarray(result.images["best"]).save(tmp / "best.png")
+        Image.fromarray(images["heatmap"]).save(tmp / "heatmap.png")
+        Image.fromarray(images["best"]).save(tmp / "best.png")
         labels = [f"#{k + 1} {t['score']:.3f}" for k, t in enumerate(result.top)]
-        Image.fromarray(_tile(result.images["topk"], labels)).save(tmp / "topk.png")
+        Image.fromarray(_tile(images["topk"], labels)).save(tmp / "topk.png")
         g = result.grid
         np.savez_compressed(tmp / "scores.npz", scores=result.scores, smoothed=result.smoothed, valid=result.valid,
                             xs=g.xs, ys=g.ys, zs=g.zs, rotations=g.rotations, low=g.low)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -40,7 +41,6 @@ class ImagineResult:
     smoothed: np.ndarray
     best_index: tuple[int, int, int, int]
     top: list[dict[str, Any]]
-    images: dict[str, Any] = field(default_factory=dict)  # "best", "topk" (list), "heatmap": uint8 HxWx3
     search_levels: list[dict] = field(default_factory=list)
     validity: dict[str, Any] = field(default_factory=dict)
     task: Any = None
@@ -48,6 +48,19 @@ class ImagineResult:
     notes: list[str] = field(default_factory=list)
     candidates: list[dict[str, Any]] = field(default_factory=list)  # goal candidates for execution, best first
     scan_to_model: np.ndarray | None = None  # the SceneModel's frame (see SceneModel.scan_to_model)
+    render_figures: Callable[[], dict[str, Any]] | None = field(default=None, repr=False)
+    _images: dict[str, Any] | None = field(default=None, repr=False)
+
+    @property
+    def images(self) -> dict[str, Any]:
+        """The figures, "best", "topk" (list) and "heatmap" (uint8 HxWx3), rendered on first use: a caller that
+        wants only the goal (the benchmark, execution) does not pay for them. Their time is ``timings["figures"]``,
+        not part of ``timings["total"]`` (instruction to goal)."""
+        if self._images is None:
+            t = time.perf_counter()
+            self._images = self.render_figures() if self.render_figures else {}
+            self.timings["figures"] = time.perf_counter() - t
+        return self._images
 
     def to_dict(self) -> dict[str, Any]:
         r = lambda a, n=6: np.round(np.asarray(a, float), n).tolist()  # noqa: E731
@@ -138,10 +151,10 @@ def settle(model, movable, grid: CandidateGrid, cfg: ImagineConfig, T: np.ndarra
 
     fld = background_union(model, movable.id)
     q = (solid_points(movable) - movable.centroid).astype(np.float32) @ T[:3, :3].T.astype(np.float32)
-    for i, tr in enumerate(trans):
-        if fld.query((q + tr.astype(np.float32)).reshape(-1, 3)).min() < 0:
-            ok[i:] = False
-            break
+    # every drop at once (one field query, n x points), then cut at the first contact
+    inside = fld.query((q[None] + trans[:, None].astype(np.float32)).reshape(-1, 3)).reshape(n, -1).min(1) < 0
+    if inside.any():
+        ok[int(np.argmax(inside)):] = False
     bad = np.nonzero(~ok)[0]
     last = (bad[0] if len(bad) else n) - 1
     return float(drops[last]) if last >= 0 else 0.0
@@ -208,19 +221,27 @@ def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool |
     timings["scorer_load"] = time.perf_counter() - t
     size = cfg.render.size or getattr(scorer, "input_size", 0) or 224
 
-    from dream2real.imagination.render import PointRenderer
+    renderers: list = []
 
-    t = time.perf_counter()
-    renderer = PointRenderer(model, movable.id, _visible(task, cfg), size, cfg.render.views, cfg.render.visual_model,
-                             getattr(scorer, "device", "cpu"))
-    timings["render_setup"] = time.perf_counter() - t
+    def renderer():  # set up only when something renders (a scorer that needs images, or the figures)
+        if not renderers:
+            from dream2real.imagination.render import PointRenderer
+
+            renderers.append(PointRenderer(model, movable.id, _visible(task, cfg), size, cfg.render.views,
+                                           cfg.render.visual_model, getattr(scorer, "device", "cpu")))
+        return renderers[0]
+
+    if scorer.needs_images:
+        t = time.perf_counter()
+        renderer()
+        timings["render_setup"] = time.perf_counter() - t
     acc = {"render": 0.0, "score": 0.0}
 
     def score_fn(flat: np.ndarray) -> np.ndarray:
         images = None
         if scorer.needs_images:
             t0 = time.perf_counter()
-            images = renderer.render(grid.poses(flat))
+            images = renderer().render(grid.poses(flat))
             acc["render"] += time.perf_counter() - t0
         t0 = time.perf_counter()
         s = scorer.score(ctx, flat, images)
@@ -233,7 +254,8 @@ def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool |
     res = search(resting, score_fn, coarse_to_fine=sc.coarse_to_fine, smoothing=sc.smoothing, sigma=sc.smooth_sigma,
                  size=sc.smooth_size, stride=sc.stride, modes=sc.modes, fraction=sc.fraction, batch=batch,
                  top_k=cfg.top_k, candidates=cfg.goal_candidates,
-                 show_progress=show_progress, heights=cfg.grid[2])
+                 show_progress=show_progress, heights=cfg.grid[2],
+                 budget=sc.image_budget if scorer.needs_images else 0)
     total = time.perf_counter() - t
     timings["render"] = acc["render"]
     timings["score"] = acc["score"]
@@ -271,21 +293,21 @@ def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool |
     top = [entry(f) for f in res.top]
     candidates = [entry(f) for f in res.candidates]
 
-    t = time.perf_counter()
-    from dream2real.imagination.output import heatmap_image
-
-    ims = renderer.render(grid.poses(np.array(res.top)))[:, 0].permute(0, 2, 3, 1).cpu().numpy()
-    images = {"best": ims[res.top.index(best)], "topk": list(ims),
-              "heatmap": heatmap_image(model, grid, res.smoothed, vres.valid, best)}
-    timings["figures"] = time.perf_counter() - t
     timings["total"] = sum(timings.values())
+
+    def figures() -> dict[str, Any]:
+        from dream2real.imagination.output import heatmap_image
+
+        ims = renderer().render(grid.poses(np.array(res.top)))[:, 0].permute(0, 2, 3, 1).cpu().numpy()
+        return {"best": ims[res.top.index(best)], "topk": list(ims),
+                "heatmap": heatmap_image(model, grid, res.smoothed, vres.valid, best)}
     return ImagineResult(
         movable_id=movable.id, movable_name=movable.name, goal_transform=T, goal_motion=M,
         goal_position=T[:3, 3].copy(), goal_quaternion=quaternion_xyzw(T[:3, :3]),
         score=float(res.smoothed.reshape(-1)[best]), raw_score=float(res.scores.reshape(-1)[best]),
         scorer=scorer.name, scorer_model=getattr(scorer, "model_name", None), timings=timings, counts=counts,
         grid=grid, valid=vres.valid, scores=res.scores, smoothed=res.smoothed,
-        best_index=tuple(int(x[0]) for x in grid.unravel(np.array([best]))), top=top, images=images,
+        best_index=tuple(int(x[0]) for x in grid.unravel(np.array([best]))), top=top, render_figures=figures,
         search_levels=res.levels,
         validity={"voxel": [round(float(v), 6) for v in vres.voxel], "lattice": list(vres.lattice_shape),
                   "seconds": {k: round(v, 4) for k, v in vres.seconds.items()}},
