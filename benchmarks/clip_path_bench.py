@@ -66,6 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--device", default="auto")
     ap.add_argument("--grid", default="shopping")
     ap.add_argument("--batch-size", type=int, default=32)
+    ap.add_argument("--precision", default="fp32", choices=["fp32", "int8", "fp16", "bf16"])
     ap.add_argument("--image-budget", type=int, default=None,
                     help="most poses the search scores (default: the config's; 0: the offline scorers' rule)")
     ap.add_argument("--work", type=Path, default=None)
@@ -95,7 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     shape, orients = parse_grid(args.grid)
     search = {} if args.image_budget is None else {"search": SearchConfig(image_budget=args.image_budget)}
     cfg = ImagineConfig(grid=shape, scorer="clip", **search,
-                        clip=ClipScorerConfig(model=model_dir, batch_size=args.batch_size, device=device),
+                        clip=ClipScorerConfig(model=model_dir, batch_size=args.batch_size, device=device,
+                                              precision=args.precision),
                         **({"orientations": orients} if orients else {}))
     t0 = time.perf_counter()
     result = imagine(model, task, cfg, show_progress=False)
@@ -106,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
            "model": model_dir, "grid": args.grid, "renders_scored": scored,
            "renders_per_s": round(scored / score_s, 1) if score_s else None,
            "instruction_to_goal_s": round(total, 1), "timings": {k: round(v, 2) for k, v in result.timings.items()},
-           "image_budget": cfg.search.image_budget, "search_levels": result.search_levels,
+           "image_budget": cfg.search.image_budget, "precision": args.precision, "search_levels": result.search_levels,
            "goal_position": [round(float(v), 4) for v in result.goal_position]}
     print(f"{card}: {res['arch']}, {scored} renders scored, {res['renders_per_s']} renders/s, "
           f"instruction to goal {total:.1f} s", flush=True)

@@ -18,9 +18,9 @@ torch = pytest.importorskip("torch")
 GOAL, NORM = "an apple inside a blue bowl", "an apple and a blue bowl"
 
 
-def _scorer(model_dir, goal=GOAL, norm=NORM, batch=32, **kw) -> tuple[ClipScorer, ScoringContext]:
-    cfg = ImagineConfig(scorer="clip", clip=ClipScorerConfig(model=str(model_dir), batch_size=batch, device="cpu"),
-                        **kw)
+def _scorer(model_dir, goal=GOAL, norm=NORM, batch=32, precision="fp32", **kw) -> tuple[ClipScorer, ScoringContext]:
+    cfg = ImagineConfig(scorer="clip", clip=ClipScorerConfig(model=str(model_dir), batch_size=batch, device="cpu",
+                                                             precision=precision), **kw)
     ctx = ScoringContext(model=None, task=SimpleNamespace(goal_caption=goal, normalising_caption=norm), grid=None,
                          cfg=cfg)
     return ClipScorer(ctx), ctx
@@ -173,3 +173,20 @@ def test_siglip_scores_are_the_logit_difference_and_pass_the_same_checks(tiny_si
     np.testing.assert_allclose(prior.score(c, np.arange(8), images), ref[..., 1].mean(1), rtol=1e-4, atol=1e-5)
     small, c = _scorer(tiny_siglip, batch=3)
     np.testing.assert_allclose(small.score(c, np.arange(8), images), got, rtol=1e-4, atol=1e-5)
+
+
+def test_int8_keeps_the_ranking_of_the_scores(tiny_clip):  # noqa: F811
+    """Reduced precision is offered only where the scores' order holds: int8 linear layers rank the same renders
+    as fp32 does (Spearman correlation), and the precision is refused where it has no kernels."""
+    from scipy.stats import spearmanr
+
+    from dream2real.errors import UserError
+
+    images = _images(48, 1, seed=3)
+    full, _ = _scorer(tiny_clip)
+    int8, _ = _scorer(tiny_clip, precision="int8")
+    a, b = _sims(full, images)[..., 0].ravel(), _sims(int8, images)[..., 0].ravel()
+    assert not np.allclose(a, b, atol=1e-7)  # it did quantise
+    assert spearmanr(a, b).statistic > 0.95
+    with pytest.raises(UserError, match="GPU"):
+        _scorer(tiny_clip, precision="fp16")

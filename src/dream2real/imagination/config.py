@@ -54,10 +54,17 @@ class ClipScorerConfig:
                             flag="--clip-model")
     batch_size: int = opt(32, "renders per forward pass", flag="--batch-size")
     device: str = opt("auto", "torch device: auto | cpu | cuda | cuda:N", flag="--device")
+    # reduced precision where the ranking of the scores holds (benchmarks/clip_path_bench.py --precision measures
+    # it): int8 quantises the linear layers' weights (CPU, about 1.5x the renders per second of fp32 on 2 cores);
+    # fp16 / bf16 halve the weights on a GPU
+    precision: str = opt("fp32", "fp32 | int8 (CPU) | fp16 | bf16 (GPU)", flag="--clip-precision",
+                         choices=("fp32", "int8", "fp16", "bf16"))
 
     def __post_init__(self) -> None:
         if self.batch_size < 1:
             raise UserError(f"the CLIP batch size must be >= 1, got {self.batch_size}")
+        if self.precision not in ("fp32", "int8", "fp16", "bf16"):
+            raise UserError(f"unknown CLIP precision {self.precision!r}; choose fp32, int8, fp16 or bf16")
 
 
 @dataclass

@@ -244,6 +244,8 @@ class ClipScorer:
             self.tokenizer = AutoTokenizer.from_pretrained(name, local_files_only=True)
         except (OSError, ValueError) as exc:
             raise _missing(name) from exc
+        self.precision = cfg.clip.precision
+        self.model = _reduced(self.model, self.precision, self.device)
         # CLIP (softmax-trained) or SigLIP (sigmoid-trained): the same interface, different logits (see score)
         self.family = str(getattr(self.model.config, "model_type", "clip"))
         if self.family not in FAMILIES:
@@ -256,6 +258,7 @@ class ClipScorer:
 
             d = json.loads(pp.read_text())
             mean, std = tuple(d.get("image_mean", mean)), tuple(d.get("image_std", std))
+        self.dtype = {"fp16": torch.float16, "bf16": torch.bfloat16}.get(self.precision)  # inputs' dtype
         self.mean = torch.tensor(mean, device=self.device).view(1, 3, 1, 1)
         self.std = torch.tensor(std, device=self.device).view(1, 3, 1, 1)
         self.input_size = int(self.model.config.vision_config.image_size)
@@ -284,7 +287,8 @@ class ClipScorer:
         if x.shape[-1] != self.input_size or x.shape[-2] != self.input_size:
             x = torch.nn.functional.interpolate(x, size=(self.input_size, self.input_size), mode="bicubic",
                                                 align_corners=False, antialias=True).clamp(0, 1)
-        return (x - self.mean) / self.std
+        x = (x - self.mean) / self.std
+        return x.to(self.dtype) if self.dtype is not None else x
 
     def similarities(self, images):
         """(N, 2) logits for (goal, normalising) captions: scaled cosine similarities (+ SigLIP's bias)."""
@@ -316,6 +320,27 @@ class ClipScorer:
         else:
             s = goal
         return s.mean(1)
+
+
+def _reduced(model, precision: str, device: str):
+    """``model`` at the chosen precision: int8 dynamic quantisation of the linear layers (CPU kernels only), or
+    half-precision weights (GPU)."""
+    import torch
+
+    if precision == "fp32":
+        return model
+    if precision == "int8":
+        if device != "cpu":
+            raise UserError("--clip-precision int8 runs on the CPU only; use fp16 or bf16 on a GPU")
+        import warnings
+
+        with warnings.catch_warnings():  # torch's own int8 kernels are marked for a later move to torchao
+            warnings.simplefilter("ignore")
+            return torch.ao.quantization.quantize_dynamic(model, {torch.nn.Linear}, dtype=torch.qint8)
+    if device == "cpu":
+        raise UserError(f"--clip-precision {precision} is for a GPU (this CPU has no fast half-precision "
+                        "kernels); use int8 or fp32 on the CPU")
+    return model.to(torch.float16 if precision == "fp16" else torch.bfloat16)
 
 
 @SCORERS.register("clip")
