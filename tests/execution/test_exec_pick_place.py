@@ -121,3 +121,23 @@ def test_outcome_is_a_str_enum_and_records_hold_the_plain_string():
         ExecutionResult("exploded", "")
 
 
+
+
+BALL = {"name": "ball", "description": "a red ball", "shape": {"type": "ball", "radius": 0.025},
+        "position": [0.05, -0.25]}
+
+
+def test_a_ball_is_lowered_until_it_rests_and_released_still():
+    """A goal that hovers above the support (a coarse height grid) is not a drop: the held ball goes down until
+    it rests on the table, is released there, and stays where it was put."""
+    with SimWorld(small_scene(BALL)) as world:
+        p0, _ = world.object_pose("ball")
+        pts, nrm = observed_surface(world, "ball")
+        goal = translation([-0.12, 0.3, 0.006])  # 6 mm above where it would rest
+        res = PickPlace(world, ExecutionConfig()).run(pts, nrm, [goal])
+        assert res.outcome is Outcome.SUCCESS, res.message
+        assert 0.006 <= res.lowered_m <= 0.006 + 0.003 + 0.001  # the hover and the release clearance, to a step
+        p1, _ = world.object_pose("ball")
+        assert np.linalg.norm(p1[:2] - (p0[:2] + [-0.12, 0.3])) < 0.01
+        assert abs(p1[2] - p0[2]) < 0.003  # resting on the table
+        assert json.loads(json.dumps(res.to_dict()))["lowered_m"] == res.lowered_m

@@ -18,7 +18,11 @@ class ExecutionConfig:
     # the gap (attach_dist). Pressing in would push round objects away before they are held.
     contact_offset: float = -0.002
     cup_compliance: float = 0.008  # how far the cup may be pressed into the object at the grasp (m)
-    place_clearance: float = 0.003  # release this far above the goal rather than pressing into the support
+    place_clearance: float = 0.003  # reach the goal this far above it rather than pressing into the support
+    # then lower it in these steps until it touches (at most max_lower): released in contact, it does not fall
+    # and roll (0: release at place_clearance)
+    lower_step: float = 0.001
+    max_lower: float = 0.008
     lift_height: float = 0.12
     preplace_height: float = 0.10
     ik_tol_m: float = 0.004
@@ -35,7 +39,9 @@ class ExecutionConfig:
     max_joint_speed: float = 2.0  # rad/s while tracking a path (the Panda's limits are 2.2-2.6)
     contact_speed: float = 0.3  # rad/s for the last centimetres to a contact (grasp, place)
     settle_s: float = 1.5
-    success_tol_m: float = 0.03  # achieved-vs-goal position error counted as placed where asked
+    # achieved-vs-goal position error counted as placed where asked: as tight as the tightest success regions
+    # (1.5 cm for a ball in a pattern), so that "placed at the goal" is never said of a pose outside them
+    success_tol_m: float = 0.015
     gif_every: int = 0  # record a frame every N physics steps (0: no GIF)
     gif_size: tuple[int, int] = (160, 120)
     time_step: float = 1.0 / 240.0

@@ -362,6 +362,8 @@ class PickPlace:
         if self._drift(held) > cfg.slip_tol:
             self._drop(held, trace, q_home, "while carrying")
         self.track([choice.q_preplace, q_place], hold_steps=120, speed=cfg.contact_speed)
+        trace.lowered_m = self._lower_until_contact(choice, held)
+        self._hold_still(held.body)
         self._release()
         trace.released = True
         self._step(24)
@@ -383,6 +385,49 @@ class PickPlace:
         self.p.restoreState(state, physicsClientId=self.cid)
         self.p.removeState(state, physicsClientId=self.cid)
         return q_real if q_real is not None else choice.q_place
+
+    def _ik_kept(self, T: np.ndarray, seed: np.ndarray) -> np.ndarray | None:
+        """IK without moving the physical arm (PyBullet's IK sets the joints: the state is restored)."""
+        state = self.p.saveState(physicsClientId=self.cid)
+        q = self._ik(T, seed)
+        self.p.restoreState(state, physicsClientId=self.cid)
+        self.p.removeState(state, physicsClientId=self.cid)
+        return q
+
+    def _resting(self, body: int) -> bool:
+        """``body`` touches something below it that can bear it (a contact whose normal points up into it: its
+        support, or an object it is set on), not just a neighbour at its side."""
+        return any(c[2] != self.robot.body and c[7][2] > 0.5  # contactNormalOnB, from the other body into this one
+                   for c in self.p.getContactPoints(bodyA=body, physicsClientId=self.cid))
+
+    def _lower_until_contact(self, choice: GraspChoice, held: Held) -> float:
+        """Lower the held object from ``place_clearance`` above its (raised) goal in ``lower_step`` steps until it
+        rests on something below it (a neighbour at its side does not stop it), at most ``max_lower`` below the
+        release height: released in contact, a ball or a can on its side has no fall to turn into rolling.
+        Returns how far it went down (m)."""
+        cfg = self.cfg
+        if cfg.lower_step <= 0:
+            return 0.0
+        T_place = choice.goal_pose @ np.linalg.inv(held.tool_to_object)
+        top = cfg.place_clearance + choice.place_raise_m
+        lowered = 0.0
+        for k in range(1, int(round(cfg.max_lower / cfg.lower_step)) + 1):
+            if self._resting(held.body):
+                break
+            q = self._ik_kept(_shift(T_place, np.array([0, 0, top - k * cfg.lower_step])), self.robot.joints())
+            if q is None:
+                break
+            self.track([self.robot.joints(), q], hold_steps=60, speed=cfg.contact_speed)
+            lowered = k * cfg.lower_step
+        return lowered
+
+    def _hold_still(self, body: int, max_steps: int = 240) -> None:
+        """Before release, wait (bounded) until the held object has stopped swinging on the cup."""
+        for _ in range(max_steps // 8):
+            v, w = self.p.getBaseVelocity(body, physicsClientId=self.cid)
+            if np.linalg.norm(v) < 2e-3 and np.linalg.norm(w) < 2e-2:
+                break
+            self._step(8)
 
     def _drop(self, held: Held, trace: ExecutionTrace, q_home: np.ndarray, when: str) -> NoReturn:
         """The object slipped: release it, go home, and fail with where it came to rest."""

@@ -108,6 +108,7 @@ class ExecutionTrace:
     attached: bool = False
     released: bool = False
     q_place: np.ndarray | None = None  # the place configuration executed
+    lowered_m: float = 0.0  # how far below the place pose the object was lowered until it touched
     final_arm: str = "home"  # "home", or "above_scene" when no free path home was found
     sim_steps: int = 0
     rest_pose: np.ndarray | None = None  # where a slipped object came to rest
@@ -152,6 +153,7 @@ class ExecutionResult:
     goals_unreachable: int = 0
     grasps_considered: int = 0
     place_raise_m: float = 0.0  # how far the place pose was raised above the goal to clear the scene
+    lowered_m: float = 0.0  # how far below the place pose it was lowered until it touched, before release
     planning: list[dict[str, Any]] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
     goal_pose: dict[str, Any] | None = None
@@ -188,6 +190,7 @@ class ExecutionResult:
         if trace is not None:
             res.object_body = trace.body
             res.final_arm = trace.final_arm
+            res.lowered_m = round(float(trace.lowered_m), 4)
             if trace.rest_pose is not None:
                 res.achieved_pose = pose_dict(trace.rest_pose)
         if measurement is not None:
