@@ -180,3 +180,87 @@ def test_exact_check_supports_a_bottom_resting_inside_a_post_top(scene):
     ex = exact_check(model, mov, np.repeat(np.eye(3)[None], 2, 0), T, ImagineConfig(), samples=1500)
     assert not ex["colliding"].any()
     assert ex["unsupported"].tolist() == [False, True]
+
+
+@pytest.mark.parametrize("obj_id,grid,orientations", [(3, (21, 19, 4), "yaw8"), (3, (7, 9, 5), "axis24"),
+                                                      (1, (25, 25, 3), "none")])
+def test_collision_paths_give_identical_masks(scene, monkeypatch, obj_id, grid, orientations):
+    # the spectral path, the bit-packed path with runs along x, y or z (or the cheapest per kernel class), and with
+    # windows built or served as two power-of-two taps: one answer, bit for bit
+    from dream2real.imagination import validity
+
+    cfg = ImagineConfig(grid=grid, orientations=orientations)
+    mov = scene.object(obj_id)
+    g = build_grid(scene, mov, cfg)
+
+    def run(path: str, axis: int | None = None, split: bool | None = None) -> np.ndarray:
+        with monkeypatch.context() as m:
+            m.setattr(validity._DirectCollider, "cost", lambda self: 0.0 if path == "direct" else np.inf)
+            m.setattr(validity._DirectCollider, "axis", axis)
+            if split is not None:
+                orig = validity._Taps.split_rare
+                m.setattr(validity._Taps, "split_rare",
+                          lambda self, w, t: orig(self, np.inf if split else 0.0, t))
+            return check_grid(scene, mov, g, cfg, show_progress=False).colliding
+
+    ref = run("spectral")
+    assert ref.any() and not ref.all()
+    for axis in (None, 0, 1, 2):
+        for split in (None, True, False):
+            assert np.array_equal(run("direct", axis, split), ref), (axis, split)
+
+
+def test_support_words_match_prefix_sums():
+    # the bit-window support masks (residue-packed touching layers) and the prefix-sum ones agree bit for bit
+    from dream2real.imagination import validity
+
+    rng = np.random.default_rng(4)
+    for rz, Z, kb, keys in [(1, 5, 3, [(0, 0), (0, 2)]), (3, 4, 4, [(0, 1), (1, 3), (2, 2)]), (2, 9, 5, [(0, 0)])]:
+        nz = (Z - 1) * rz + kb + 6
+        touch = rng.random((7, 6, nz)) < 0.15
+        ref = validity._support_masks(touch, keys, kb, rz, Z)
+        words = validity._support_words(validity._residue_words(touch, rz, validity._uint_for(-(-nz // rz))),
+                                        keys, kb, rz)
+        for key in keys:
+            assert np.array_equal(validity._unpack(words[key], Z), validity._unpack(ref[key], Z)), (rz, key)
+
+
+def test_residue_words_and_windows():
+    from dream2real.imagination import validity
+
+    rng = np.random.default_rng(5)
+    b = rng.random((5, 7, 23)) < 0.4
+    w = validity._residue_words(b, 3, np.uint8)
+    for rho in range(3):
+        layers = b[:, :, rho::3]
+        want = (layers * (1 << np.arange(layers.shape[2]))).sum(2)
+        assert np.array_equal(w[rho], want)
+    # windows along x, y (split by phase) and along bits are ORs of consecutive entries
+    base = rng.integers(0, 256, (11, 9), dtype=np.uint8)
+    win = validity._Windows({0: base}, (3, 2))
+    for axis, n in [(0, 1), (0, 3), (0, 5), (1, 4), (1, 7), (2, 3), (2, 6)]:
+        p = win.get(0, axis, n)
+        for x in range(11):
+            for y in range(9):
+                if axis == 2:
+                    want = np.bitwise_or.reduce([base[x, y] >> s for s in range(n)])
+                else:
+                    sl = base[x:x + n, y] if axis == 0 else base[x, y:y + n]
+                    want = np.bitwise_or.reduce(sl)
+                assert p[x % 3, y % 2, x // 3, y // 2] == want, (axis, n, x, y)
+
+
+def test_fast_field_query_and_resample_are_identical(scene):
+    # the kernels' batched flat-index query and the in-place separable resampling change no bit of the values
+    from dream2real.imagination import validity
+
+    fld = scene.object(3).sdf
+    rng = np.random.default_rng(6)
+    pts = fld.origin + (rng.random((5000, 3)) * 1.2 - 0.1) * (fld.upper - fld.origin)
+    assert np.array_equal(validity._query(fld, pts), fld.query(pts))
+    axis_coords = fld.origin[0] + np.linspace(-0.01, 0.2, 37)
+    got, sl = validity._lin_axis(fld.values, float(fld.origin[0]), fld.voxel_size, axis_coords, 0)
+    g = (axis_coords[sl] - fld.origin[0]) / fld.voxel_size
+    i0 = np.clip(np.floor(g).astype(np.int64), 0, fld.values.shape[0] - 2)
+    f = (g - i0).astype(np.float32)[:, None, None]
+    assert np.array_equal(got, fld.values[i0] * (1 - f) + fld.values[i0 + 1] * f)

@@ -2,8 +2,8 @@
 
 For a grid of translations, collision of one orientation over every position is a correlation of
 occupancy lattices (the moved object's solid vs the background's), so FFT correlations check the
-whole grid at once (``check_grid``; ORs of bit-packed lattice columns where the candidates are sparse
-on the lattice); support is an OR of bit-packed background columns. The lattice spacing is chosen
+whole grid at once (``check_grid``), or, usually cheaper and exact, ORs of bit-packed lattice columns
+evaluated at the candidates only; support is an OR of bit-packed background columns. The lattice spacing is chosen
 per axis to divide the grid spacing, so candidate positions fall exactly on lattice points and no
 interpolation of counts is needed. ``check_poses`` is the per-point distance-field fallback for
 arbitrary poses.
@@ -82,7 +82,15 @@ def _lin_axis(values: np.ndarray, origin: float, vs: float, coords: np.ndarray, 
     shape = [1, 1, 1]
     shape[axis] = len(g)
     f = f.reshape(shape)
-    return values.take(i0, axis=axis) * (1 - f) + values.take(i0 + 1, axis=axis) * f, sl
+    if np.result_type(values.dtype, f.dtype) != values.dtype:
+        return values.take(i0, axis=axis) * (1 - f) + values.take(i0 + 1, axis=axis) * f, sl
+    # in place: the same operations as v0 * (1 - f) + v1 * f, with two temporaries instead of five
+    out = values.take(i0, axis=axis)
+    out *= 1 - f
+    hi = values.take(i0 + 1, axis=axis)
+    hi *= f
+    out += hi
+    return out, sl
 
 
 def _resample_block(fld: VoxelField, coords: list[np.ndarray]) -> tuple[np.ndarray, tuple[slice, ...]] | None:
@@ -141,7 +149,38 @@ def rotated_solid(obj: ObjectModel, R: np.ndarray, coords: list[np.ndarray]) -> 
         # arr axis a holds lattice axis perm[a]: put lattice axis b at position b
         return np.ascontiguousarray(np.transpose(arr, axes=np.argsort(perm)))
     grid = np.stack(np.meshgrid(*coords, indexing="ij"), -1).reshape(-1, 3)
-    return obj.sdf.query(grid @ R + c).reshape(tuple(len(a) for a in coords))
+    return _query(obj.sdf, grid @ R + c).reshape(tuple(len(a) for a in coords))
+
+
+def _query(fld: VoxelField, points: np.ndarray) -> np.ndarray:
+    """:meth:`VoxelField.query` with the same arithmetic (identical values), gathering the eight corners by flat
+    index: several times faster than indexing with three arrays (the kernels of arbitrary rotations)."""
+    v = fld.values
+    if min(v.shape) < 2 or v.size >= 2**31:
+        return fld.query(points)
+    pts = np.asarray(points, np.float32)
+    g = ((pts - fld.origin.astype(np.float32)) / np.float32(fld.voxel_size)).T  # (3, N) view
+    inside = (g[0] >= 0) & (g[0] <= v.shape[0] - 1)
+    for d in (1, 2):
+        inside &= (g[d] >= 0) & (g[d] <= v.shape[d] - 1)
+    out = np.full(pts.shape[:-1], FAR, np.float32)
+    if not inside.any():
+        return out
+    gi = g[:, inside]
+    i0 = np.floor(gi).astype(np.int32)  # >= 0 inside; int32: exact, and float32 - int32 is float64 as with int64
+    for d in range(3):
+        np.minimum(i0[d], v.shape[d] - 2, out=i0[d])
+    f = gi - i0
+    sy, sz = v.shape[1] * v.shape[2], v.shape[2]
+    flat = np.ravel(v)
+    b = i0[0] * sy + i0[1] * sz + i0[2]
+    fx, fy, fz = f[0], f[1], f[2]
+    c00 = flat[b] * (1 - fx) + flat[b + sy] * fx
+    c10 = flat[b + sz] * (1 - fx) + flat[b + sy + sz] * fx
+    c01 = flat[b + 1] * (1 - fx) + flat[b + sy + 1] * fx
+    c11 = flat[b + sz + 1] * (1 - fx) + flat[b + sy + sz + 1] * fx
+    out[inside] = (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz
+    return out
 
 
 def _axis_voxel(spacing: float | None, target: float) -> tuple[float, int]:
@@ -190,15 +229,50 @@ class _Kernel:
     runs: dict[tuple[int, int], np.ndarray]  # (first, last layer) -> (n, 2) x-y indices of bottom columns
 
 
-def _object_kernel(obj: ObjectModel, R: np.ndarray, lo: np.ndarray, hi: np.ndarray, low: float,
-                   v: tuple[float, float, float], a: float, band: float) -> _Kernel:
-    """Collision classes and bottom runs of ``obj`` rotated by R, on the kernel lattice of ``_kernel_box``."""
-    vx, vy, vz = v
+def _kernel_lattice(lo: np.ndarray, hi: np.ndarray, low: float, v: tuple[float, float, float]
+                    ) -> tuple[np.ndarray, tuple[int, int, int], list[np.ndarray]]:
+    """Start, shape and axes of the lattice an orientation's kernel is sampled on: ``_kernel_box`` plus one extra
+    layer below the object (the bottom's zero crossing)."""
     (sx, sy), n = _kernel_box(lo, hi, low, v)
-    start = np.array([sx, sy, low - 0.5 * vz])  # one extra layer below the object: the bottom's zero crossing
+    start = np.array([sx, sy, low - 0.5 * v[2]])
     n1 = (n[0], n[1], n[2] + 1)
-    coords = [start[d] + v[d] * np.arange(n1[d]) for d in range(3)]
-    sd = rotated_solid(obj, R, coords) if obj.sdf is not None else np.full(n1, FAR, np.float32)
+    return start, n1, [start[d] + v[d] * np.arange(n1[d]) for d in range(3)]
+
+
+def _kernels(obj: ObjectModel, grid: CandidateGrid, v: tuple[float, float, float], a: float, band: float
+             ) -> list[_Kernel]:
+    """``_object_kernel`` of every orientation of the grid; the rotations that are not signed permutations have
+    their field sampled in one batched query (per-call overhead dominated when done one by one)."""
+    O = len(grid.rotations)
+    sds: list[np.ndarray | None] = [None] * O
+    if obj.sdf is not None:
+        c = obj.centroid.astype(np.float64)
+        todo = [o for o in range(O) if _signed_perm(grid.rotations[o].T) is None]
+        while todo:
+            batch, pts, shapes = [], [], []
+            while todo and sum(len(p) for p in pts) < 2_000_000:  # bounded memory for big kernels
+                o = todo.pop(0)
+                _, n1, coords = _kernel_lattice(grid.ext_lo[o], grid.ext_hi[o], grid.low[o], v)
+                lat = np.stack(np.meshgrid(*coords, indexing="ij"), -1).reshape(-1, 3)
+                batch.append(o)
+                pts.append(lat @ grid.rotations[o] + c)  # as rotated_solid
+                shapes.append(n1)
+            vals = _query(obj.sdf, np.concatenate(pts))
+            for o, part, n1 in zip(batch, np.split(vals, np.cumsum([len(p) for p in pts])[:-1]), shapes,
+                                   strict=True):
+                sds[o] = part.reshape(n1)
+    return [_object_kernel(obj, grid.rotations[o], grid.ext_lo[o], grid.ext_hi[o], grid.low[o], v, a, band, sds[o])
+            for o in range(O)]
+
+
+def _object_kernel(obj: ObjectModel, R: np.ndarray, lo: np.ndarray, hi: np.ndarray, low: float,
+                   v: tuple[float, float, float], a: float, band: float, sd: np.ndarray | None = None) -> _Kernel:
+    """Collision classes and bottom runs of ``obj`` rotated by R, on the kernel lattice of ``_kernel_box``
+    (``sd``: the rotated field already sampled on it, by ``_kernels``)."""
+    vz = v[2]
+    start, n1, coords = _kernel_lattice(lo, hi, low, v)
+    if sd is None:
+        sd = rotated_solid(obj, R, coords) if obj.sdf is not None else np.full(n1, FAR, np.float32)
     if not (sd[:, :, 1:] < 0).any():  # no field or thinner than the lattice: voxelise the surface points instead
         q = (obj.points - obj.centroid) @ R.T
         idx = np.floor((q - start) / np.array(v) + 0.5).astype(np.int64)
@@ -295,89 +369,320 @@ def _fold_products(f: list[np.ndarray], g: list[np.ndarray], r1: int, r2: int, w
     return out
 
 
-def _support_masks(touch: np.ndarray, kernels: list[_Kernel], kb: int, rz: int, Z: int, shift: list[int]
-                   ) -> tuple[dict[tuple[int, int], np.ndarray], int]:
+def _uint_for(nbits: int) -> type[np.unsignedinteger] | None:
+    """The narrowest unsigned integer holding ``nbits`` bits (narrow words: less memory traffic per OR)."""
+    for t in (np.uint8, np.uint16, np.uint32, np.uint64):
+        if nbits <= 8 * np.dtype(t).itemsize:
+            return t
+    return None
+
+
+def _residue_words(b: np.ndarray, rz: int, dtype: type[np.unsignedinteger]) -> np.ndarray:
+    """(nx, ny, nz) bool -> (rz, nx, ny) words: word rho has bit q = b[..., rho + rz q] (the layers of a residue)."""
+    nx, ny, nz = b.shape
+    nbits = 8 * np.dtype(dtype).itemsize
+    buf = np.zeros((nx, ny, nbits * rz), bool)
+    buf[:, :, :nz] = b
+    # one contiguous copy with the bits of a word last, packed flat (words are whole bytes): many times faster
+    # than packbits along a short axis
+    t = np.ascontiguousarray(buf.reshape(nx, ny, nbits, rz).transpose(3, 0, 1, 2))
+    return np.packbits(t.reshape(-1), bitorder="little").view(dtype).reshape(rz, nx, ny)
+
+
+def _phases(a: np.ndarray, r: tuple[int, int]) -> np.ndarray:
+    """a[x, y, ...] -> p[x % rx, y % ry, x // rx, y // ry, ...] (zero padded): the candidates read from one lattice
+    origin are then a contiguous block (vectorised ORs instead of strided ones)."""
+    rx, ry = r
+    if rx == ry == 1:
+        return a.reshape(1, 1, *a.shape)
+    mx, my = -(-a.shape[0] // rx), -(-a.shape[1] // ry)
+    p = np.zeros((mx * rx, my * ry, *a.shape[2:]), a.dtype)
+    p[:a.shape[0], :a.shape[1]] = a
+    rest = tuple(range(4, a.ndim + 2))
+    return np.ascontiguousarray(p.reshape(mx, rx, my, ry, *a.shape[2:]).transpose(1, 3, 0, 2, *rest))
+
+
+def _or_shifted(p: np.ndarray, axis: int, s: int) -> np.ndarray:
+    """q | q shifted back by s along lattice x (axis 0) or y (axis 1), zeros shifted in, for q given split by phase
+    (``_phases``), or q | q shifted by s bits (axis 2: the next layers of a residue)."""
+    if axis == 2:
+        return p | (p >> p.dtype.type(s))
+    out = np.empty_like(p)
+    r, m = p.shape[axis], p.shape[axis + 2]
+    for phi in range(r):  # lattice index r i + phi + s is phase (phi + s) % r, index i + (phi + s) // r
+        src_phase, c = (phi + s) % r, (phi + s) // r
+        head, tail, src = [slice(None)] * p.ndim, [slice(None)] * p.ndim, [slice(None)] * p.ndim
+        head[axis] = tail[axis] = phi
+        src[axis] = src_phase
+        head[axis + 2], tail[axis + 2], src[axis + 2] = slice(0, max(m - c, 0)), slice(max(m - c, 0), None), \
+            slice(min(c, m), None)
+        np.bitwise_or(p[tuple(head)], p[tuple(src)], out=out[tuple(head)])
+        out[tuple(tail)] = p[tuple(tail)]
+    return out
+
+
+class _Windows:
+    """ORs of n consecutive entries of packed arrays, along lattice x (axis 0), y (axis 1) or their bits (axis 2:
+    the layers of one residue), cached: by doubling, any n is two ORs of a power-of-two window, so a run of n kernel
+    voxels costs one OR at the candidates instead of n. Kept split by candidate phase (``_phases``)."""
+
+    def __init__(self, base: dict, r: tuple[int, int]):
+        self.base, self.r = base, r
+        self.cache: dict[tuple, np.ndarray] = {}
+
+    def get(self, key: object, axis: int, n: int) -> np.ndarray:
+        w = self.cache.get((key, axis, n))
+        if w is None:
+            if n == 1:
+                w = _phases(self.base[key], self.r)
+            else:
+                p = 1 << (n.bit_length() - 1)
+                w = _or_shifted(self.get(key, axis, p // 2), axis, p // 2) if p == n else \
+                    _or_shifted(self.get(key, axis, p), axis, n - p)
+            self.cache[(key, axis, n)] = w
+        return w
+
+
+@dataclass
+class _Taps:
+    """ORs to evaluate at the candidates: windows (base key, axis, length) and per orientation (window id, bit
+    shift, x and y offset) rows, sorted by shift."""
+    specs: list[tuple[object, int, int]] = field(default_factory=list)
+    rows: list[np.ndarray] = field(default_factory=list)
+    _ids: dict[tuple[object, int, int], int] = field(default_factory=dict)
+
+    def add(self, parts: list[tuple[list[tuple[object, int, int]], np.ndarray, np.ndarray]]) -> None:
+        """One orientation's taps: per part, window specs, the spec index of each row and (n, 3) rows of bit
+        shift, x and y offset."""
+        rows = [np.zeros((0, 4), np.int64)]
+        for specs, inv, r in parts:
+            ids = np.array([self._id(spec) for spec in specs], np.int64)
+            rows.append(np.concatenate([ids[inv][:, None], r], 1))
+        m = np.concatenate(rows).astype(np.int64)
+        self.rows.append(m[np.lexsort((m[:, 0], m[:, 1]))])
+
+    def _id(self, spec: tuple[object, int, int]) -> int:
+        wid = self._ids.setdefault(spec, len(self.specs))
+        if wid == len(self.specs):
+            self.specs.append(spec)
+        return wid
+
+    def count(self) -> int:
+        return sum(len(m) for m in self.rows)
+
+    def used(self) -> set[int]:
+        return set(np.concatenate(self.rows)[:, 0].tolist()) if self.rows else set()
+
+    def windows(self, win: _Windows) -> list[np.ndarray | None]:
+        """The windows of the specs that some tap reads (built now)."""
+        used = self.used()
+        return [win.get(*spec) if i in used else None for i, spec in enumerate(self.specs)]
+
+    def split_rare(self, window_cost: float, tap_cost: float) -> None:
+        """Serve a window of length n (not a power of two) by two taps of its power-of-two window p (at offsets 0
+        and n - p: the doubling step done at the candidates) where its taps cost less than building it: sparse
+        candidates (the shelf's) make a tap cheap and a lattice-sized window dear."""
+        uses = np.bincount(np.concatenate(self.rows)[:, 0], minlength=len(self.specs)) if self.rows else []
+        n_specs = len(self.specs)
+        target = np.arange(n_specs)  # the window each spec's taps read
+        col = np.zeros(n_specs, np.int64)  # the row column of the second half's offset, and the offset
+        off = np.zeros(n_specs, np.int64)
+        for wid, (key, axis, n) in enumerate(self.specs[:n_specs]):
+            p = 1 << (n.bit_length() - 1)
+            if p != n and uses[wid] * tap_cost < window_cost:
+                pid = self._id((key, axis, p))
+                target[wid], col[wid], off[wid] = pid, 1 + (axis + 1) % 3, n - p  # bit shift (z), x or y offset
+        split = target != np.arange(n_specs)
+        if not split.any():
+            return
+        for o, m in enumerate(self.rows):
+            extra = m[split[m[:, 0]]]
+            extra[np.arange(len(extra)), col[extra[:, 0]]] += off[extra[:, 0]]
+            m = np.concatenate([m, extra])
+            m[:, 0] = target[m[:, 0]]
+            self.rows[o] = m[np.lexsort((m[:, 0], m[:, 1]))]
+
+    def evaluate(self, wins: list[np.ndarray], o: int, origin: tuple[int, int], r: tuple[int, int],
+                 counts: tuple[int, int], zero: np.ndarray) -> np.ndarray:
+        """OR of orientation o's taps at every candidate; the ORs of one bit shift are accumulated, then shifted."""
+        rx, ry = r
+        X, Y = counts
+        m = self.rows[o]
+        xa, ya = m[:, 2] + origin[0], m[:, 3] + origin[1]
+        total = zero.copy()
+        acc, cur = None, 0
+        for wid, q0, px, py, i, j in np.stack([m[:, 0], m[:, 1], xa % rx, ya % ry, xa // rx, ya // ry], 1).tolist():
+            v = wins[wid][px, py, i:i + X, j:j + Y]
+            if acc is None or q0 != cur:
+                if acc is not None:
+                    total |= acc >> acc.dtype.type(cur) if cur else acc
+                acc, cur = v.copy(), q0
+            else:
+                np.bitwise_or(acc, v, out=acc)
+        if acc is not None:
+            total |= acc >> acc.dtype.type(cur) if cur else acc
+        return total
+
+
+def _runs_along(b: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Runs of a boolean (x, y, z) array along ``axis``: x, y, z of each run's first voxel and its length."""
+    order = [d for d in range(3) if d != axis] + [axis]
+    u, w, f, last = _column_runs(np.transpose(b, order))
+    pos = np.empty((3, len(f)), np.int64)
+    pos[order[0]], pos[order[1]], pos[axis] = u, w, f
+    return pos[0], pos[1], pos[2], last - f + 1
+
+
+def _run_count(b: np.ndarray, axis: int) -> int:
+    """Number of runs of a boolean array along ``axis`` (its False -> True steps)."""
+    lead = [slice(None)] * b.ndim
+    lead[axis] = slice(0, 1)
+    rest, prev = list(lead), list(lead)
+    rest[axis], prev[axis] = slice(1, None), slice(0, -1)
+    return int(np.count_nonzero(b[tuple(lead)]) + np.count_nonzero(b[tuple(rest)] > b[tuple(prev)]))
+
+
+def _unique_rows(keys: np.ndarray) -> tuple[list[tuple[int, ...]], np.ndarray]:
+    """Distinct rows of an (n, k) non-negative integer array, in order, and each row's index among them."""
+    code = np.zeros(len(keys), np.int64)
+    for col in keys.T:  # one integer per row (mixed radix)
+        code = code * (int(col.max(initial=0)) + 1) + col
+    uniq, first, inv = np.unique(code, return_index=True, return_inverse=True)
+    return [tuple(keys[i].tolist()) for i in first], inv.reshape(-1)
+
+
+def _collision_taps(c: int, vox: np.ndarray, rz: int, kb: int, axis: int | None = None
+                    ) -> tuple[list[tuple[object, int, int]], np.ndarray, np.ndarray]:
+    """A kernel class as few window taps: its runs along x, y or z, whichever axis gives fewest.
+
+    A run along x or y lies on one layer (the residue and bit of that layer); a run along z splits into one window
+    of bits per residue (counted as rz taps when choosing). Returns window specs, each run's spec index and
+    (n, 3) rows of bit shift, x and y offset."""
+    if axis is None:
+        axis = min((0, 1, 2), key=lambda d: _run_count(vox, d) * (rz if d == 2 else 1))
+    ci, cj, cz, n = _runs_along(vox, axis)
+    if axis < 2:
+        rho, q0 = (kb + cz) % rz, (kb + cz) // rz
+    else:
+        z1 = cz + n - 1
+        parts = []
+        for res in range(rz):
+            t0 = cz + (res - kb - cz) % rz  # the run's first layer on this residue
+            ok = t0 <= z1
+            parts.append(np.stack([np.full(int(ok.sum()), res), (kb + t0[ok]) // rz, ci[ok], cj[ok],
+                                   (z1[ok] - t0[ok]) // rz + 1], 1))
+        rho, q0, ci, cj, n = np.concatenate(parts).astype(np.int64).reshape(-1, 5).T
+    uniq, inv = _unique_rows(np.stack([rho, n], 1))
+    return [((c, k[0]), axis, k[1]) for k in uniq], inv, np.stack([q0, ci, cj], 1)
+
+
+def _support_taps(kern: _Kernel) -> list[tuple[list[tuple[object, int, int]], np.ndarray, np.ndarray]]:
+    """The bottom runs of a kernel as window taps: each key's footprint of columns split into runs along x or y,
+    whichever gives fewer."""
+    out = []
+    for key, cols in kern.runs.items():
+        fp = np.zeros((*kern.near.shape[:2], 1), bool)
+        fp[cols[:, 0], cols[:, 1], 0] = True
+        axis = min((0, 1), key=lambda d: _run_count(fp, d))
+        ci, cj, _, n = _runs_along(fp, axis)
+        uniq, inv = _unique_rows(n[:, None])
+        out.append(([(key, axis, k[0]) for k in uniq], inv, np.stack([np.zeros_like(ci), ci, cj], 1)))
+    return out
+
+
+def _unpack(words: np.ndarray, count: int) -> np.ndarray:
+    """(X, Y) or (X, Y, w) words -> (X, Y, count) bool: their low ``count`` bits."""
+    b = np.ascontiguousarray(words).reshape(*words.shape[:2], -1).view(np.uint8)
+    return np.unpackbits(b, axis=2, count=count, bitorder="little").view(bool)
+
+
+def _height_words(Z: int) -> tuple[type[np.unsignedinteger], int]:
+    """Word type and count of a column's Z height bits: one narrow word, or several 64-bit ones."""
+    return _uint_for(Z) or np.uint64, max(1, -(-Z // 64))
+
+
+def _support_masks(touch: np.ndarray, keys: list[tuple[int, int]], kb: int, rz: int, Z: int
+                   ) -> dict[tuple[int, int], np.ndarray]:
     """Support of a run of bottom voxels [first, last] (kernel layers) at every lattice column: some layer from
-    first - kb to last - 1 touches the background. Bits: the grid's heights for each of the five stability offsets
-    (byte-aligned blocks), so support and stability are one OR per bottom run and orientation."""
+    first - kb to last - 1 touches the background. (nx, ny, words), bit k: the grid's height k.
+
+    The general form (prefix sums over layers); ``_support_words`` is the faster one where a residue's layers fit
+    a word."""
     nx, ny, nz = touch.shape
-    offsets = [(0, 0), (shift[0], 0), (-shift[0], 0), (0, shift[1]), (0, -shift[1])]
-    zb = -(-Z // 8)  # bytes of height bits per offset
-    words = -(-len(offsets) * zb // 8)
-    hit = np.zeros((nx, ny, nz + 1), np.int32)
+    hit = np.zeros((nx, ny, nz + 1), np.int16 if nz < 2**15 else np.int32)
     np.cumsum(touch, axis=2, out=hit[:, :, 1:])  # hit[..., j + 1] - hit[..., i]: touching layers in [i, j]
-    lev = kb + max(rz, 1) * np.arange(Z)  # the lattice layer of the kernel's layer 0 at each height
+    ez = rz * (Z - 1) + 1  # the lattice layer of the kernel's layer 0 at height k is kb + rz k
+    dtype, words = _height_words(Z)
+    nb = np.dtype(dtype).itemsize * words
     masks: dict[tuple[int, int], np.ndarray] = {}
-    for key in sorted({k for kern in kernels for k in kern.runs}):
-        first, last = key
-        sup = np.packbits(hit[:, :, lev + last] > hit[:, :, lev + first - kb], axis=2, bitorder="little")
-        packed = np.zeros((nx, ny, 8 * words), np.uint8)
-        for k, (dx, dy) in enumerate(offsets):  # bytes k of column (x, y): support of (x + dx, y + dy)
-            packed[max(0, -dx):nx - max(0, dx), max(0, -dy):ny - max(0, dy), k * zb:(k + 1) * zb] = \
-                sup[max(0, dx):nx - max(0, -dx), max(0, dy):ny - max(0, -dy)]
-        masks[key] = packed.view(np.uint64)  # (nx, ny, words)
-    return masks, words
+    for first, last in keys:
+        hi, lo = kb + last, first  # layers [lo + rz k, hi + rz k - 1]
+        sup = hit[:, :, hi:hi + ez:rz] > hit[:, :, lo:lo + ez:rz]
+        p = np.packbits(sup, axis=2, bitorder="little")
+        masks[(first, last)] = np.ascontiguousarray(np.pad(p, ((0, 0), (0, 0), (0, nb - p.shape[2])))).view(dtype)
+    return masks
+
+
+def _support_words(touch: np.ndarray, keys: list[tuple[int, int]], kb: int, rz: int
+                   ) -> dict[tuple[int, int], np.ndarray]:
+    """``_support_masks`` from the touching layers packed per residue ((rz, nx, ny) words): the layers
+    [rz k + first, rz k + kb + last - 1] of each residue are a window of bits, so a key is rz ORs of shifted
+    windows. (nx, ny) words, bit k: the grid's height k (bits from Z on are not meaningful)."""
+    win = _Windows({rho: touch[rho] for rho in range(rz)}, (1, 1))
+    masks = {}
+    for first, last in keys:
+        span = kb + last - first
+        acc = None
+        for rho in range(rz):
+            q_lo, q_hi = -((rho - first) // rz), (first + span - 1 - rho) // rz
+            if q_hi < q_lo:
+                continue
+            w = win.get(rho, 2, q_hi - q_lo + 1)[0, 0] >> touch.dtype.type(q_lo)
+            acc = w if acc is None else acc | w
+        masks[(first, last)] = acc if acc is not None else np.zeros(touch.shape[1:], touch.dtype)
+    return masks
 
 
 class _DirectCollider:
     """Collision of the two classes' voxels evaluated at the candidates only: per lattice residue of the layers
-    below a height step, each column's occupancy is packed as bits (one per height step), so a vertical run of
-    kernel voxels is a shifted OR of those bits, and a kernel is one OR per run and residue."""
+    below a height step, each column's occupancy is packed as bits (one per height step), so a run of kernel voxels
+    along z is a shifted OR of those bits, and a run along x or y one OR of a window of columns (``_Windows``); a
+    kernel class is one OR per run, along whichever axis gives it fewest runs (``axis``: that axis for all)."""
+
+    axis: int | None = None
 
     def __init__(self, occupied: list[np.ndarray], r: tuple[int, int, int], kb: int, counts: tuple[int, int, int],
                  kernels: list[_Kernel]):
         self.occupied, self.r, self.kb, self.counts = occupied, r, kb, counts
-        self.feasible = -(-occupied[0].shape[2] // r[2]) <= 64  # a residue's layers fit one 64-bit word
-        self.taps = [self._taps(kern) for kern in kernels] if self.feasible else []
-
-    def _taps(self, kern: _Kernel) -> dict[tuple[int, int, int, int], np.ndarray]:
-        """(class, residue, first bit, length) -> (n, 2) columns: the kernel's runs split by lattice residue."""
-        rz, kb = self.r[2], self.kb
-        out: dict[tuple[int, int, int, int], list[np.ndarray]] = {}
-        for c, vox in enumerate((kern.near, kern.deep)):
-            ci, cj, z0, z1 = _column_runs(vox)
-            for rho in range(rz):
-                t0 = z0 + (rho - kb - z0) % rz  # the run's first layer on this residue
-                ok = t0 <= z1
-                t1 = t0 + rz * ((z1 - t0) // rz)
-                q0, n = (kb + t0) // rz, (t1 - t0) // rz + 1
-                for key in sorted(set(zip(q0[ok].tolist(), n[ok].tolist(), strict=True))):
-                    m = ok & (q0 == key[0]) & (n == key[1])
-                    out.setdefault((c, rho, *key), []).append(np.stack([ci[m], cj[m]], 1))
-        return {k: np.concatenate(v) for k, v in out.items()}
+        self.dtype = _uint_for(-(-occupied[0].shape[2] // r[2]))  # a residue's layers fit one word
+        self.feasible = self.dtype is not None
+        self.taps = _Taps()
+        if self.feasible:
+            for kern in kernels:
+                self.taps.add([_collision_taps(c, vox, r[2], kb, self.axis)
+                               for c, vox in enumerate((kern.near, kern.deep))])
+            size = np.dtype(self.dtype).itemsize
+            self.tap_cost = 1.5e-6 + counts[0] * counts[1] * size * 3e-10  # seconds: a call + its memory
+            self.window_cost = occupied[0].shape[0] * occupied[0].shape[1] * size * 1.5e-9  # three lattice passes
+            self.taps.split_rare(self.window_cost, self.tap_cost)
 
     def cost(self) -> float:
-        calls = sum(len(cols) for taps in self.taps for cols in taps.values())
-        return calls * (2e-6 + self.counts[0] * self.counts[1] * 2.5e-9)  # seconds: a call + its memory
+        if not self.feasible:
+            return math.inf
+        return self.taps.count() * self.tap_cost + len(self.taps.used()) * self.window_cost
 
     def run(self, first: list[tuple[int, int, int]], show_progress: bool | None) -> np.ndarray:
         X, Y, Z = self.counts
         rx, ry, rz = self.r
-        bits = []  # bits[c][rho][x, y]: bit q = class c occupied at layer rho + rz q
-        for occ in self.occupied:
-            per = []
-            for rho in range(rz):
-                b = np.packbits(occ[:, :, rho::rz], axis=2, bitorder="little")
-                b = np.pad(b, ((0, 0), (0, 0), (0, 8 - b.shape[2])))
-                per.append(np.ascontiguousarray(b).view(np.uint64)[:, :, 0])
-            bits.append(per)
-        cache: dict[tuple[int, int, int, int], np.ndarray] = {}
-        O = len(self.taps)
+        assert self.dtype is not None
+        win = _Windows({(c, rho): w for c, occ in enumerate(self.occupied)
+                        for rho, w in enumerate(_residue_words(occ, rz, self.dtype))}, (rx, ry))
+        wins = self.taps.windows(win)
+        zero = np.zeros((X, Y), self.dtype)
+        O = len(self.taps.rows)
         out = np.zeros((X, Y, Z, O), bool)
         for o in progress(range(O), desc="validity (orientations)", total=O, enabled=show_progress):
-            acc = np.zeros((X, Y), np.uint64)
-            for key, cols in self.taps[o].items():
-                m = cache.get(key)
-                if m is None:  # bits q0 .. q0 + n - 1 of the residue's columns, for every height step
-                    c, rho, q0, n = key
-                    m = np.zeros_like(bits[c][rho])
-                    for q in range(q0, q0 + n):
-                        m |= bits[c][rho] >> np.uint64(q)
-                    cache[key] = m
-                for ci, cj in cols.tolist():
-                    xa, ya = first[o][0] + ci, first[o][1] + cj
-                    np.bitwise_or(acc, m[xa:xa + rx * (X - 1) + 1:rx, ya:ya + ry * (Y - 1) + 1:ry], out=acc)
-            out[..., o] = np.unpackbits(acc[..., None].view(np.uint8), axis=2, count=Z, bitorder="little")
+            out[..., o] = _unpack(self.taps.evaluate(wins, o, first[o][:2], (rx, ry), (X, Y), zero), Z)
         return out
 
 
@@ -501,15 +806,17 @@ def check_grid(model: SceneModel, movable: ObjectModel, grid: CandidateGrid, cfg
     thresholded at -tolerance + that depth: the two spectra products are summed and inverted once, and only at
     the candidates' residues (two axes of the spectrum are folded by their lattice steps per grid step). An
     orientation turned 180 degrees about z from another reuses its kernel spectra against the mirrored background.
-    Where the candidates are sparse on the lattice (the shelf: one x step per 9 lattice steps), the same classes
-    are evaluated at the candidates only instead, as ORs of bit-packed lattice columns per vertical run of kernel
-    voxels (``_DirectCollider``), whichever is estimated cheaper; both give the same answer.
+    Usually cheaper (all three paper grids), the same classes are evaluated at the candidates only, exactly, as ORs
+    of bit-packed lattice columns (``_DirectCollider``: a column's layers of one residue are the bits of a word, one
+    per height step; each run of kernel voxels along x, y or z is one OR of a precomputed window); whichever is
+    estimated cheaper runs, both give the same answer.
 
     Supported: some bottom voxel (solid, in the layers within ``support_band`` of the lowest point, in a column
     whose surface is within the band) has background touching (within half a layer of) one of the lattice layers
     up to ``support_gap`` below it; stable: also at the four shifted positions. Per vertical run of bottom voxels
-    the answers at all heights and shifts are packed as bits, so support is one OR per run and orientation. The
-    gap and the shift are quantised to the lattice (``effective``).
+    (first, last layer) the answers at all heights are packed as bits, and the columns of each run are split into
+    runs along x or y, so support at one offset is one OR of a window per such run. The gap and the shift are
+    quantised to the lattice (``effective``).
     """
     t0 = time.perf_counter()
     X, Y, Z, O = grid.shape
@@ -540,21 +847,25 @@ def check_grid(model: SceneModel, movable: ObjectModel, grid: CandidateGrid, cfg
     z0 = grid.zs[0] + 0.5 * vz - kb * vz  # lattice layer kb + rz * k is the kernel's layer 0 at height k
     coords = [x0 + vx * np.arange(nx), y0 + vy * np.arange(ny), z0 + vz * np.arange(nz)]
     sdf = sample_union(background_fields(model, movable.id), coords)
-    kernels = [_object_kernel(movable, grid.rotations[o], grid.ext_lo[o], grid.ext_hi[o], grid.low[o], v, a,
-                              cfg.validity.support_band) for o in range(O)]
+    kernels = _kernels(movable, grid, v, a, cfg.validity.support_band)
 
     tol = cfg.validity.collision_tolerance
     occupied = [sdf < -tol + depth * a for depth in (_NEAR_DEPTH, _DEEP_DEPTH)]
-    masks, words = _support_masks(sdf < 0.5 * vz, kernels, kb, rz, Z, shift)
+    keys = sorted({k for kern in kernels for k in kern.runs})
+    r = (max(rx, 1), max(ry, 1), max(rz, 1))
+    tdtype = _uint_for(-(-nz // r[2]))
+    if tdtype is not None:  # touching layers as bits per residue: support is a few shifted windows per key
+        masks = _support_words(_residue_words(sdf < 0.5 * vz, r[2], tdtype), keys, kb, r[2])
+    else:
+        masks = _support_masks(sdf < 0.5 * vz, keys, kb, r[2], Z)
     del sdf
     t_bg = time.perf_counter()
 
-    r = (max(rx, 1), max(ry, 1), max(rz, 1))
     first = [(int(off_x[o]), int(off_y[o]), kb) for o in range(O)]  # lattice index of each kernel's origin
     direct = _DirectCollider(occupied, r, kb, (X, Y, Z), kernels)
     spectral = _SpectralCollider(occupied, r, (X, Y, Z))
-    # the FFT costs the same for any kernel; OR-ing bit-packed columns at the candidates costs per kernel run and
-    # candidate column: cheaper where the candidates are sparse on the lattice (the shelf's 45 mm x steps)
+    # the FFT costs the same for any kernel; OR-ing bit-packed columns at the candidates costs per kernel run (along
+    # its cheapest axis) and candidate column, plus its windows: cheaper on all the paper grids
     if direct.feasible and direct.cost() < spectral.cost(O):
         colliding = direct.run(first, show_progress)
     else:
@@ -567,20 +878,20 @@ def check_grid(model: SceneModel, movable: ObjectModel, grid: CandidateGrid, cfg
     outside = np.zeros(out_shape, bool)
     ws = grid.workspace
     eps = 1e-6
-    stx, sty = r[0], r[1]
-    zb = -(-Z // 8)
+    offsets = [(0, 0), (shift[0], 0), (-shift[0], 0), (0, shift[1]), (0, -shift[1])]
+    win = _Windows(masks, r[:2])
+    m0 = next(iter(masks.values()), None)
+    zero = np.zeros((X, Y, *m0.shape[2:]), m0.dtype) if m0 is not None else np.zeros((X, Y), np.uint8)
+    stap = _Taps()
     for o in range(O):
-        # support and stability: one OR of packed bits per bottom run
-        acc = np.zeros((X, Y, words), np.uint64)
-        for key, cols in kernels[o].runs.items():
-            m = masks[key]
-            for ci, cj in cols.tolist():
-                xa, ya = first[o][0] + ci, first[o][1] + cj
-                np.bitwise_or(acc, m[xa:xa + stx * (X - 1) + 1:stx, ya:ya + sty * (Y - 1) + 1:sty], out=acc)
-        sup = np.unpackbits(acc.view(np.uint8)[:, :, :5 * zb], axis=2, bitorder="little")
-        sup = sup.reshape(X, Y, 5, 8 * zb)[..., :Z].astype(bool)
-        unsupported[..., o] = ~sup[:, :, 0]
-        unstable[..., o] = ~sup.all(axis=2)
+        stap.add(_support_taps(kernels[o]))
+    stap.split_rare(nx * ny * zero.itemsize * zero[0, 0].size * 1.5e-9, 1.5e-6 + zero.nbytes * 3e-10)
+    swins = stap.windows(win)
+    for o in range(O):
+        # support and stability: one OR of a window of packed height bits per run of bottom columns and offset
+        at = [stap.evaluate(swins, o, (first[o][0] + dx, first[o][1] + dy), r[:2], (X, Y), zero) for dx, dy in offsets]
+        unsupported[..., o] = ~_unpack(at[0], Z)
+        unstable[..., o] = ~_unpack(np.bitwise_and.reduce(at), Z)
         lo, hi = grid.ext_lo[o], grid.ext_hi[o]
         out_x = (grid.xs + lo[0] < ws.lo[0] - eps) | (grid.xs + hi[0] > ws.hi[0] + eps)
         out_y = (grid.ys + lo[1] < ws.lo[1] - eps) | (grid.ys + hi[1] > ws.hi[1] + eps)
