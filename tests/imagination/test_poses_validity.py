@@ -264,3 +264,35 @@ def test_fast_field_query_and_resample_are_identical(scene):
     i0 = np.clip(np.floor(g).astype(np.int64), 0, fld.values.shape[0] - 2)
     f = (g - i0).astype(np.float32)[:, None, None]
     assert np.array_equal(got, fld.values[i0] * (1 - f) + fld.values[i0 + 1] * f)
+
+
+def test_point_fallback_support_reads_the_bottom_band_alone(scene):
+    """check_poses queries only each pose's bottom-band points for support and stability: the same answer as
+    querying every point of the solid and keeping the bottom band's hits (its definition)."""
+    from dream2real.imagination.poses import solid_points
+    from dream2real.imagination.validity import background_union
+
+    cfg = ImagineConfig(grid=(21, 21, 4))
+    mov = scene.object(1)
+    g = build_grid(scene, mov, cfg)
+    idx = np.random.default_rng(5).choice(g.size, 60, replace=False)
+    R, t = g.rotation_of(idx), g.translations(idx)
+    got = check_poses(scene, mov, R, t, cfg)
+    fld = background_union(scene, mov.id)
+    q = (solid_points(mov) - mov.centroid).astype(np.float32)
+    p = np.einsum("bij,nj->bni", R.astype(np.float32), q) + t.astype(np.float32)[:, None, :]
+    bot = p[:, :, 2] <= p[:, :, 2].min(1, keepdims=True) + cfg.validity.support_band
+    steps = np.linspace(0.0, cfg.validity.support_gap, max(2, int(np.ceil(cfg.validity.support_gap / 0.002)) + 1))
+    shifts = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]], np.float32) * cfg.validity.stability_shift
+    sup = []
+    for sh in shifts:
+        hit = np.zeros(bot.shape, bool)
+        for dz in steps[1:]:
+            q2 = p.copy()
+            q2[:, :, :2] += sh
+            q2[:, :, 2] -= dz
+            hit |= fld.query(q2.reshape(-1, 3)).reshape(bot.shape) < 0.001
+        sup.append((hit & bot).any(1))
+    sup = np.array(sup)
+    assert np.array_equal(got["unsupported"], ~sup[0]) and np.array_equal(got["unstable"], ~sup.all(0))
+    assert got["unsupported"].any() and not got["unsupported"].all()  # the sample holds both kinds

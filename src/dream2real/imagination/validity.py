@@ -930,16 +930,18 @@ def check_poses(model: SceneModel, movable: ObjectModel, rotations: np.ndarray, 
         d = fld.query(p.reshape(-1, 3)).reshape(p.shape[:2])
         coll[s:s + per] = d.min(1) < -cfg.validity.collision_tolerance
         zlow = p[:, :, 2].min(1, keepdims=True)
+        # support looks only at each pose's bottom band: query those points alone (a few percent of the solid)
+        bi, pi = np.nonzero(p[:, :, 2] <= zlow + cfg.validity.support_band)
+        bottom = p[bi, pi]
         for k, sh in enumerate(shifts):
-            bot = p[:, :, 2] <= zlow + cfg.validity.support_band
-            pts = p.copy()
-            pts[:, :, :2] += sh
-            hit = np.zeros(bot.shape, bool)
+            pts = bottom.copy()
+            pts[:, :2] += sh
+            hit = np.zeros(len(pts), bool)
             for dz in steps[1:]:
                 q2 = pts.copy()
-                q2[:, :, 2] -= dz
-                hit |= fld.query(q2.reshape(-1, 3)).reshape(bot.shape) < 0.001
-            sup[k, s:s + per] = (hit & bot).any(1)
+                q2[:, 2] -= dz
+                hit |= fld.query(q2) < 0.001
+            sup[k, s:s + per] = np.bincount(bi[hit], minlength=len(R)) > 0
     outside = np.zeros(n, bool)
     if workspace is not None:
         wlo, whi = workspace
