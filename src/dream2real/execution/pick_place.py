@@ -289,15 +289,40 @@ class PickPlace:
     def _placement(self, gp: _GraspPlan, G: np.ndarray, q_seed: np.ndarray) -> _Placement | None:
         """Pre-place and place for goal ``G`` with grasp ``gp``, the place pose raised as far as the held
         object needs to clear the scene (None: unreachable)."""
-        cfg = self.cfg
         T_place = G @ gp.T_grasp  # the object moves by G, and the cup with it
-        T_preplace = _shift(T_place, np.array([0, 0, cfg.preplace_height]))
+        for back in self._free_directions(T_place):
+            pl = self._placement_from(gp, T_place, _shift(T_place, self.cfg.preplace_height * back), q_seed)
+            if pl is not None:
+                return pl
+        return None
+
+    def _free_directions(self, T_place: np.ndarray) -> list[np.ndarray]:
+        """Directions (unit, world) to come in from and leave along at a goal, most natural first: from above;
+        back along the cup's approach (a grasp turned sideways with the object, e.g. a lying bottle stood up);
+        horizontally from the robot's side (into a shelf level, whose upper board closes the way from above)."""
+        up = np.array([0.0, 0.0, 1.0])
+        dirs = [up, -T_place[:3, 2]]
+        side = np.asarray(self.robot.base_position, float) - T_place[:3, 3]
+        side[2] = 0.0
+        if np.linalg.norm(side) > 1e-6:
+            dirs.append(side / np.linalg.norm(side))
+        out: list[np.ndarray] = []
+        for d in dirs:
+            d = d / np.linalg.norm(d)
+            if all(float(d @ e) < 0.9 for e in out):  # distinct ways in only
+                out.append(d)
+        return out
+
+    def _placement_from(self, gp: _GraspPlan, T_place: np.ndarray, T_preplace: np.ndarray,
+                        q_seed: np.ndarray) -> _Placement | None:
+        cfg = self.cfg
         q_pp = self._ik(T_preplace, q_seed)
         if q_pp is None:
             return None
         held = Held(gp.body, gp.tool_to_object)
         try:
-            if not CollisionChecker(self.world, held=held).valid(q_pp):
+            free = CollisionChecker(self.world, held=held)
+            if not free.valid(q_pp):
                 return None
             checker = CollisionChecker(self.world, held=held, margin=cfg.place_margin)
             n_raise = int(np.floor(cfg.max_place_raise / cfg.place_raise_step + 1e-9)) if cfg.place_raise_step else 0
@@ -308,7 +333,8 @@ class PickPlace:
                 q_place = self._ik(T_raised, q_prev)
                 if q_place is None:
                     return None
-                if checker.valid(q_place):
+                # the way in is followed as a straight joint line: its inner points must be free too
+                if checker.valid(q_place) and all(free.valid(q_pp + f * (q_place - q_pp)) for f in (0.25, 0.5, 0.75)):
                     return _Placement(T_preplace, T_raised, q_pp, q_place, dz)
                 q_prev = q_place  # the next, higher pose starts from this solution
             return None

@@ -128,7 +128,7 @@ class Measurement:
     def verdict(self, success_tol_m: float) -> tuple[Outcome, str]:
         if self.position_error_m > success_tol_m:
             return Outcome.MISSED_GOAL, (f"placed {self.position_error_m * 100:.1f} cm from the goal (tolerance "
-                                         f"{success_tol_m * 100:.0f} cm)")
+                                         f"{success_tol_m * 100:.1f} cm)")
         note = "note: the cup attached to a different body than the planned one" if self.other_body else ""
         return Outcome.SUCCESS, note or "placed at the goal"
 
