@@ -27,11 +27,22 @@ STRUCTURE = -1  # label of scene-structure points in the association trees
 
 
 def voxel_down(pts: np.ndarray, size: float, cols: np.ndarray | None = None):
-    """Keep one point per voxel (the first); vectorised with np.unique."""
+    """Keep one point per voxel (the first), in the voxels' (x, y, z) lexicographic order.
+
+    The voxel's three indices are packed into one int64 whose order is the lexicographic one, so a 1-D
+    ``np.unique`` (a stable sort: first occurrences) gives what ``np.unique(axis=0)`` gives, several times
+    faster (the row-wise version sorts a structured view).
+    """
     if len(pts) == 0:
         return (pts, cols) if cols is not None else pts
     key = np.floor(pts / size).astype(np.int64)
-    _, idx = np.unique(key, axis=0, return_index=True)
+    key -= key.min(0)
+    span = key.max(0) + 1
+    if float(np.prod(span.astype(np.float64))) < 2.0 ** 62:
+        flat = (key[:, 0] * span[1] + key[:, 1]) * span[2] + key[:, 2]
+        _, idx = np.unique(flat, return_index=True)
+    else:  # a cloud so wide in voxels that the packed key would overflow
+        _, idx = np.unique(key, axis=0, return_index=True)
     return (pts[idx], cols[idx]) if cols is not None else pts[idx]
 
 
@@ -50,9 +61,10 @@ def pose_consistent(ref: View, view: View, intr: Intrinsics, rng: np.random.Gene
     A point seen in front of the surface ``view`` measured (the ray passes through it)
     contradicts the poses; one behind it is merely occluded.
     """
-    pts = ref.points[ref.valid]
-    if len(pts) > 5000:
-        pts = pts[rng.choice(len(pts), 5000, replace=False)]
+    idx = np.flatnonzero(ref.valid)
+    if len(idx) > 5000:  # (the same sample as drawing from the valid points themselves, without copying them all)
+        idx = idx[rng.choice(len(idx), 5000, replace=False)]
+    pts = ref.points.reshape(-1, 3)[idx]
     w2c = np.linalg.inv(view.pose)
     pc = pts @ w2c[:3, :3].T.astype(np.float32) + w2c[:3, 3].astype(np.float32)
     z = pc[:, 2]
@@ -95,16 +107,29 @@ class _Index:
         self.pts = np.concatenate(parts) if parts else np.zeros((0, 3), np.float32)
         self.ids = np.concatenate(ids) if ids else np.zeros(0, np.int32)
         self.tree = cKDTree(self.pts) if len(self.pts) else None
-        obj = self.pts[self.ids > 0]
-        self.obj_tree = cKDTree(obj) if len(obj) else None
+        self._obj_tree: cKDTree | None = None
 
-    def query(self, q: np.ndarray, dist: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(ids within ``dist``, 0 where none), the ids of the nearest point at any distance, and that distance."""
+    @property
+    def obj_tree(self) -> cKDTree | None:
+        """A tree of the objects' points only (not the structure's), built when first asked for."""
+        if self._obj_tree is None:
+            obj = self.pts[self.ids > 0]
+            self._obj_tree = cKDTree(obj) if len(obj) else None
+        return self._obj_tree
+
+    def query(self, q: np.ndarray, dist: float, reach: float = np.inf) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(ids within ``dist``, 0 where none), the ids of the nearest point within ``reach`` (0 beyond it), and
+        that distance (inf beyond ``reach``).
+
+        A finite ``reach`` lets the tree stop searching early (most pixels of a view are far from every
+        object); within it the answers are those of an unbounded search.
+        """
         if self.tree is None or not len(q):
             z = np.zeros(len(q), np.int32)
             return z, z, np.full(len(q), np.inf)
-        d, i = self.tree.query(q, k=1, workers=-1)
-        near = self.ids[i]
+        d, i = self.tree.query(q, k=1, workers=-1, distance_upper_bound=max(reach, dist))
+        ids = np.append(self.ids, np.int32(0))  # a point with nothing within the bound gets index len(pts)
+        near = ids[i]
         return np.where(d < dist, near, 0).astype(np.int32), near.astype(np.int32), d
 
 
@@ -135,7 +160,7 @@ def associate(views: list[View], support: Support, seg0: Segmentation, intr: Int
         index = _Index(points, structure)
         sel = fg.ravel()
         q = view.points.reshape(-1, 3)[sel]
-        near, nearest, dist = index.query(q, tau)
+        near, nearest, dist = index.query(q, tau, reach=grow)  # (nearest and dist are used within grow only)
         comp = seg.objects.ravel()[sel]
         struct_px = seg.structure.ravel()[sel]
         new_pts: dict[int, list[np.ndarray]] = {}
@@ -444,7 +469,7 @@ def label_views(views: list[View], support: Support, points: dict[int, np.ndarra
     for view in progress(views, desc="labelling views", total=len(views)):
         fg = foreground(view, support)
         lab = np.zeros(view.shape, np.int32)
-        near, _, _ = index.query(view.points[fg], tau)
+        near, _, _ = index.query(view.points[fg], tau, reach=tau)
         lab[fg] = np.maximum(near, 0)
         out[view.index] = lab
     return out

@@ -142,7 +142,8 @@ def _one_container(lab: np.ndarray, stats: _Stats, a: int, b: int, joined: float
         return False
     # joined somewhere: a few of one's points (1%, at least 5) within ``joined`` of the other (a rim, not a gap)
     small, big = (pa, pb) if len(pa) < len(pb) else (pb, pa)
-    d, _ = cKDTree(big).query(small, k=1)
+    # (bounded: only distances up to ``joined`` matter, and the tree stops searching there)
+    d, _ = cKDTree(big).query(small, k=1, distance_upper_bound=joined * 1.001)
     if float(np.partition(d, max(5, len(d) // 100))[max(5, len(d) // 100)]) > joined:
         return False
     # the rim: the union's top band traces one circle in the table plane; both reach it (the inside's wall

@@ -44,14 +44,39 @@ def _o3d():
 
 
 def erode(mask: np.ndarray, px: int) -> np.ndarray:
-    return ndimage.binary_erosion(mask, iterations=px) if px > 0 else mask
+    """``mask`` eroded by ``px`` pixels (outside the image counts as outside the mask). Only the mask's
+    bounding box (grown by the erosion's reach) is eroded: an object is a small part of the image."""
+    if px <= 0:
+        return mask
+    box = _crop(mask, pad=px + 1)
+    out = np.zeros(mask.shape, bool)
+    if box is not None:
+        out[box] = ndimage.binary_erosion(mask[box], iterations=px)
+    return out
+
+
+def _crop(mask: np.ndarray, pad: int = 1) -> tuple[slice, slice] | None:
+    """The mask's bounding box grown by ``pad`` pixels (None for an empty mask)."""
+    rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
+    if not len(rows):
+        return None
+    h, w = mask.shape
+    return (slice(max(0, rows[0] - pad), min(h, rows[-1] + 1 + pad)),
+            slice(max(0, cols[0] - pad), min(w, cols[-1] + 1 + pad)))
+
+
+_STRIDE = 8  # a multiple of the pixel stride of VoxelBlockGrid.compute_unique_block_coordinates (4 in 0.20)
 
 
 def tsdf_fuse(views: list[View], masks: list[np.ndarray], intr: Intrinsics, voxel: float,
               depth_max: float = 4.0) -> Fused:
-    """Fuse the masked depth of ``views`` into a coloured mesh (vertices, triangles, colours, normals)."""
+    """Fuse the masked depth of ``views`` into a coloured mesh (vertices, triangles, colours, normals).
+
+    Each view is integrated from the mask's bounding box only, with the principal point moved to match: a
+    voxel that projects outside the box would meet masked-out (zero) depth in the full image, so the result
+    is the same, while an object's integration costs its own pixels rather than the whole image's.
+    """
     o3d, o3c = _o3d()
-    K = o3c.Tensor(intr.K, o3c.float64)
     # blocks of 8^3 voxels: enough for the largest surface area one view sees, times the truncation band
     area = max((float(np.sum((v.depth[m] / intr.fx) * (v.depth[m] / intr.fy))) for v, m in zip(views, masks,
                                                                                                 strict=True)),
@@ -63,9 +88,17 @@ def tsdf_fuse(views: list[View], masks: list[np.ndarray], intr: Intrinsics, voxe
     for view, m in zip(views, masks, strict=True):
         if m.sum() < 10:
             continue
-        d = np.where(m, view.depth, 0).astype(np.float32)
+        rs, cs = _crop(m, pad=4)
+        # Open3D finds the blocks to allocate from every STRIDE-th pixel (rows and columns) of the depth image:
+        # the box starts on that lattice so the same pixels are sampled as in the whole image
+        rs, cs = slice(rs.start - rs.start % _STRIDE, rs.stop), slice(cs.start - cs.start % _STRIDE, cs.stop)
+        d = np.where(m[rs, cs], view.depth[rs, cs], 0).astype(np.float32)
+        Kc = intr.K.astype(np.float64).copy()
+        Kc[0, 2] -= cs.start
+        Kc[1, 2] -= rs.start
+        K = o3c.Tensor(Kc, o3c.float64)
         di = o3d.t.geometry.Image(o3c.Tensor(d))
-        ci = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(view.rgb, np.float32) / 255.0))
+        ci = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(view.rgb[rs, cs], np.float32) / 255.0))
         ex = o3c.Tensor(np.linalg.inv(view.pose), o3c.float64)
         try:
             fr = vbg.compute_unique_block_coordinates(di, K, ex, 1.0, depth_max, trunc_voxel_multiplier=4.0)
@@ -98,13 +131,9 @@ def tsdf_fuse(views: list[View], masks: list[np.ndarray], intr: Intrinsics, voxe
 
 def _clean(f: Fused, min_share: float = 0.05) -> Fused:
     """Drop small floating pieces (mixed pixels at silhouettes) and unreferenced vertices."""
-    o3d, _ = _o3d()
     if len(f.triangles) == 0:
         return f
-    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(f.vertices.astype(np.float64)),
-                                  o3d.utility.Vector3iVector(f.triangles))
-    tri_cl, counts, _ = m.cluster_connected_triangles()
-    tri_cl, counts = np.asarray(tri_cl), np.asarray(counts)
+    tri_cl, counts = triangle_clusters(f.triangles, len(f.vertices))
     keep_cl = counts >= max(20, min_share * counts.max())
     keep_t = keep_cl[tri_cl]
     t = f.triangles[keep_t]
@@ -118,6 +147,25 @@ def _clean(f: Fused, min_share: float = 0.05) -> Fused:
     return Fused(f.vertices[used], remap[t].astype(np.int32), f.colors[used], nrm.astype(np.float32))
 
 
+def triangle_clusters(triangles: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """(cluster of each triangle, triangles per cluster): triangles sharing an edge are connected (what
+    Open3D's ``cluster_connected_triangles`` computes), as sparse connected components."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    t = np.asarray(triangles, np.int64)
+    n = len(t)
+    e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
+    key = e[:, 0] * n_vertices + e[:, 1]
+    tri = np.tile(np.arange(n), 3)
+    order = np.argsort(key, kind="stable")
+    key, tri = key[order], tri[order]
+    same = np.flatnonzero(key[1:] == key[:-1])  # consecutive triangles on one edge (a chain where several do)
+    g = coo_matrix((np.ones(len(same), np.int8), (tri[same], tri[same + 1])), shape=(n, n))
+    _, cl = connected_components(g, directed=False)
+    return cl, np.bincount(cl)
+
+
 def _grid(lo: np.ndarray, hi: np.ndarray, voxel: float, max_voxels: int = 6_000_000) -> tuple[np.ndarray, float, tuple]:
     vs = voxel
     while True:
@@ -128,8 +176,13 @@ def _grid(lo: np.ndarray, hi: np.ndarray, voxel: float, max_voxels: int = 6_000_
 
 
 def _centres(lo: np.ndarray, vs: float, dims: tuple) -> np.ndarray:
-    axes = [lo[d] + vs * np.arange(dims[d]) for d in range(3)]
-    return np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3).astype(np.float32)
+    """(X*Y*Z, 3) float32 voxel centres in C order, each axis broadcast into place (no float64 meshgrid)."""
+    out = np.empty((*dims, 3), np.float32)
+    for d in range(3):
+        shape = [1, 1, 1]
+        shape[d] = -1
+        out[..., d] = (lo[d] + vs * np.arange(dims[d])).astype(np.float32).reshape(shape)
+    return out.reshape(-1, 3)
 
 
 def carve(centres: np.ndarray, views: list[View], labels: list[np.ndarray], oid: int, intr: Intrinsics,
@@ -138,23 +191,34 @@ def carve(centres: np.ndarray, views: list[View], labels: list[np.ndarray], oid:
     free = np.zeros(len(centres), bool)
     seen = np.zeros(len(centres), bool)
     h, w = labels[0].shape
+    # a voxel found free stays free whatever later views say, so each view only looks at the voxels still open
+    alive = np.arange(len(centres))
+    c = np.ascontiguousarray(centres, np.float32)
     for view, lab in zip(views, labels, strict=True):
+        if not len(alive):
+            break
         w2c = np.linalg.inv(view.pose)
-        pc = centres @ w2c[:3, :3].T.astype(np.float32) + w2c[:3, 3].astype(np.float32)
+        pc = c @ w2c[:3, :3].T.astype(np.float32) + w2c[:3, 3].astype(np.float32)
         z = pc[:, 2]
         front = z > 1e-3
-        zs = np.where(front, z, 1.0)
-        u = np.round(intr.fx * pc[:, 0] / zs + intr.cx).astype(np.int64)
-        v = np.round(intr.fy * pc[:, 1] / zs + intr.cy).astype(np.int64)
-        ins = front & (u >= 0) & (u < w) & (v >= 0) & (v < h)
-        ui, vi = np.where(ins, u, 0), np.where(ins, v, 0)
-        d = view.depth[vi, ui]
-        L = lab[vi, ui]
-        has = ins & (d > 0)
-        r = d - z
-        free |= has & (r > tol)  # the ray passed through: empty
-        free |= has & (np.abs(r) <= tol) & (L != oid)  # someone else's surface
-        seen |= has & (L == oid) & (r <= tol)  # on or behind this object's surface
+        zs = np.where(front, z, np.float32(1.0))
+        u = np.round(intr.fx * pc[:, 0] / zs + intr.cx)
+        v = np.round(intr.fy * pc[:, 1] / zs + intr.cy)
+        k = np.flatnonzero(front & (u >= 0) & (u < w) & (v >= 0) & (v < h))
+        if len(k):
+            pix = v[k].astype(np.int64) * w + u[k].astype(np.int64)
+            d = view.depth.ravel()[pix]
+            own = lab.ravel()[pix] == oid
+            has = d > 0
+            r = d - z[k]
+            # the ray passed through (empty), or someone else's surface is there
+            gone = has & ((r > tol) | ((np.abs(r) <= tol) & ~own))
+            seen[alive[k]] |= has & own & (r <= tol)  # on or behind this object's surface
+            free[alive[k[gone]]] = True
+            if gone.any():
+                still = np.ones(len(alive), bool)
+                still[k[gone]] = False
+                alive, c = alive[still], c[still]
     return seen & ~free
 
 
@@ -194,7 +258,9 @@ def object_field(f: Fused, pts: np.ndarray, views: list[View], labels: list[np.n
     lo, vs, dims = _grid(allp.min(0) - margin, allp.max(0) + margin, vs, 3_000_000)
     c = _centres(lo, vs, dims)
     tol = max(1.0 * vs, 2.5 * support.sigma, 0.003)
-    occ = carve(c, views, labels, oid, intr, tol) & (support.height(c) > 0)
+    above = support.height(c) > 0
+    occ = np.zeros(len(c), bool)
+    occ[above] = carve(c[above], views, labels, oid, intr, tol)  # nothing below the support is the object's
     if len(views) == 1:  # one view leaves the inside of a bowl or mug behind its near wall uncarved
         occ &= ~open_interior(c, views[0], labels[0] == oid, support, vs)
     dist = surface_distance(f, pts, c, vs)
@@ -257,9 +323,13 @@ def support_field(support: Support, bg_points: np.ndarray, lo: np.ndarray, hi: n
     lo, vs, dims = _grid(lo, hi, cfg.voxel_size, 2_500_000)
     c = _centres(lo, vs, dims)
     h = support.height(c)
-    inside_table = points_in_hull(support.to_plane2d(c), support.hull, margin=0.01) if len(support.hull) >= 3 \
-        else np.ones(len(c), bool)
-    sd = np.where(inside_table, h, np.maximum(np.abs(h), FAR * 0.1)).astype(np.float32)
+    sd = h.astype(np.float32)
+    if len(support.hull) >= 3:
+        # beyond the table's extent the half-space is cut off: |h|, at least 0.1 m. From 0.1 m up both are h,
+        # so only the voxels below need the (costly) polygon test
+        low = np.flatnonzero(h < FAR * 0.1)
+        out = ~points_in_hull(support.to_plane2d(c[low]), support.hull, margin=0.01, many=len(c) > 20000)
+        sd[low[out]] = np.maximum(np.abs(h[low[out]]), FAR * 0.1)
     elev = bg_points[support.height(bg_points) > support.raised] if len(bg_points) else bg_points
     if len(elev):
         idx = np.floor((elev - lo) / vs + 0.5).astype(np.int64)

@@ -49,25 +49,27 @@ def point_map(depth: np.ndarray, intr: Intrinsics) -> np.ndarray:
     return np.stack([u[None, :] * z, v[:, None] * z, z], axis=-1)
 
 
-def normal_map(pc: np.ndarray, valid: np.ndarray, k: int) -> np.ndarray:
+def normal_map(ch: np.ndarray, valid: np.ndarray, k: int) -> np.ndarray:
     """Camera-frame normals from central differences over +-k pixels; 0 where a neighbour is missing.
 
-    Normals are flipped to face the camera (n . p < 0).
+    Normals are flipped to face the camera (n . p < 0). ``ch`` is the point map as (3, H, W) channels, so that
+    every step is arithmetic on contiguous images; the result is (H, W, 3).
     """
     h, w = valid.shape
-    n = np.zeros_like(pc)
+    n = np.zeros((h, w, 3), np.float32)
     if h <= 2 * k or w <= 2 * k:
         return n
-    dx = pc[k:-k, 2 * k:] - pc[k:-k, :-2 * k]
-    dy = pc[2 * k:, k:-k] - pc[:-2 * k, k:-k]
+    dx = ch[:, k:-k, 2 * k:] - ch[:, k:-k, :-2 * k]
+    dy = ch[:, 2 * k:, k:-k] - ch[:, :-2 * k, k:-k]
     ok = valid[k:-k, 2 * k:] & valid[k:-k, :-2 * k] & valid[2 * k:, k:-k] & valid[:-2 * k, k:-k] & valid[k:-k, k:-k]
-    c = np.cross(dx, dy)
-    norm = np.linalg.norm(c, axis=-1, keepdims=True)
-    c = c / np.maximum(norm, 1e-12)
-    flip = np.sum(c * pc[k:-k, k:-k], axis=-1) > 0
-    c[flip] *= -1
-    c[~ok] = 0
-    n[k:-k, k:-k] = c
+    # the cross product dx x dy, component by component (np.cross's formula)
+    c = np.stack([dx[1] * dy[2] - dx[2] * dy[1], dx[2] * dy[0] - dx[0] * dy[2], dx[0] * dy[1] - dx[1] * dy[0]])
+    c /= np.maximum(np.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]), 1e-12)
+    # face the camera (flip where n . p > 0) and 0 where a neighbour is missing, in one pass
+    mid = ch[:, k:-k, k:-k]
+    flip = c[0] * mid[0] + c[1] * mid[1] + c[2] * mid[2] > 0
+    c *= np.where(ok, np.where(flip, np.float32(-1), np.float32(1)), np.float32(0))
+    n[k:-k, k:-k] = np.moveaxis(c, 0, -1)
     return n
 
 
@@ -125,22 +127,26 @@ def make_view(index: int, rgb: np.ndarray, depth: np.ndarray, pose: np.ndarray, 
     k = max(1, int(round(intr.width / 320)))
     # smooth the point map over valid pixels for normals only (sensor noise and 1 mm quantisation)
     wsum = ndimage.uniform_filter(valid.astype(np.float32), 2 * k + 1)
-    pcs = np.stack([ndimage.uniform_filter(pc[..., i] * valid, 2 * k + 1) for i in range(3)], -1)
-    pcs = pcs / np.maximum(wsum, 1e-6)[..., None]
+    den = np.maximum(wsum, 1e-6)
+    pcs = np.stack([ndimage.uniform_filter(pc[..., i] * valid, 2 * k + 1) / den for i in range(3)])
     nc = normal_map(pcs, valid & (wsum > 0.99), k)
     R, t = pose[:3, :3].astype(np.float32), pose[:3, 3].astype(np.float32)
-    pw = pc @ R.T + t
+    pw = pc @ R.T
+    pw += t
     nw = nc @ R.T
-    return View(index, rgb, depth, pose, pw.astype(np.float32), nw.astype(np.float32), valid)
+    return View(index, rgb, depth, pose, pw.astype(np.float32, copy=False), nw.astype(np.float32, copy=False), valid)
 
 
 # ------------------------------------------------------------------ planes
 
 
 def fit_plane_lsq(pts: np.ndarray) -> np.ndarray:
+    """Least-squares plane: the normal is the scatter matrix's least eigenvector (the smallest singular
+    vector of the centred points, from a 3x3 eigenproblem instead of an SVD of all N points)."""
     c = pts.mean(0)
-    _, _, vt = np.linalg.svd(pts - c, full_matrices=False)
-    n = vt[-1]
+    q = pts - c
+    _, vec = np.linalg.eigh((q.T @ q).astype(np.float64))
+    n = vec[:, 0].astype(pts.dtype)
     return np.append(n, -n @ c)
 
 
@@ -247,11 +253,16 @@ class Support:
         return bg
 
 
-def points_in_hull(p: np.ndarray, hull: np.ndarray, margin: float = 0.0) -> np.ndarray:
-    """(N,) whether 2-D points lie inside a convex polygon (counter-clockwise), grown by ``margin``."""
+def points_in_hull(p: np.ndarray, hull: np.ndarray, margin: float = 0.0, many: bool | None = None) -> np.ndarray:
+    """(N,) whether 2-D points lie inside a convex polygon (counter-clockwise), grown by ``margin``.
+
+    ``many`` (default: more than 20,000 points) picks shapely's test, whose margin rounds the corners, over
+    the edge-by-edge one, whose margin does not; a caller testing part of a larger set passes the set's."""
     if len(hull) < 3:
         return np.zeros(len(p), bool)
-    if len(p) > 20000:  # many points: shapely's vectorised test is much faster than edge-by-edge numpy
+    if many is None:
+        many = len(p) > 20000
+    if many:  # shapely's vectorised test is much faster than edge-by-edge numpy
         import shapely
 
         poly = shapely.Polygon(hull)
@@ -283,7 +294,7 @@ def _largest_component(mask: np.ndarray) -> np.ndarray:
     lab, n = ndimage.label(mask)
     if n <= 1:
         return mask
-    sizes = ndimage.sum(mask, lab, index=np.arange(1, n + 1))
+    sizes = np.bincount(lab.ravel(), minlength=n + 1)[1:]  # pixels per component (ndimage.sum's, faster)
     return lab == (1 + int(np.argmax(sizes)))
 
 
@@ -342,8 +353,11 @@ def extend_table_hull(views: list[View], support: Support, per_view: int = 20000
         on = _largest_component(v.valid & (np.abs(h) < support.thr) & ((v.normals @ n) > 0.9))
         if on.sum() < 500:
             continue
-        p2 = support.to_plane2d(v.points[on])
-        parts.append(p2[:: max(1, len(p2) // per_view)].astype(np.float64))
+        idx = np.flatnonzero(on)
+        p2 = support.to_plane2d(v.points.reshape(-1, 3)[idx[:: max(1, len(idx) // per_view)]]).astype(np.float64)
+        # the hull of the union is the hull of the views' hulls: each view is reduced to its own first
+        hv, _ = convex_hull_2d(p2)
+        parts.append(hv if len(hv) >= 3 else p2)
     if parts:
         hull, _ = convex_hull_2d(np.concatenate(parts))
         if len(hull) >= 3:

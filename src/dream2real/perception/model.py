@@ -210,7 +210,9 @@ class ObjectModel:
         return arrs
 
     def save(self, folder: Path, stem: str) -> None:
-        np.savez_compressed(folder / f"{stem}.npz", **self._arrays())
+        # uncompressed: the arrays are float32 fields and points, which zlib shrinks little and slowly (most of
+        # a model's save time); np.load reads either kind, so models saved compressed still load
+        np.savez(folder / f"{stem}.npz", **self._arrays())
         _write_ply(folder / f"{stem}.ply", self.mesh_vertices, self.mesh_triangles, self.mesh_colors)
 
     @classmethod

@@ -6,6 +6,7 @@ import hashlib
 import json
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +51,7 @@ def build_scene_model(scan: Scan, cfg: PerceptionConfig | None = None) -> SceneM
     from dream2real.perception.describe import describe_objects
     from dream2real.perception.fusion import build_object, build_support
     from dream2real.perception.geometry import (
+        View,
         extend_table_hull,
         find_support,
         make_view,
@@ -71,14 +73,20 @@ def build_scene_model(scan: Scan, cfg: PerceptionConfig | None = None) -> SceneM
     labeler, label_name = make_labeler(cfg, scan)
 
     idx = select_views(scan.num_views, cfg)
-    views = []
-    for i in progress(idx, desc="reading views", total=len(idx)):
+
+    def read(i: int) -> tuple[View, float]:
         raw = scan.depth(i)
-        holes = float(np.mean(~(raw > 0)))
-        v = make_view(i, scan.rgb(i), raw, scan.poses[i], intr)
-        if holes > 0.5:
-            warn(f"view {i}: {holes:.0%} of the depth image has no reading; its geometry will be sparse", notes)
-        views.append(v)
+        return make_view(i, scan.rgb(i), raw, scan.poses[i], intr), float(np.mean(~(raw > 0)))
+
+    views = []
+    # views are independent: two threads decode and prepare them (PNG decoding and numpy's large array
+    # operations release the GIL); map keeps the scan's order, so the result does not depend on the threads
+    with ThreadPoolExecutor(max_workers=2 if len(idx) > 1 else 1) as pool:
+        for v, holes in progress(pool.map(read, idx), desc="reading views", total=len(idx)):
+            if holes > 0.5:
+                warn(f"view {v.index}: {holes:.0%} of the depth image has no reading; its geometry will be "
+                     "sparse", notes)
+            views.append(v)
     timings["read"] = time.perf_counter() - t0
 
     t = time.perf_counter()
@@ -305,6 +313,6 @@ def save_overview(model: SceneModel, scan: Scan, path: Path) -> Path:
     from dream2real.utils.io import replace_file
 
     buf = io.BytesIO()
-    overview_image(model, scan.rgb(0)).save(buf, format="PNG")
+    overview_image(model, scan.rgb(0)).save(buf, format="PNG", compress_level=1)  # (a preview: fast, not small)
     replace_file(Path(path), buf.getvalue())  # `name` redraws it in a model folder in use
     return path

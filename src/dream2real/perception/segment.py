@@ -20,7 +20,7 @@ from scipy.sparse.csgraph import connected_components
 from dream2real.errors import ScanError, WeightsNotFoundError
 from dream2real.perception.config import PerceptionConfig
 from dream2real.perception.fragments import refine_objects
-from dream2real.perception.geometry import Support, View, edges_blurred, points_in_hull, shift
+from dream2real.perception.geometry import Support, View, edges_blurred, points_in_hull
 from dream2real.registry import Registry
 from dream2real.scan.camera import Intrinsics
 from dream2real.scan.format import Scan
@@ -50,8 +50,51 @@ def foreground(view: View, support: Support) -> np.ndarray:
     return view.valid & ~support.background_mask(view)
 
 
+def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return np.sum(x * y, axis=-1)
+
+
+class _Pairs:
+    """The neighbouring pixel pairs (a, b = a one pixel down or right) where both are foreground, as flat
+    pixel indices, with the pixel ``o`` steps further out on either side: wrapped round the image like
+    ``np.roll`` (``rolled``) or held at the border like :func:`~dream2real.perception.geometry.shift`
+    (``held``). Every link test gathers only these pixels, a fraction of the image."""
+
+    def __init__(self, fg: np.ndarray, axis: int) -> None:
+        h, w = fg.shape
+        self.h, self.w, self.axis = h, w, axis
+        if axis == 1:
+            both = fg[:, :-1] & fg[:, 1:]
+        else:
+            both = fg[:-1] & fg[1:]
+        self.both = both
+        ya, xa = np.nonzero(both)
+        self.ya, self.xa = ya, xa
+        self.yb, self.xb = (ya, xa + 1) if axis == 1 else (ya + 1, xa)
+        self.ia, self.ib = ya * w + xa, self.yb * w + self.xb
+
+    def rolled(self, o: int) -> tuple[np.ndarray, np.ndarray]:
+        """Flat indices of ``np.roll(x, o)[a]`` and ``np.roll(x, -o)[b]``."""
+        if self.axis == 1:
+            return self.ya * self.w + (self.xa - o) % self.w, self.yb * self.w + (self.xb + o) % self.w
+        return ((self.ya - o) % self.h) * self.w + self.xa, ((self.yb + o) % self.h) * self.w + self.xb
+
+    def held(self, o: int) -> tuple[np.ndarray, np.ndarray]:
+        """Flat indices of ``shift(x, o)[a]`` and ``shift(x, -o)[b]`` (edges repeated)."""
+        if self.axis == 1:
+            return (self.ya * self.w + np.clip(self.xa - o, 0, self.w - 1),
+                    self.yb * self.w + np.clip(self.xb + o, 0, self.w - 1))
+        return (np.clip(self.ya - o, 0, self.h - 1) * self.w + self.xa,
+                np.clip(self.yb + o, 0, self.h - 1) * self.w + self.xb)
+
+    def image(self, keep: np.ndarray) -> np.ndarray:
+        out = np.zeros(self.both.shape, bool)
+        out[self.ya, self.xa] = keep
+        return out
+
+
 def links(view: View, fg: np.ndarray, intr: Intrinsics, colour_split: float,
-          up: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+          up: np.ndarray | None = None, blurred: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Which neighbouring foreground pixels belong together: (H-1, W) down links and (H, W-1) right links.
 
     A link is cut at a depth jump and at a concave crease with a colour change. Two
@@ -59,55 +102,52 @@ def links(view: View, fg: np.ndarray, intr: Intrinsics, colour_split: float,
     only when the colour changes too keeps striped or textured objects and the inner
     corners of open boxes in one piece. Where the sensor blurs depth edges (real
     cameras), the edges are also looked for beyond the blur (:func:`_blurred_cuts`).
+    Only pairs of foreground pixels are tested (gathered by :class:`_Pairs`): every other link is cut.
+    ``blurred``: :func:`~dream2real.perception.geometry.edges_blurred` of the view, when already known.
     """
     h, w = fg.shape
-    P, N = view.points, view.normals
+    P, N = view.points.reshape(-1, 3), view.normals.reshape(-1, 3)
     k = max(1, int(round(w / 320)))
-    col = ndimage.uniform_filter(view.rgb.astype(np.float32) / 255.0, size=(3, 3, 1))
-    z = np.where(view.valid, view.depth, 1.0)
-    blurred = edges_blurred(view.depth)
+    col = ndimage.uniform_filter(view.rgb.astype(np.float32) / 255.0, size=(3, 3, 1)).reshape(-1, 3)
+    z = np.where(view.valid, view.depth, 1.0).reshape(-1)
+    blurred = edges_blurred(view.depth) if blurred is None else blurred
+    upf = up.astype(np.float32) if up is not None else None
     out = []
     for axis in (0, 1):  # down and right neighbours
-        if axis == 1:
-            a, b = (slice(None), slice(0, w - 1)), (slice(None), slice(1, w))
-        else:
-            a, b = (slice(0, h - 1), slice(None)), (slice(1, h), slice(None))
-        both = fg[a] & fg[b]
-        d = np.linalg.norm(P[a] - P[b], axis=-1)
-        foot = z[a] / intr.fx  # one pixel's footprint at that range
+        pr = _Pairs(fg, axis)
+        Pa, Pb = P[pr.ia], P[pr.ib]
+        d = np.linalg.norm(Pa - Pb, axis=-1)
+        foot = z[pr.ia] / intr.fx  # one pixel's footprint at that range
         # allowed jump: a few pixel footprints (grazing surfaces stretch them), at least 5 mm
         tau = np.maximum(0.005, 4.0 * foot)
-        keep = both & (d < tau)
+        keep = d < tau
         if blurred:
-            keep &= ~_blurred_cuts(view.depth, col, d, tau, foot, axis, a, b, k, colour_split)
+            keep &= ~_blurred_cuts(view.depth.reshape(-1), col, d, tau, foot, pr, k, colour_split)
         # a wall seen nearly edge-on from above (a box's outer face) has its pixels further apart than tau, which
         # would slice it into one-pixel bands: such a link stays (up to 3 tau) when it runs up the wall in both
         # pixels' tangent planes and their normals agree and lie across ``up``
-        e = (P[b] - P[a]) / np.maximum(d, 1e-9)[..., None]
-        na, nb = N[a], N[b]
-        steep = (np.abs(np.sum(na * e, -1)) < 0.25) & (np.abs(np.sum(nb * e, -1)) < 0.25) \
-            & (np.sum(na * nb, -1) > 0.9)
-        if up is not None:
-            upf = up.astype(np.float32)
+        e = (Pb - Pa) / np.maximum(d, 1e-9)[..., None]
+        na, nb = N[pr.ia], N[pr.ib]
+        steep = (np.abs(_dot(na, e)) < 0.25) & (np.abs(_dot(nb, e)) < 0.25) & (_dot(na, nb) > 0.9)
+        if upf is not None:
             steep &= (np.abs(e @ upf) > 0.8) & (np.abs(na @ upf) < 0.3) & (np.abs(nb @ upf) < 0.3)
-        keep |= both & steep & (d < 3.0 * tau)
+        keep |= steep & (d < 3.0 * tau)
         # samples k and 2k pixels to either side of the edge (the normals are smoothed over +-k, which can
         # blur a crease at k): a concave crease (LCCP's criterion: (na - nb) . (pa - pb) < 0) with a colour
         # change is where two objects meet; convex edges (a can's rim) stay joined whatever the colour
         for o in (k, 2 * k):
-            na, nb = np.roll(N, o, axis=axis)[a], np.roll(N, -o, axis=axis)[b]
-            pa, pb = np.roll(P, o, axis=axis)[a], np.roll(P, -o, axis=axis)[b]
-            crease = (np.sum(na * nb, axis=-1) < 0.9) & (np.sum((na - nb) * (pa - pb), axis=-1) < 0) \
+            ra, rb = pr.rolled(o)
+            na, nb = N[ra], N[rb]
+            crease = (_dot(na, nb) < 0.9) & (_dot(na - nb, P[ra] - P[rb]) < 0) \
                 & (np.abs(na).sum(-1) > 0) & (np.abs(nb).sum(-1) > 0)
-            cdiff = np.linalg.norm(np.roll(col, o, axis=axis)[a] - np.roll(col, -o, axis=axis)[b], axis=-1) \
-                > colour_split
+            cdiff = np.linalg.norm(col[ra] - col[rb], axis=-1) > colour_split
             keep &= ~(crease & cdiff)
-        out.append(keep)
+        out.append(pr.image(keep))
     return out[0], out[1]
 
 
-def _blurred_cuts(depth: np.ndarray, col: np.ndarray, d: np.ndarray, tau: np.ndarray, foot: np.ndarray, axis: int,
-                  a: tuple[slice, slice], b: tuple[slice, slice], k: int, colour_split: float) -> np.ndarray:
+def _blurred_cuts(depth: np.ndarray, col: np.ndarray, d: np.ndarray, tau: np.ndarray, foot: np.ndarray,
+                  pr: _Pairs, k: int, colour_split: float) -> np.ndarray:
     """Links to cut where a real sensor smears an object's edge into what lies behind or under it.
 
     Stereo and time-of-flight depth ramps over several pixels across an occlusion and
@@ -117,18 +157,19 @@ def _blurred_cuts(depth: np.ndarray, col: np.ndarray, d: np.ndarray, tau: np.nda
     the link, are far apart though they run parallel) or turn away from the camera (a
     concave crease, cut where the colour changes too). A short step with a colour
     change is cut as well. Planes, convex edges and curved surfaces pass.
+    (``depth`` and ``col`` are flat; the rest are per pair of ``pr``.)
     """
     z = depth.astype(np.float32)
-    out = np.zeros(d.shape, bool)
-    cq = np.linalg.norm(shift(col, k, axis)[a] - shift(col, -k, axis)[b], axis=-1)
-    out |= (d > 0.5 * tau) & (cq > colour_split)
+    ha, hb = pr.held(k)
+    cq = np.linalg.norm(col[ha] - col[hb], axis=-1)
+    out = (d > 0.5 * tau) & (cq > colour_split)
     for s, conc in ((2 * k, False), (3 * k, True)):
-        za, zaa = shift(z, s, axis)[a], shift(z, 2 * s, axis)[a]
-        zb, zbb = shift(z, -s, axis)[b], shift(z, -2 * s, axis)[b]
+        (ia, ib), (iaa, ibb) = pr.held(s), pr.held(2 * s)
+        za, zaa, zb, zbb = z[ia], z[iaa], z[ib], z[ibb]
         ok = (za > 0) & (zaa > 0) & (zb > 0) & (zbb > 0)
         ga, gb = (za - zaa) / s, (zbb - zb) / s  # depth slopes per pixel on either side
         if conc:
-            cs = np.linalg.norm(shift(col, s, axis)[a] - shift(col, -s, axis)[b], axis=-1)
+            cs = np.linalg.norm(col[ia] - col[ib], axis=-1)
             out |= ok & (gb - ga < -0.5 * foot) & (cs > colour_split)
         else:
             f = s + 0.5
@@ -138,10 +179,10 @@ def _blurred_cuts(depth: np.ndarray, col: np.ndarray, d: np.ndarray, tau: np.nda
 
 
 def cluster(view: View, fg: np.ndarray, intr: Intrinsics, colour_split: float,
-            up: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+            up: np.ndarray | None = None, blurred: bool | None = None) -> tuple[np.ndarray, int]:
     """Connected components of foreground pixels over :func:`links`."""
     h, w = fg.shape
-    down, right = links(view, fg, intr, colour_split, up)
+    down, right = links(view, fg, intr, colour_split, up, blurred)
     idx = np.arange(h * w).reshape(h, w)
     r = np.concatenate([idx[:-1][down], idx[:, :-1][right]])
     c = np.concatenate([idx[1:][down], idx[:, 1:][right]])
@@ -165,21 +206,25 @@ def merge_parts(view: View, lab: np.ndarray, fx: float, ratio: float = 0.35, gap
     counts = np.bincount(lab.ravel())
     counts[0] = 0
     order = np.argsort(counts)  # smallest first, so chains of parts collapse
+    # each cluster's bounding box, kept up to date as clusters absorb others: every per-cluster mask below is
+    # taken within its box, not over the whole image
     sl = ndimage.find_objects(lab)
+    boxes: list[tuple[slice, slice] | None] = [None, *sl]
     h, w = lab.shape
     kpx = max(1, int(round(w / 320)))  # pixels per 320-px-wide pixel: "one or two pixels" at any resolution
     extent: dict[int, float] = {}
 
     def too_big(t: int) -> bool:  # scene structure (a shelf) takes no parts: a bottle on it is no handle
         if t not in extent:
-            p = view.points[lab == t]
+            bt = boxes[t]
+            p = view.points[bt][lab[bt] == t] if bt is not None else np.zeros((0, 3), np.float32)
             extent[t] = float(np.ptp(p, axis=0).max()) if len(p) else 0.0
         return extent[t] > max_size
 
     for cid in order:
         if cid == 0 or counts[cid] == 0 or sl[cid - 1] is None:
             continue
-        ys, xs = sl[cid - 1]
+        ys, xs = sl[cid - 1]  # (the box it had before absorbing parts: the window the rules were tuned on)
         y0, y1 = max(0, ys.start - 3), min(h, ys.stop + 3)
         x0, x1 = max(0, xs.start - 3), min(w, xs.stop + 3)
         sub = lab[y0:y1, x0:x1]
@@ -205,7 +250,7 @@ def merge_parts(view: View, lab: np.ndarray, fx: float, ratio: float = 0.35, gap
             best = min(objs, key=objs.get) if objs and min(objs.values()) < 0.025 else \
                 (min(dist, key=dist.get) if dist else 0)
             if best and dist[best] < 0.05:
-                _absorb(lab, counts, extent, cid, best)
+                _absorb(lab, counts, extent, boxes, cid, best)
             continue
         t = int(np.argmax(nb * (counts[: len(nb)] * ratio > counts[cid])))
         if t == 0 or nb[t] == 0 or counts[t] * ratio <= counts[cid] or too_big(t):
@@ -226,12 +271,18 @@ def merge_parts(view: View, lab: np.ndarray, fx: float, ratio: float = 0.35, gap
                 dp, _ = cKDTree(P[sub == t]).query(P[m], k=1)
                 part = float(np.median(dp)) < 0.015 and float(np.percentile(dp, 90)) < 0.03
         if joined or part:
-            _absorb(lab, counts, extent, cid, t)
+            _absorb(lab, counts, extent, boxes, cid, t)
     return lab
 
 
-def _absorb(lab: np.ndarray, counts: np.ndarray, extent: dict[int, float], cid: int, t: int) -> None:
-    lab[lab == cid] = t
+def _absorb(lab: np.ndarray, counts: np.ndarray, extent: dict[int, float],
+            boxes: list[tuple[slice, slice] | None], cid: int, t: int) -> None:
+    bc, bt = boxes[cid], boxes[t]
+    sub = lab[bc]
+    sub[sub == cid] = t
+    boxes[t] = bc if bt is None else tuple(slice(min(a.start, b.start), max(a.stop, b.stop))
+                                           for a, b in zip(bc, bt, strict=True))
+    boxes[cid] = None
     extent.pop(t, None)
     counts[t] += counts[cid]
     counts[cid] = 0
@@ -242,7 +293,8 @@ def split_components(view: View, support: Support, intr: Intrinsics, cfg: Percep
     """Cluster a view's foreground and sort the clusters into objects, structure and noise."""
     if fg is None:
         fg = foreground(view, support)
-    lab, _ = cluster(view, fg, intr, cfg.colour_split, support.plane[:3])
+    blurred = edges_blurred(view.depth)  # (once: the links and the clean-up both ask)
+    lab, _ = cluster(view, fg, intr, cfg.colour_split, support.plane[:3], blurred)
     h, w = fg.shape
     # renumber compactly, drop specks, then fold small parts into what they hang on
     flat = lab.ravel()
@@ -303,7 +355,7 @@ def split_components(view: View, support: Support, intr: Intrinsics, cfg: Percep
         k += 1
         out[lab == cid] = k
         border.append(bool(on_border[n]))
-    out, groups = refine_objects(view, support, out, edges_blurred(view.depth))
+    out, groups = refine_objects(view, support, out, blurred)
     return Segmentation(out, structure, [any(border[g - 1] for g in grp) for grp in groups])
 
 

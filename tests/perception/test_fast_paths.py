@@ -1,0 +1,64 @@
+"""The faster forms of perception's building blocks give what the direct forms give (speed issue, part 1)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from dream2real.perception.associate import voxel_down
+from dream2real.perception.fusion import Fused, erode, triangle_clusters, tsdf_fuse
+from dream2real.perception.geometry import View, make_view
+from dream2real.scan.camera import Intrinsics
+from tests.perception.conftest import synthetic_frame
+
+
+def test_voxel_down_keeps_the_points_np_unique_by_rows_keeps():
+    rng = np.random.default_rng(3)
+    pts = (rng.random((5000, 3)) * [0.6, 0.4, 0.2] - [0.3, 0.1, 0.05]).astype(np.float32)
+    cols = rng.random((5000, 3)).astype(np.float32)
+    _, idx = np.unique(np.floor(pts / 0.01).astype(np.int64), axis=0, return_index=True)
+    p, c = voxel_down(pts, 0.01, cols)
+    assert np.array_equal(p, pts[idx]) and np.array_equal(c, cols[idx])
+
+
+def test_erosion_in_the_mask_box_equals_erosion_of_the_image():
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        m = np.zeros((60, 80), bool)
+        y, x = rng.integers(-5, 60), rng.integers(-5, 80)
+        m[max(0, y):y + rng.integers(2, 30), max(0, x):x + rng.integers(2, 30)] = True
+        m &= rng.random(m.shape) > 0.05
+        for px in (1, 2, 3):
+            assert np.array_equal(erode(m, px), ndimage.binary_erosion(m, iterations=px))
+
+
+def test_triangle_clusters_join_triangles_sharing_an_edge_only():
+    # two triangles sharing an edge, one touching them at a vertex only, one apart
+    tri = np.array([[0, 1, 2], [1, 2, 3], [3, 4, 5], [6, 7, 8]])
+    cl, counts = triangle_clusters(tri, 9)
+    assert cl[0] == cl[1] and len({cl[0], cl[2], cl[3]}) == 3
+    assert sorted(counts.tolist()) == [1, 1, 2]
+
+
+def _full_image_fuse(views: list[View], masks: list[np.ndarray], intr: Intrinsics, voxel: float) -> Fused:
+    """tsdf_fuse with boxes as large as the image: what it computed before it cropped."""
+    import dream2real.perception.fusion as fusion
+
+    crop = fusion._crop
+    fusion._crop = lambda m, pad=1: (slice(0, m.shape[0]), slice(0, m.shape[1]))
+    try:
+        return tsdf_fuse(views, masks, intr, voxel)
+    finally:
+        fusion._crop = crop
+
+
+def test_fusing_from_the_mask_box_gives_the_mesh_of_the_whole_image():
+    rgb, depth, intr = synthetic_frame(160, 120, boxes=[(30, 40, 70, 80, 0.05), (95, 30, 130, 60, 0.03)])
+    view = make_view(0, rgb, depth, np.eye(4), intr)
+    for box in ((30, 40, 70, 80), (95, 30, 130, 60)):
+        m = np.zeros(depth.shape, bool)
+        m[box[1] + 2:box[3] - 2, box[0] + 2:box[2] - 2] = True
+        a = tsdf_fuse([view], [m], intr, 0.004)
+        b = _full_image_fuse([view], [m], intr, 0.004)
+        assert len(a.vertices) and len(a.vertices) == len(b.vertices)
+        assert np.allclose(np.sort(a.vertices, 0), np.sort(b.vertices, 0), atol=1e-4)
