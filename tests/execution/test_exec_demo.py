@@ -32,6 +32,12 @@ def test_a_failing_stage_is_a_clear_error_and_writes_nothing(tmp_path: Path, cap
     assert not (tmp_path / "d").exists() and not list(tmp_path.glob(".d*"))
 
 
+def test_bad_scan_size_is_refused_before_anything_is_written(tmp_path: Path, capsys):
+    assert main(["demo", "--out", str(tmp_path / "d"), "--width", "5"]) == 2
+    assert "between 16 and 4096 pixels" in capsys.readouterr().err
+    assert not (tmp_path / "d").exists()
+
+
 def test_demo_end_to_end_with_stand_in_stages(tmp_path: Path, capsys, monkeypatch):
     from dream2real.pipeline import Pipeline
 

@@ -229,14 +229,17 @@ class ClipScorer:
     def __init__(self, ctx: ScoringContext) -> None:
         os.environ.setdefault("HF_HUB_OFFLINE", "1")
         os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
-        import torch
-
         cfg = ctx.cfg
+        # a cheap look for weights before importing torch (about 1.5 s): "auto" then falls back at no cost
+        if not any(clip_weights_available(n) for n in ([cfg.clip.model] if cfg.clip.model
+                                                       else [CLIP_CPU_DEFAULT, CLIP_GPU_DEFAULT])):
+            raise _missing(cfg.clip.model or CLIP_CPU_DEFAULT)
         self.device = resolve_device(cfg.clip.device)
         name = cfg.clip.model or (CLIP_GPU_DEFAULT if self.device.startswith("cuda") else CLIP_CPU_DEFAULT)
         self.model_name = name
         if not clip_weights_available(name):
             raise _missing(name)
+        import torch
         try:
             from transformers import AutoModel, AutoTokenizer
 

@@ -182,13 +182,23 @@ class ClipModel:
     STD = np.array([0.26862954, 0.26130258, 0.27577711], np.float32)
 
     def __init__(self, name: str, device: str = "cpu") -> None:
+        from dream2real.imagination.scorers import clip_weights_available
+
         self.name, self.device = name, device
+        local = Path(name).expanduser()
+        # a cheap look first (a folder with a config, or a cached snapshot): without weights, "auto" falls back to
+        # basic names without paying for importing torch and transformers (about 3 s on a 2-core CPU)
+        if not clip_weights_available(name):
+            where = str(local) if local.is_dir() else f"{local} (not a folder) and the Hugging Face hub cache"
+            raise WeightsNotFoundError(
+                f"CLIP model {name!r} not found (looked in {where}); download it once with "
+                f"`huggingface-cli download {name}` on a machine with internet, or pass a local folder with "
+                "--clip-model PATH, or use --labels basic")
         try:
             import torch  # noqa: F401
             from transformers import AutoModel, AutoTokenizer
         except ImportError as exc:
             raise WeightsNotFoundError("the clip labeler needs transformers: pip install 'dream2real[clip]'") from exc
-        local = Path(name).expanduser()
         src = str(local) if local.is_dir() else name
         try:
             self.model = AutoModel.from_pretrained(src, local_files_only=True).eval().to(device)

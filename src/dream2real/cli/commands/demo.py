@@ -30,7 +30,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"what to do (default for shopping: {DEFAULT_INSTRUCTION['shopping']!r})")
     parser.add_argument("--scene", default="shopping", help="built-in scene name or scene file (default shopping)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default ./runs/demo-SCENE)")
-    parser.add_argument("--views", type=int, default=None, help="scan views (default 24, 8 with --fast)")
+    # the default scan is the benchmarks' (16 views at 480x360, where every figure of docs/RESULTS.md was measured)
+    parser.add_argument("--views", type=int, default=None, help="scan views (default 16, 8 with --fast)")
+    parser.add_argument("--width", type=int, default=None, help="scan image width (default 480, 320 with --fast)")
+    parser.add_argument("--height", type=int, default=None, help="scan image height (default 360, 240 with --fast)")
     parser.add_argument("--fast", action="store_true", help="fewer, smaller views and no shadows (a quick look)")
     parser.add_argument("--no-gif", action="store_true", help="do not record motion.gif")
     parser.add_argument("--overwrite", action="store_true", help="replace a non-empty output folder")
@@ -91,9 +94,12 @@ def run(args: argparse.Namespace) -> int:
     if not instruction:
         raise UserError(f"scene {scene.name!r} has no default instruction; give one, e.g. "
                         f"dream2real demo --scene {args.scene} \"put the ... inside the ...\"")
-    views = args.views if args.views is not None else (8 if args.fast else 24)
+    views = args.views if args.views is not None else (8 if args.fast else 16)
     if views < 1:
         raise UserError("--views must be at least 1")
+    size = (args.width or (320 if args.fast else 480), args.height or (240 if args.fast else 360))
+    if not all(16 <= v <= 4096 for v in size):
+        raise UserError(f"--width and --height must be between 16 and 4096 pixels, not {size[0]}x{size[1]}")
     out = args.out or Path("runs") / f"demo-{scene.name}"
     if args.out is None:
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -107,8 +113,7 @@ def run(args: argparse.Namespace) -> int:
     with atomic_output_dir(out, args.overwrite) as tmp:
         scan_dir, run_dir = tmp / "scan", tmp / "run"
         t0 = time.perf_counter()
-        _stage(f"1/5 scanning scene {scene.name!r} with {views} views ...")
-        size = (320, 240) if args.fast else (640, 480)
+        _stage(f"1/5 scanning scene {scene.name!r} with {views} views at {size[0]}x{size[1]} ...")
         scan_scene(scene, scan_dir, ScanConfig(views=views, width=size[0], height=size[1],
                                                render=RenderConfig(shadows=not args.fast)))
         _stage(f"    scan done in {time.perf_counter() - t0:.1f} s")
@@ -136,7 +141,7 @@ def run(args: argparse.Namespace) -> int:
         viewed = _view(pipe, scan_dir, run_dir)
         from dream2real.cli.commands.execute import add_execution_summary
 
-        summary = [f"instruction: {instruction}", f"scene: {scene.name}, {views} views",
+        summary = [f"instruction: {instruction}", f"scene: {scene.name}, {views} views at {size[0]}x{size[1]}",
                    f"object names: {labels}" + (" (privileged: the simulator's names)" if labels == "oracle" else ""),
                    add_execution_summary(rec), f"total time {time.perf_counter() - t_all:.0f} s"]
         _index_html(run_dir, summary)
