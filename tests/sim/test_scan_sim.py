@@ -123,3 +123,23 @@ def test_rendered_silhouette_lands_where_project_puts_it():
         vs, us = np.nonzero(mask > 0)
         errs.append([us.mean() - uv[0], vs.mean() - uv[1]])
     assert np.all(np.abs(np.mean(errs, axis=0)) < 0.15), np.mean(errs, axis=0)
+
+
+def test_views_rendered_in_a_second_process_are_the_same_images():
+    """Half the views are rendered by a forked child where there is a second core: the same pixels, in order."""
+    from dream2real.scan.camera import Intrinsics
+    from dream2real.sim.scanner import _render, hemisphere_trajectory, render_views
+    from dream2real.sim.scene import load_scene
+    from dream2real.sim.world import SimWorld
+
+    scene = load_scene("pool")
+    intr = Intrinsics.from_fov(64, 48, 60.0)
+    with SimWorld(scene, with_robot=False) as world:
+        cams = hemisphere_trajectory(scene.scan, 5, np.random.default_rng(0), 0.0)
+        views = [(c, None) for c in cams]
+        both = render_views(world, intr, views)
+        one = _render(world, intr, views)
+    assert len(both) == len(one) == 5
+    for a, b in zip(both, one, strict=True):
+        assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    assert not np.array_equal(both[0][0], both[-1][0])  # different views: the order is checked too

@@ -91,6 +91,64 @@ MAX_VIEWS = 1000  # a mistyped count (100000000) is refused rather than run for 
 MAX_SIZE = 4096
 
 
+Rendered = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def _render(world: SimWorld, intr: Intrinsics, views: list[tuple[np.ndarray, np.ndarray | None]],
+            show: bool = False) -> list[Rendered]:
+    out = []
+    shown = None if show else False
+    for cam, q in progress(views, desc=f"scanning {world.scene.name}", total=len(views), enabled=shown):
+        if q is not None and world.robot is not None:
+            world.robot.set_joints(q)
+        out.append(world.render(intr, cam))  # rendered from the true pose
+    return out
+
+
+def _render_child(world: SimWorld, intr: Intrinsics, views: list, conn) -> None:
+    conn.send(_render(world, intr, views))
+    conn.close()
+
+
+def render_views(world: SimWorld, intr: Intrinsics,
+                 views: list[tuple[np.ndarray, np.ndarray | None]]) -> list[Rendered]:
+    """Render every view, half of them in a forked process where there is a second core.
+
+    PyBullet's TinyRenderer is single-threaded and holds the GIL, so a thread cannot overlap it; a forked child
+    has its own copy of the (DIRECT-mode) world and renders the later views into a pipe. The images are the
+    same either way (rendering draws no random numbers); if the child fails, the parent renders its views.
+    """
+    import multiprocessing as mp
+    import os
+    import threading
+    import time
+
+    # fork only a plain single-threaded process (forking one with other threads can deadlock the child)
+    if (len(views) < 4 or (os.cpu_count() or 1) < 2 or "fork" not in mp.get_all_start_methods()
+            or threading.active_count() > 1):
+        return _render(world, intr, views, show=True)
+    half = (len(views) + 1) // 2
+    ctx = mp.get_context("fork")
+    recv, send = ctx.Pipe(duplex=False)
+    child = ctx.Process(target=_render_child, args=(world, intr, views[half:], send), daemon=True)
+    child.start()
+    send.close()
+    t0 = time.perf_counter()
+    mine = _render(world, intr, views[:half], show=True)
+    theirs = None
+    try:  # the child has as many views as the parent: a generous wait, then the parent does them itself
+        if recv.poll(10.0 + 3.0 * (time.perf_counter() - t0)):
+            theirs = recv.recv()
+    except (EOFError, OSError):
+        pass
+    if child.is_alive():
+        child.kill()
+    child.join()
+    if theirs is None or len(theirs) != len(views) - half:
+        theirs = _render(world, intr, views[half:])
+    return mine + theirs
+
+
 def capture(world: SimWorld, cfg: ScanConfig) -> tuple[list[Frame], ScanReport]:
     """Record RGB-D frames along the trajectory; views the arm cannot reach are skipped."""
     if cfg.views < 1:
@@ -105,10 +163,11 @@ def capture(world: SimWorld, cfg: ScanConfig) -> tuple[list[Frame], ScanReport]:
     intr = cfg.intrinsics
     targets = hemisphere_trajectory(world.scene.scan, cfg.views, rng, cfg.jitter_deg)
     frames: list[Frame] = []
+    views: list[tuple[np.ndarray, np.ndarray | None]] = []  # (camera pose, arm joints) of each reachable view
     skipped: list[str] = []
     robot = world.robot
     tool_from_cam = np.linalg.inv(CAMERA_IN_TOOL)
-    for i, target in enumerate(progress(targets, desc=f"scanning {world.scene.name}", total=len(targets))):
+    for i, target in enumerate(targets):
         if cfg.camera == "arm":
             assert robot is not None
             # The roll about the optical axis is free for scanning: try the canonical one
@@ -130,8 +189,9 @@ def capture(world: SimWorld, cfg: ScanConfig) -> tuple[list[Frame], ScanReport]:
             cam = robot.camera_pose()  # record the pose the arm actually reached
         else:
             cam = target
-        rgb, depth, mask = world.render(intr, cam)  # rendered from the true pose
-        depth = apply_depth_model(depth, rgb, intr.fx, cfg.sensor, depth_rng)
+        views.append((cam, robot.joints() if robot is not None else None))  # the arm is in the picture
+    for (cam, _), (rgb, depth, mask) in zip(views, render_views(world, intr, views), strict=True):
+        depth = apply_depth_model(depth, rgb, intr.fx, cfg.sensor, depth_rng)  # in view order: deterministic
         frames.append(Frame(rgb, depth, perturb_pose(cam, cfg.sensor, pose_rng), mask))  # the pose it believes
     if robot is not None:
         from dream2real.sim.world import PANDA_HOME
