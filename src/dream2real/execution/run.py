@@ -175,7 +175,7 @@ def execute_run(scan_root: Path, run_dir: Path, cfg: ExecutionConfig | None = No
     if gif and not cfg.gif_every:
         from dataclasses import replace
 
-        cfg = replace(cfg, gif_every=32)
+        cfg = replace(cfg, gif_every=48)  # about 5 frames a second of simulated time (each costs ~45 ms)
     with SimWorld(scene_from_ground_truth(gt)) as world:
         intr, cam = overview_camera()
         before = world.render(intr, cam)[0]
