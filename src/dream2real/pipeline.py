@@ -114,11 +114,20 @@ class Pipeline:
         result.timings = timings
         return Plan(model, task, result, timings)
 
-    def write(self, result: ImagineResult, out: Path, scan: Path, instruction: str, overwrite: bool = False) -> None:
-        """The run folder: imagination's outputs plus ``config.yaml`` (the tree and the inputs)."""
+    def write(self, result: ImagineResult, out: Path, scan: Path, instruction: str, overwrite: bool = False,
+              figures: bool = True) -> None:
+        """The run folder: imagination's outputs plus ``config.yaml`` (the tree and the inputs); ``figures=False``
+        leaves the figures to :func:`dream2real.imagination.output.write_figures`."""
         from dream2real.imagination import write_run
 
-        write_run(result, out, overwrite=overwrite, extra_files={CONFIG_FILE: self.record(scan, instruction)})
+        write_run(result, out, overwrite=overwrite, extra_files={CONFIG_FILE: self.record(scan, instruction)},
+                  figures=figures)
+
+    def write_figures(self, result: ImagineResult, out: Path) -> None:
+        """The figures of a run folder written with ``figures=False`` (heatmap, best, top-k)."""
+        from dream2real.imagination.output import write_figures
+
+        write_figures(result, out)
 
     def record(self, scan: Path, instruction: str) -> str:
         import yaml

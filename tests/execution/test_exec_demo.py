@@ -61,12 +61,15 @@ def test_demo_end_to_end_with_stand_in_stages(tmp_path: Path, capsys, monkeypatc
     def imagine(self, model, task, predictor=None, show_progress=None):
         return translation([-0.05, 0.3, 0.0])
 
-    def write(self, result, out, scan, instruction, overwrite=False):
+    def write(self, result, out, scan, instruction, overwrite=False, figures=True):
         out.mkdir()
         (out / "result.json").write_text(json.dumps({
             "instruction": instruction, "goal": {"transform": result.tolist()},
             "movable": {"id": 1, "name": "box"}, "topk": [result.tolist()]}))
-        (out / "heatmap.png").write_bytes(b"\x89PNG\r\n\x1a\n")
+
+    def write_figures(self, result, out):
+        for name in ("heatmap.png", "best.png", "topk.png"):
+            (out / name).write_bytes(b"\x89PNG\r\n\x1a\n")
 
     def view(self, scan, out, run_dir=None):
         seen["view"] = (Path(out).name, Path(run_dir).name)
@@ -74,6 +77,7 @@ def test_demo_end_to_end_with_stand_in_stages(tmp_path: Path, capsys, monkeypatc
         return Path(out), []
 
     for name, fn in (("perceive", perceive), ("parse", parse), ("imagine", imagine), ("write", write),
+                     ("write_figures", write_figures),
                      ("view", view)):
         monkeypatch.setattr(Pipeline, name, fn)
     monkeypatch.setattr(run_mod, "load_movable_surface", lambda *a: surface)
@@ -92,6 +96,8 @@ def test_demo_end_to_end_with_stand_in_stages(tmp_path: Path, capsys, monkeypatc
     report = (out / "run" / "report.html").read_text()
     for name in ("before.png", "after.png", "heatmap.png"):
         assert name in report
+    # the figures, rendered meanwhile (in a forked process where there is a second core), are all there
+    assert all((out / "run" / name).is_file() for name in ("heatmap.png", "best.png", "topk.png"))
     assert "[demo] 5/5" in text and "report:" in text
     if importlib.util.find_spec("rerun") is not None:  # the view extra: the demo writes the 3D recording
         assert seen["view"] == ("view.rrd", "run") and (out / "run" / "view.rrd").is_file() and "3D view:" in text

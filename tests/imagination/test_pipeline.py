@@ -53,6 +53,18 @@ def test_a_scorer_that_renders_nothing_sets_up_no_renderer_until_the_figures(sce
     assert made == [1]
 
 
+def test_figures_written_later_are_the_same_files(scene, tmp_path):
+    from dream2real.imagination.output import FIGURES, write_figures
+
+    r = imagine(scene, make_task(), CFG, show_progress=False)
+    write_run(r, tmp_path / "now")
+    write_run(r, tmp_path / "later", figures=False)
+    assert not any((tmp_path / "later" / n).exists() for n in FIGURES)
+    write_figures(r, tmp_path / "later")
+    for n in FIGURES:
+        assert (tmp_path / "now" / n).read_bytes() == (tmp_path / "later" / n).read_bytes()
+
+
 def test_random_scorer_is_seeded(scene):
     cfg = CFG.replace(scorer="random", seed=5)
     a = imagine(scene, make_task(), cfg, show_progress=False)

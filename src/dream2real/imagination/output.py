@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import html
+import io
 import json
 from pathlib import Path
 
@@ -104,17 +105,41 @@ td{{padding:2px 10px}} .row{{display:flex;gap:2em;flex-wrap:wrap}}</style></head
 """
 
 
-def write_run(result, out: Path, overwrite: bool = False, extra_files: dict[str, str] | None = None) -> Path:
-    """Write the run folder atomically (a failure leaves nothing half-written); ``extra_files``: name -> text."""
+FIGURES = ("heatmap.png", "best.png", "topk.png")
+
+
+def _figure_files(result) -> dict[str, bytes]:
+    """The run's figures as PNG files (rendering them if they are not yet)."""
+    images = result.images
+    labels = [f"#{k + 1} {t['score']:.3f}" for k, t in enumerate(result.top)]
+    out = {}
+    for name, arr in zip(FIGURES, (images["heatmap"], images["best"], _tile(images["topk"], labels)), strict=True):
+        buf = io.BytesIO()
+        Image.fromarray(arr).save(buf, format="PNG")
+        out[name] = buf.getvalue()
+    return out
+
+
+def write_figures(result, out: Path) -> None:
+    """Add the figures to a run folder written with ``figures=False`` (each file atomically)."""
+    from dream2real.utils.io import replace_file
+
+    for name, data in _figure_files(result).items():
+        replace_file(Path(out) / name, data)
+
+
+def write_run(result, out: Path, overwrite: bool = False, extra_files: dict[str, str] | None = None,
+              figures: bool = True) -> Path:
+    """Write the run folder atomically (a failure leaves nothing half-written); ``extra_files``: name -> text.
+    ``figures=False`` leaves the figures to a later :func:`write_figures` (the demo renders them while the
+    robot acts)."""
     out = Path(out)
-    images = result.images  # rendered now, so that their time is in the timings written
+    files = _figure_files(result) if figures else {}  # rendered first, so that their time is in the timings
     d = result.to_dict()
     with atomic_output_dir(out, overwrite) as tmp:
         (tmp / "result.json").write_text(json.dumps(d, indent=2) + "\n")
-        Image.fromarray(images["heatmap"]).save(tmp / "heatmap.png")
-        Image.fromarray(images["best"]).save(tmp / "best.png")
-        labels = [f"#{k + 1} {t['score']:.3f}" for k, t in enumerate(result.top)]
-        Image.fromarray(_tile(images["topk"], labels)).save(tmp / "topk.png")
+        for name, data in files.items():
+            (tmp / name).write_bytes(data)
         g = result.grid
         np.savez_compressed(tmp / "scores.npz", scores=result.scores, smoothed=result.smoothed, valid=result.valid,
                             xs=g.xs, ys=g.ys, zs=g.zs, rotations=g.rotations, low=g.low)

@@ -65,6 +65,39 @@ def _index_html(run_dir: Path, summary: list[str]) -> None:
     replace_file(report, text.encode())
 
 
+def _figures_meanwhile(pipe, result, run_dir: Path):
+    """Render the run's figures (heatmap, best, top-k) in a forked process while the robot acts, where there is
+    a second core; returns the function that waits for them (and renders them here if the child failed).
+
+    The figures need the point renderer, and so torch (about 2 s to import here); execution needs neither.
+    """
+    import multiprocessing as mp
+    import os
+    import threading
+
+    from dream2real.imagination.output import FIGURES
+
+    def here() -> None:
+        pipe.write_figures(result, run_dir)
+
+    # fork only a plain single-threaded process (forking one with other threads can deadlock the child)
+    if (os.cpu_count() or 1) < 2 or "fork" not in mp.get_all_start_methods() or threading.active_count() > 1:
+        here()
+        return lambda: None
+    child = mp.get_context("fork").Process(target=here, daemon=True)
+    child.start()
+
+    def wait() -> None:
+        child.join(120.0)
+        if child.is_alive():
+            child.kill()
+            child.join()
+        if child.exitcode != 0 or not all((run_dir / name).is_file() for name in FIGURES):
+            here()
+
+    return wait
+
+
 def _view(pipe, scan_dir: Path, run_dir: Path) -> bool:
     """The run's 3D recording, where the rerun viewer's library is installed (the `view` extra)."""
     import importlib.util
@@ -132,12 +165,14 @@ def run(args: argparse.Namespace) -> int:
         t0 = time.perf_counter()
         _stage("4/5 imagining rearrangements and scoring them ...")
         result = pipe.imagine(model, task)
-        pipe.write(result, run_dir, out / "scan", instruction)
+        pipe.write(result, run_dir, out / "scan", instruction, figures=False)
         _stage(f"    goal pose in {time.perf_counter() - t0:.1f} s")
+        figures = _figures_meanwhile(pipe, result, run_dir)
         t0 = time.perf_counter()
         _stage("5/5 executing with the simulated Panda (grasp, IK, RRT-Connect, place) ...")
         rec = pipe.execute(scan_dir, run_dir, gif=not args.no_gif)
         _stage(f"    executed in {time.perf_counter() - t0:.1f} s")
+        figures()
         viewed = _view(pipe, scan_dir, run_dir)
         from dream2real.cli.commands.execute import add_execution_summary
 
