@@ -35,3 +35,11 @@ def test_a_terminal_gets_a_bar(monkeypatch):
 
 def test_quiet_silences_both(monkeypatch):
     assert _run(monkeypatch, tty=True, quiet="1") == "" and _run(monkeypatch, tty=False, quiet="1") == ""
+
+
+def test_a_bar_leaves_no_thread_behind(monkeypatch):
+    """Stages fork helper processes only from a single-threaded process: a bar must not start tqdm's monitor."""
+    import threading
+
+    assert _run(monkeypatch, tty=True, quiet="0") != ""
+    assert not any(t.name == "tqdm_monitor" for t in threading.enumerate())

@@ -15,6 +15,10 @@ from typing import TypeVar
 
 from tqdm.auto import tqdm
 
+# no monitor thread (it only re-tunes how often a stalled bar redraws): it would outlive every bar, and stages
+# that fork a helper process (scanning, the demo's figures) do so only from a single-threaded process
+tqdm.monitor_interval = 0
+
 T = TypeVar("T")
 
 
