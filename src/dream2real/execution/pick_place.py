@@ -405,11 +405,8 @@ class PickPlace:
         before contact), released ``place_clearance`` above the (raised) goal; the planned one if IK fails."""
         cfg = self.cfg
         T_place = choice.goal_pose @ np.linalg.inv(held.tool_to_object)
-        state = self.p.saveState(physicsClientId=self.cid)  # IK moves the joints: keep the physical arm where it is
-        q_real = self._ik(_shift(T_place, np.array([0, 0, cfg.place_clearance + choice.place_raise_m])),
-                          choice.q_place)
-        self.p.restoreState(state, physicsClientId=self.cid)
-        self.p.removeState(state, physicsClientId=self.cid)
+        q_real = self._ik_kept(_shift(T_place, np.array([0, 0, cfg.place_clearance + choice.place_raise_m])),
+                               choice.q_place)
         return q_real if q_real is not None else choice.q_place
 
     def _ik_kept(self, T: np.ndarray, seed: np.ndarray) -> np.ndarray | None:
