@@ -5,8 +5,8 @@ Cases (the speed targets of /work/shared/DESIGN.md and the speed issue):
 - ``real``: one real 640x480 frame (frame 0 of ``../shared/data/real-tabletop``, a one-frame scan with the camera
   at the origin, as ``tests/perception/conftest.py::real_frame_scan`` makes it): target 1.5 s;
 - ``sim16``: the shopping scene, 16 free-camera views at 480x360: target 3 s;
-- ``demo``: the README demo's scan (``dream2real demo``: shopping, 24 arm-camera views at 640x480 with shadows):
-  target 6 s.
+- ``demo``: the README demo's scan (``dream2real demo``: shopping, arm-camera views with shadows, as many and as
+  large as the demo's defaults, 16 at 480x360 since the ninth session; 24 at 640x480 before): target 6 s.
 
 Each case is perceived (weight-free back-ends: geometric segmentation, ``basic`` labels) in a fresh Python
 process, alternately with this checkout's code and with the baseline's (``--base``: the ``src`` folder of a
@@ -77,12 +77,14 @@ def make_scans(work: Path, cases: list[str]) -> dict[str, Path]:
                               float(cam["x_offset"]), float(cam["y_offset"]))
             write_scan(path, [Frame(rgb, depth, np.eye(4))], intr)
         else:
+            from dream2real.cli.commands.demo import SCAN_SIZE, SCAN_VIEWS
             from dream2real.sim.scanner import ScanConfig, scan_scene
             from dream2real.sim.scene import load_scene
             from dream2real.sim.world import RenderConfig
 
             cfg = ScanConfig(views=16, width=480, height=360, camera="free") if case == "sim16" else \
-                ScanConfig(views=24, width=640, height=480, render=RenderConfig(shadows=True))  # the demo's
+                ScanConfig(views=SCAN_VIEWS, width=SCAN_SIZE[0], height=SCAN_SIZE[1],
+                           render=RenderConfig(shadows=True))  # the demo's (arm camera, shadows)
             scan_scene(load_scene("shopping"), path, cfg)
         out[case] = path
     return out

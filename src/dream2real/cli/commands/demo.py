@@ -22,6 +22,10 @@ DEFAULT_INSTRUCTION = {
 }
 
 
+# the default scan: the benchmarks' (16 views at 480x360, where every figure of docs/RESULTS.md was measured)
+SCAN_VIEWS, SCAN_SIZE = 16, (480, 360)
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from dream2real.config import Dream2RealConfig
     from dream2real.utils.config import add_options
@@ -30,10 +34,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"what to do (default for shopping: {DEFAULT_INSTRUCTION['shopping']!r})")
     parser.add_argument("--scene", default="shopping", help="built-in scene name or scene file (default shopping)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default ./runs/demo-SCENE)")
-    # the default scan is the benchmarks' (16 views at 480x360, where every figure of docs/RESULTS.md was measured)
-    parser.add_argument("--views", type=int, default=None, help="scan views (default 16, 8 with --fast)")
-    parser.add_argument("--width", type=int, default=None, help="scan image width (default 480, 320 with --fast)")
-    parser.add_argument("--height", type=int, default=None, help="scan image height (default 360, 240 with --fast)")
+    parser.add_argument("--views", type=int, default=None, help=f"scan views (default {SCAN_VIEWS}, 8 with --fast)")
+    parser.add_argument("--width", type=int, default=None,
+                        help=f"scan image width (default {SCAN_SIZE[0]}, 320 with --fast)")
+    parser.add_argument("--height", type=int, default=None,
+                        help=f"scan image height (default {SCAN_SIZE[1]}, 240 with --fast)")
     parser.add_argument("--fast", action="store_true", help="fewer, smaller views and no shadows (a quick look)")
     parser.add_argument("--no-gif", action="store_true", help="do not record motion.gif")
     parser.add_argument("--overwrite", action="store_true", help="replace a non-empty output folder")
@@ -127,10 +132,10 @@ def run(args: argparse.Namespace) -> int:
     if not instruction:
         raise UserError(f"scene {scene.name!r} has no default instruction; give one, e.g. "
                         f"dream2real demo --scene {args.scene} \"put the ... inside the ...\"")
-    views = args.views if args.views is not None else (8 if args.fast else 16)
+    views = args.views if args.views is not None else (8 if args.fast else SCAN_VIEWS)
     if views < 1:
         raise UserError("--views must be at least 1")
-    size = (args.width or (320 if args.fast else 480), args.height or (240 if args.fast else 360))
+    size = (args.width or (320 if args.fast else SCAN_SIZE[0]), args.height or (240 if args.fast else SCAN_SIZE[1]))
     if not all(16 <= v <= 4096 for v in size):
         raise UserError(f"--width and --height must be between 16 and 4096 pixels, not {size[0]}x{size[1]}")
     out = args.out or Path("runs") / f"demo-{scene.name}"
