@@ -250,14 +250,37 @@ def test_residue_words_and_windows():
                 assert p[x % 3, y % 2, x // 3, y // 2] == want, (axis, n, x, y)
 
 
+def _query_reference(fld, points):
+    """Trilinear interpolation indexed with three arrays, as VoxelField.query did before its flat-index form."""
+    from dream2real.perception.model import FAR
+
+    pts = np.asarray(points, np.float32)
+    g = (pts - fld.origin.astype(np.float32)) / np.float32(fld.voxel_size)
+    shape = np.array(fld.values.shape)
+    inside = np.all((g >= 0) & (g <= shape - 1), axis=-1)
+    out = np.full(pts.shape[:-1], FAR, np.float32)
+    gi = g[inside]
+    i0 = np.maximum(np.minimum(np.floor(gi).astype(np.int64), shape - 2), 0)
+    f = gi - i0
+    v = fld.values
+    x0, y0, z0 = i0[:, 0], i0[:, 1], i0[:, 2]
+    fx, fy, fz = f[:, 0], f[:, 1], f[:, 2]
+    c00 = v[x0, y0, z0] * (1 - fx) + v[x0 + 1, y0, z0] * fx
+    c10 = v[x0, y0 + 1, z0] * (1 - fx) + v[x0 + 1, y0 + 1, z0] * fx
+    c01 = v[x0, y0, z0 + 1] * (1 - fx) + v[x0 + 1, y0, z0 + 1] * fx
+    c11 = v[x0, y0 + 1, z0 + 1] * (1 - fx) + v[x0 + 1, y0 + 1, z0 + 1] * fx
+    out[inside] = (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz
+    return out
+
+
 def test_fast_field_query_and_resample_are_identical(scene):
-    # the kernels' batched flat-index query and the in-place separable resampling change no bit of the values
+    # the field's flat-index query and the in-place separable resampling change no bit of the values
     from dream2real.imagination import validity
 
     fld = scene.object(3).sdf
     rng = np.random.default_rng(6)
     pts = fld.origin + (rng.random((5000, 3)) * 1.2 - 0.1) * (fld.upper - fld.origin)
-    assert np.array_equal(validity._query(fld, pts), fld.query(pts))
+    assert np.array_equal(fld.query(pts), _query_reference(fld, pts))
     axis_coords = fld.origin[0] + np.linspace(-0.01, 0.2, 37)
     got, sl = validity._lin_axis(fld.values, float(fld.origin[0]), fld.voxel_size, axis_coords, 0)
     g = (axis_coords[sl] - fld.origin[0]) / fld.voxel_size

@@ -149,38 +149,7 @@ def rotated_solid(obj: ObjectModel, R: np.ndarray, coords: list[np.ndarray]) -> 
         # arr axis a holds lattice axis perm[a]: put lattice axis b at position b
         return np.ascontiguousarray(np.transpose(arr, axes=np.argsort(perm)))
     grid = np.stack(np.meshgrid(*coords, indexing="ij"), -1).reshape(-1, 3)
-    return _query(obj.sdf, grid @ R + c).reshape(tuple(len(a) for a in coords))
-
-
-def _query(fld: VoxelField, points: np.ndarray) -> np.ndarray:
-    """:meth:`VoxelField.query` with the same arithmetic (identical values), gathering the eight corners by flat
-    index: several times faster than indexing with three arrays (the kernels of arbitrary rotations)."""
-    v = fld.values
-    if min(v.shape) < 2 or v.size >= 2**31:
-        return fld.query(points)
-    pts = np.asarray(points, np.float32)
-    g = ((pts - fld.origin.astype(np.float32)) / np.float32(fld.voxel_size)).T  # (3, N) view
-    inside = (g[0] >= 0) & (g[0] <= v.shape[0] - 1)
-    for d in (1, 2):
-        inside &= (g[d] >= 0) & (g[d] <= v.shape[d] - 1)
-    out = np.full(pts.shape[:-1], FAR, np.float32)
-    if not inside.any():
-        return out
-    gi = g[:, inside]
-    i0 = np.floor(gi).astype(np.int32)  # >= 0 inside; int32: exact, and float32 - int32 is float64 as with int64
-    for d in range(3):
-        np.minimum(i0[d], v.shape[d] - 2, out=i0[d])
-    f = gi - i0
-    sy, sz = v.shape[1] * v.shape[2], v.shape[2]
-    flat = np.ravel(v)
-    b = i0[0] * sy + i0[1] * sz + i0[2]
-    fx, fy, fz = f[0], f[1], f[2]
-    c00 = flat[b] * (1 - fx) + flat[b + sy] * fx
-    c10 = flat[b + sz] * (1 - fx) + flat[b + sy + sz] * fx
-    c01 = flat[b + 1] * (1 - fx) + flat[b + sy + 1] * fx
-    c11 = flat[b + sz + 1] * (1 - fx) + flat[b + sy + sz + 1] * fx
-    out[inside] = (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz
-    return out
+    return obj.sdf.query(grid @ R + c).reshape(tuple(len(a) for a in coords))
 
 
 def _axis_voxel(spacing: float | None, target: float) -> tuple[float, int]:
@@ -257,7 +226,7 @@ def _kernels(obj: ObjectModel, grid: CandidateGrid, v: tuple[float, float, float
                 batch.append(o)
                 pts.append(lat @ grid.rotations[o] + c)  # as rotated_solid
                 shapes.append(n1)
-            vals = _query(obj.sdf, np.concatenate(pts))
+            vals = obj.sdf.query(np.concatenate(pts))
             for o, part, n1 in zip(batch, np.split(vals, np.cumsum([len(p) for p in pts])[:-1]), shapes,
                                    strict=True):
                 sds[o] = part.reshape(n1)

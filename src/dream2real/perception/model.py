@@ -54,25 +54,31 @@ class VoxelField:
     def query(self, points: np.ndarray) -> np.ndarray:
         """Signed distance at (N, 3) world points, (N,) float32."""
         pts = np.asarray(points, np.float32)
-        g = (pts - self.origin.astype(np.float32)) / np.float32(self.voxel_size)
-        shape = np.array(self.values.shape)
-        inside = np.all((g >= 0) & (g <= shape - 1), axis=-1)
-        out = np.full(pts.shape[:-1], FAR, np.float32)
-        if not inside.any():
-            return out
-        gi = g[inside]
-        i0 = np.minimum(np.floor(gi).astype(np.int64), shape - 2)
-        i0 = np.maximum(i0, 0)
-        f = gi - i0
         v = self.values
-        x0, y0, z0 = i0[:, 0], i0[:, 1], i0[:, 2]
-        fx, fy, fz = f[:, 0], f[:, 1], f[:, 2]
-        c00 = v[x0, y0, z0] * (1 - fx) + v[x0 + 1, y0, z0] * fx
-        c10 = v[x0, y0 + 1, z0] * (1 - fx) + v[x0 + 1, y0 + 1, z0] * fx
-        c01 = v[x0, y0, z0 + 1] * (1 - fx) + v[x0 + 1, y0, z0 + 1] * fx
-        c11 = v[x0, y0 + 1, z0 + 1] * (1 - fx) + v[x0 + 1, y0 + 1, z0 + 1] * fx
+        g = ((pts - self.origin.astype(np.float32)) / np.float32(self.voxel_size)).reshape(-1, 3).T  # (3, N)
+        inside = np.ones(g.shape[1], bool)
+        for d in range(3):
+            inside &= (g[d] >= 0) & (g[d] <= v.shape[d] - 1)
+        out = np.full(g.shape[1], FAR, np.float32)
+        if not inside.any():
+            return out.reshape(pts.shape[:-1])
+        gi = g[:, inside]
+        # int32 corners (exact; float32 - int32 is float64, as with int64); clamped to the last cell
+        i0 = np.maximum(np.minimum(np.floor(gi).astype(np.int64 if v.size >= 2**31 else np.int32),
+                                   (np.array(v.shape) - 2)[:, None]), 0)
+        f = gi - i0
+        # the eight corners gathered by flat index: several times faster than indexing with three arrays
+        sy, sz = v.shape[1] * v.shape[2], v.shape[2]
+        dx, dy, dz = (st if n > 1 else 0 for n, st in zip(v.shape, (sy, sz, 1), strict=True))  # a flat axis: itself
+        flat = np.ravel(v)
+        b = i0[0] * sy + i0[1] * sz + i0[2]
+        fx, fy, fz = f[0], f[1], f[2]
+        c00 = flat[b] * (1 - fx) + flat[b + dx] * fx
+        c10 = flat[b + dy] * (1 - fx) + flat[b + dx + dy] * fx
+        c01 = flat[b + dz] * (1 - fx) + flat[b + dx + dz] * fx
+        c11 = flat[b + dy + dz] * (1 - fx) + flat[b + dx + dy + dz] * fx
         out[inside] = (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz
-        return out
+        return out.reshape(pts.shape[:-1])
 
     def resample(self, axes: list[np.ndarray]) -> np.ndarray:
         """Values on the regular grid ``axes`` (x, y and z coordinates), FAR outside: trilinear interpolation,
