@@ -189,11 +189,7 @@ class ClipModel:
         # a cheap look first (a folder with a config, or a cached snapshot): without weights, "auto" falls back to
         # basic names without paying for importing torch and transformers (about 3 s on a 2-core CPU)
         if not clip_weights_available(name):
-            where = str(local) if local.is_dir() else f"{local} (not a folder) and the Hugging Face hub cache"
-            raise WeightsNotFoundError(
-                f"CLIP model {name!r} not found (looked in {where}); download it once with "
-                f"`huggingface-cli download {name}` on a machine with internet, or pass a local folder with "
-                "--clip-model PATH, or use --labels basic")
+            raise self._missing()
         try:
             import torch  # noqa: F401
             from transformers import AutoModel, AutoTokenizer
@@ -204,11 +200,7 @@ class ClipModel:
             self.model = AutoModel.from_pretrained(src, local_files_only=True).eval().to(device)
             self.tok = AutoTokenizer.from_pretrained(src, local_files_only=True)
         except (OSError, ValueError) as exc:
-            where = str(local) if local.is_dir() else f"{local} (not a folder) and the Hugging Face hub cache"
-            raise WeightsNotFoundError(
-                f"CLIP model {name!r} not found (looked in {where}); download it once with "
-                f"`huggingface-cli download {name}` on a machine with internet, or pass a local folder with "
-                f"--clip-model PATH, or use --labels basic ({type(exc).__name__})") from None
+            raise self._missing(f" ({type(exc).__name__})") from None
         self.size = int(self.model.config.vision_config.image_size)
         # CLIP or SigLIP (same interface; a softmax over the vocabulary ranks either's logits, SigLIP's bias is
         # the same for every entry); SigLIP wants its texts padded to full length and pixels in [-1, 1]
@@ -218,6 +210,14 @@ class ClipModel:
         if self.family != "clip":
             self.MEAN = self.STD = np.array([0.5, 0.5, 0.5], np.float32)
 
+
+    def _missing(self, why: str = "") -> WeightsNotFoundError:
+        local = Path(self.name).expanduser()
+        where = str(local) if local.is_dir() else f"{local} (not a folder) and the Hugging Face hub cache"
+        return WeightsNotFoundError(
+            f"CLIP model {self.name!r} not found (looked in {where}); download it once with "
+            f"`huggingface-cli download {self.name}` on a machine with internet, or pass a local folder with "
+            f"--clip-model PATH, or use --labels basic{why}")
     def image_features(self, crops: list[np.ndarray]):
         import torch
         import torch.nn.functional as F

@@ -119,13 +119,11 @@ def render_views(world: SimWorld, intr: Intrinsics,
     same either way (rendering draws no random numbers); if the child fails, the parent renders its views.
     """
     import multiprocessing as mp
-    import os
-    import threading
     import time
 
-    # fork only a plain single-threaded process (forking one with other threads can deadlock the child)
-    if (len(views) < 4 or (os.cpu_count() or 1) < 2 or "fork" not in mp.get_all_start_methods()
-            or threading.active_count() > 1):
+    from dream2real.utils.fork import fork_helps
+
+    if len(views) < 4 or not fork_helps():
         return _render(world, intr, views, show=True)
     half = (len(views) + 1) // 2
     ctx = mp.get_context("fork")

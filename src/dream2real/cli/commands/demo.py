@@ -77,16 +77,14 @@ def _figures_meanwhile(pipe, result, run_dir: Path):
     The figures need the point renderer, and so torch (about 2 s to import here); execution needs neither.
     """
     import multiprocessing as mp
-    import os
-    import threading
 
     from dream2real.imagination.output import FIGURES
+    from dream2real.utils.fork import fork_helps
 
     def here() -> None:
         pipe.write_figures(result, run_dir)
 
-    # fork only a plain single-threaded process (forking one with other threads can deadlock the child)
-    if (os.cpu_count() or 1) < 2 or "fork" not in mp.get_all_start_methods() or threading.active_count() > 1:
+    if not fork_helps():
         here()
         return lambda: None
     child = mp.get_context("fork").Process(target=here, daemon=True)
