@@ -389,7 +389,7 @@ class PickPlace:
             self._drop(held, trace, q_home, "while carrying")
         self.track([choice.q_preplace, q_place], hold_steps=120, speed=cfg.contact_speed)
         trace.lowered_m = self._lower_until_contact(choice, held)
-        self._hold_still(held.body)
+        self.settle(held.body, seconds=1.0, every=8)  # still on the cup before it lets go
         self._release()
         trace.released = True
         self._step(24)
@@ -443,14 +443,6 @@ class PickPlace:
             self.track([self.robot.joints(), q], hold_steps=60, speed=cfg.contact_speed)
             lowered = k * cfg.lower_step
         return lowered
-
-    def _hold_still(self, body: int, max_steps: int = 240) -> None:
-        """Before release, wait (bounded) until the held object has stopped swinging on the cup."""
-        for _ in range(max_steps // 8):
-            v, w = self.p.getBaseVelocity(body, physicsClientId=self.cid)
-            if np.linalg.norm(v) < 2e-3 and np.linalg.norm(w) < 2e-2:
-                break
-            self._step(8)
 
     def _drop(self, held: Held, trace: ExecutionTrace, q_home: np.ndarray, when: str) -> NoReturn:
         """The object slipped: release it, go home, and fail with where it came to rest."""
@@ -511,10 +503,11 @@ class PickPlace:
             err = float(np.abs(self.robot.joints() - goal).max())
         return err
 
-    def settle(self, body: int) -> None:
-        """Step physics until ``body`` comes to rest, at most ``settle_s`` of simulated time."""
-        for _ in range(max(1, int(self.cfg.settle_s / self.cfg.time_step) // 24)):
-            self._step(24)
+    def settle(self, body: int, seconds: float | None = None, every: int = 24) -> None:
+        """Step physics until ``body`` comes to rest, at most ``seconds`` (default ``settle_s``) of simulated time,
+        looking every ``every`` steps."""
+        for _ in range(max(1, int((seconds or self.cfg.settle_s) / self.cfg.time_step) // every)):
+            self._step(every)
             v, w = self.p.getBaseVelocity(body, physicsClientId=self.cid)
             if np.linalg.norm(v) < 2e-3 and np.linalg.norm(w) < 2e-2:
                 break
