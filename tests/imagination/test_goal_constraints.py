@@ -12,7 +12,7 @@ from dream2real.errors import UserError
 from dream2real.frame import ViewFrame
 from dream2real.imagination import ImagineConfig, imagine
 from dream2real.imagination.orientation import goal_rotations, object_axes, round_axis
-from dream2real.imagination.relations.symmetry import symmetry_error
+from dream2real.imagination.relations.symmetry import _fit, pattern_members, symmetry_error
 from dream2real.language.taskspec import TABLE, Relation, TaskSpec
 from tests.imagination.conftest import build_scene, make_object
 
@@ -117,6 +117,22 @@ def test_symmetric_completion_of_a_grid_and_a_circle():
     ring = np.stack([np.cos(a), np.sin(a)], 1)[1:] * 0.1  # a circle of seven missing one
     cands = np.array([[0.1, 0.0], [0.0, 0.0], [-0.1, 0.0], [0.05, 0.05]])
     assert int(np.argmin(symmetry_error(ring, cands))) == 0
+
+
+def test_a_stray_of_the_patterns_kind_is_left_out():
+    """A hollow 3 x 3 square of eight with one gap, and a ninth like object lying off it: the stray is left
+    out and the gap is the best completion; a pattern without a stray keeps every member."""
+    sites = np.array([[x, y] for x in range(3) for y in range(3) if (x, y) != (1, 1)], float) * 0.1
+    square = sites[1:]  # the gap at (0, 0)
+    stray = np.array([[0.33, 0.12]])
+    P = np.concatenate([square, stray])
+    keep = pattern_members(P)
+    assert list(keep) == list(range(len(square)))
+    cands = np.array([[0.0, 0.0], [0.33, 0.22], [0.1, 0.1]])
+    assert int(np.argmax(_fit(P[keep], cands, 0.1))) == 0
+    assert list(pattern_members(square)) == list(range(len(square)))
+    grid = np.array([[x, y] for x in range(3) for y in range(3)], float)[:-1] * 0.06
+    assert list(pattern_members(grid)) == list(range(len(grid)))
 
 
 def test_a_part_perception_cannot_find_is_an_error():

@@ -99,6 +99,9 @@ def test_far_and_centre():
     ("put the can closest to the mug next to the box", 4), ("put the can nearest the box in front of the mug", 4),
     ("put the bigger orange next to the box", 7), ("put the small orange next to the box", 8),
     ("put the frontmost can next to the box", 4),
+    # a distance after the noun is no part of its name
+    ("put the bigger orange 8 cm to the right of the box", 7), ("put the small orange 5 cm behind the box", 8),
+    ("put the can 2 10 cm to the left of the box", 3),
 ])
 def test_referring_expressions(text, movable):
     assert parse(text).movable == movable
@@ -142,3 +145,23 @@ def test_a_part_not_understood_is_named():
     with pytest.raises(InstructionError, match='did not understand "spin twice"'):
         parse("turn the mug upside down and spin it twice")
     assert parse("could you turn the mug upside down, please").constraints[0].type == "upside_down"
+
+
+def test_a_piece_of_the_shelf_stands_for_the_whole_unit():
+    """The object named "shelf" is a piece that sees two of the unit's levels; its furniture levels have all:
+    "the middle shelf" and "the highest shelf" index those (``unit``), as the imagination reads them."""
+    unit = [{"z": z, "covered": z < 0.6, "bounds": [0.3, -0.3, 0.5, 0.3]} for z in (0.02, 0.22, 0.42, 0.62)]
+    scene = objects_from_data([
+        {"id": 1, "name": "white mug", "description": "a white mug", "centroid": [0.0, 0.0, 0.045],
+         "size": [0.1, 0.08, 0.09]},
+        {"id": 6, "name": "shelf", "description": "a wooden shelf", "centroid": [0.4, 0.0, 0.22],
+         "size": [0.03, 0.1, 0.01], "levels": unit[:1] + [{**unit[1], "covered": False}], "furniture_levels": unit},
+    ])
+    assert scene[1].furniture_levels and len(scene[1].levels) == 2
+
+    def go(text):
+        return goal(parse_instruction(text, scene, view=VIEW))
+
+    assert go("put the mug on the middle shelf") == [("on_support", [6], {"support": 6, "level": 1, "unit": True})]
+    assert go("put the mug on the highest shelf") == [("on_support", [6], {"support": 6, "level": 2, "unit": True})]
+    assert go("put the mug on top of the shelf") == [("on_support", [6], {"support": 6, "level": 3, "unit": True})]

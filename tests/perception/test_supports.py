@@ -35,3 +35,32 @@ def test_small_and_round_things_offer_no_shelf():
     assert len(levels) == 1 and abs(levels[0].z - 0.1) < 0.005 and not mark_covered(levels)[0].covered
     ball = make_object(3, "ball", trimesh.creation.icosphere(3, 0.03).apply_translation([0, 0, 0.03]), [1, 0, 0])
     assert support_levels(ball.points, ball.normals) == []
+
+
+def test_a_piece_of_furniture_stands_for_the_whole_unit():
+    """A shelf mostly in the background, with one piece of it an object (a board's edge on the middle board):
+    the piece's own levels are those under it; as furniture it has every board of the unit and its top."""
+    from pathlib import Path
+
+    from dream2real.perception.model import SceneModel
+    from dream2real.perception.supports import furniture_levels, scene_levels
+    from dream2real.scan.camera import Intrinsics
+
+    table = trimesh.creation.box([0.8, 0.8, 0.02]).apply_translation([0, 0, -0.01])
+    shelf = shelf_mesh(levels=(0.0, 0.2, 0.4, 0.6)).apply_translation([0.25, 0.0, 0.0])
+    support = make_object(0, "support", trimesh.util.concatenate([table, shelf]), [0.6, 0.6, 0.6], n=120000,
+                          voxel=0.006)
+    piece = make_object(1, "shelf", trimesh.creation.box([0.03, 0.1, 0.01]).apply_translation([0.17, 0.0, 0.225]),
+                        [0.5, 0.4, 0.3], n=600)
+    cup = make_object(2, "cup", trimesh.creation.cylinder(0.03, 0.08).apply_translation([-0.2, 0.0, 0.04]),
+                      [0.9, 0.1, 0.1])
+    model = SceneModel(Path("."), Intrinsics.from_fov(320, 240, 60.0), np.eye(4)[None], [piece, cup], support,
+                       np.zeros((1, 240, 320), np.uint8), np.array([0.0, 0.0, 1.0, 0.0]))
+    own = [round(lv.z, 2) for lv in scene_levels(model)[1]]
+    unit = furniture_levels(model)
+    assert own == [0.02, 0.22]  # what is under the piece
+    assert [round(lv.z, 2) for lv in unit[1]] == [0.02, 0.22, 0.42, 0.62]
+    assert [lv.covered for lv in unit[1]] == [True, True, True, False]
+    assert unit[2] == scene_levels(model)[2] == []  # a cup on the table is no furniture
+    summary = {s["id"]: s for s in model.summaries()}
+    assert len(summary[1]["furniture_levels"]) == 4 and "furniture_levels" not in summary[2]

@@ -78,6 +78,7 @@ _UNITS = {"cm": 0.01, "centimetre": 0.01, "centimetres": 0.01, "centimeter": 0.0
           "mm": 0.001, "millimetre": 0.001, "millimetres": 0.001, "millimeter": 0.001, "millimeters": 0.001,
           "m": 1.0, "metre": 1.0, "metres": 1.0, "meter": 1.0, "meters": 1.0, "inch": 0.0254, "inches": 0.0254,
           "in": 0.0254, "ft": 0.3048, "foot": 0.3048, "feet": 0.3048}
+UNIT_WORDS = frozenset(_UNITS)  # "the bear 8 cm to the right": the 8 is a distance, not part of a name
 _OFFSET_DIR = {"to the left": "left", "to the right": "right", "left": "left", "right": "right",
                "leftward": "left", "leftwards": "left", "rightward": "right", "rightwards": "right",
                "in front": "front", "to the front": "front", "towards the front": "front",

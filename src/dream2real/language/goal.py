@@ -64,12 +64,17 @@ def support(clause: Clause, g: Grounder, objects: list[ObjectInfo], movable: int
             names = ", ".join(by_id[i].name for i in with_levels)
             raise GroundingError(f'"{clause.text}": several objects have levels ({names}); say whose')
     o = by_id[owner]
-    levels = [(z, c) for z, c, _ in o.levels]
-    if clause.level_noun == "top" and len(levels) < 2:
+    if clause.level_noun == "top" and len(o.levels) < 2:
         return Relation("on", [owner])  # "on the top of the box": on it
+    # named as furniture, a piece of it stands for the whole unit (every level stacked over its footprint)
+    unit = bool(o.furniture_levels)
+    levels = [(z, c) for z, c, _ in (o.furniture_levels or o.levels)]
     if not levels:
         raise GroundingError(f'"{clause.text}": perception found no surface on the {o.name} to stand things on')
-    return Relation("on_support", [owner], {"support": owner, "level": level_index(clause, levels, o.name)})
+    params: dict[str, Any] = {"support": owner, "level": level_index(clause, levels, o.name)}
+    if unit:
+        params["unit"] = True
+    return Relation("on_support", [owner], params)
 
 
 def goal_constraints(parsed: Any, clauses: list[Clause], g: Grounder, objects: list[ObjectInfo]) -> list[Relation]:

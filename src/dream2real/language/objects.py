@@ -32,6 +32,9 @@ class ObjectInfo:
     colours: tuple[str, ...] = ()
     extent: float | None = None  # largest extent, metres
     label_source: str = ""
+    # the levels of the whole piece of furniture those levels belong to, where it has more (a piece of a
+    # shelf named as "the shelf"); same form
+    furniture_levels: tuple[tuple[float, bool, tuple[float, float, float, float]], ...] = ()
 
     @property
     def described(self) -> bool:
@@ -50,6 +53,8 @@ class ObjectInfo:
                 "centroid": list(self.centroid) if self.centroid is not None else None,
                 "size": list(self.size) if self.size is not None else None,
                 "levels": [{"z": z, "covered": c, "bounds": list(b)} for z, c, b in self.levels], "base": self.base,
+                **({"furniture_levels": [{"z": z, "covered": c, "bounds": list(b)}
+                                         for z, c, b in self.furniture_levels]} if self.furniture_levels else {}),
                 **({"shape": self.shape, "colours": list(self.colours), "extent": self.extent}
                    if self.shape is not None else {}),
                 **({"label_source": self.label_source} if self.label_source else {})}
@@ -127,7 +132,8 @@ def objects_from_data(data: Any, where: str = "objects") -> list[ObjectInfo]:
                               _vec3(entry.get("centroid"), f"{at} centroid"),
                               _vec3(entry.get("size"), f"{at} size"), _levels(entry.get("levels"), at),
                               _float(entry.get("base"), f"{at} base"), shape, tuple(colours),
-                              _float(entry.get("extent"), f"{at} extent"), str(source)))
+                              _float(entry.get("extent"), f"{at} extent"), str(source),
+                              _levels(entry.get("furniture_levels"), at)))
     names = [o.name.lower() for o in out]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dream2real.frame import ViewFrame
-from dream2real.language.clauses import LEVEL_NOUNS
+from dream2real.language.clauses import LEVEL_NOUNS, UNIT_WORDS
 from dream2real.language.errors import AmbiguityError, GroundingError
 from dream2real.language.goal import on_table
 from dream2real.language.grounding import Grounder
@@ -71,6 +71,8 @@ class Resolver:
         j = i
         while j < len(tokens) and (singular(tokens[j]) in self.vocab or tokens[j].isdigit()) \
                 and tokens[j] not in _PREFIX and tokens[j] not in ("that", "which", "on", "in", "to", "of"):
+            if tokens[j].isdigit() and tokens[j + 1:j + 2] and tokens[j + 1] in UNIT_WORDS:
+                break  # a distance ("the big bear 8 cm to the right"), not a name's number
             j += 1
         return j
 

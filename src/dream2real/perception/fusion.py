@@ -246,10 +246,14 @@ def surface_distance(f: Fused, pts: np.ndarray, q: np.ndarray, vs: float) -> np.
 
 
 def object_field(f: Fused, pts: np.ndarray, views: list[View], labels: list[np.ndarray], oid: int,
-                 intr: Intrinsics, support: Support, cfg: PerceptionConfig) -> VoxelField:
-    """Signed distance of one object: |distance to its mesh| with the sign of the carved occupancy."""
+                 intr: Intrinsics, support: Support, cfg: PerceptionConfig,
+                 lost: np.ndarray | None = None) -> VoxelField:
+    """Signed distance of one object: |distance to its mesh| (and to its ``lost`` thin parts' points) with the
+    sign of the carved occupancy."""
     vs = cfg.voxel_size
     geo = f.vertices if len(f.triangles) else pts
+    if lost is not None and len(lost):
+        geo = np.concatenate([geo, lost])
     n = support.plane[:3].astype(np.float32)
     # include the object's footprint on the support so the carved volume can reach down to it
     foot = geo - (support.height(geo)[:, None] * n[None])
@@ -264,6 +268,11 @@ def object_field(f: Fused, pts: np.ndarray, views: list[View], labels: list[np.n
     if len(views) == 1:  # one view leaves the inside of a bowl or mug behind its near wall uncarved
         occ &= ~open_interior(c, views[0], labels[0] == oid, support, vs)
     dist = surface_distance(f, pts, c, vs)
+    if lost is not None and len(lost):
+        from scipy.spatial import cKDTree
+
+        # a thin part's points are its surface, about half a voxel from its axis
+        dist = np.minimum(dist, cKDTree(lost).query(c, k=1, workers=-1)[0].astype(np.float32))
     sd = np.where(occ, -dist, dist).astype(np.float32)
     return VoxelField(lo.astype(np.float64), float(vs), sd.reshape(dims))
 
@@ -342,6 +351,86 @@ def support_field(support: Support, bg_points: np.ndarray, lo: np.ndarray, hi: n
     return VoxelField(lo.astype(np.float64), float(vs), sd.reshape(dims))
 
 
+def view_votes(points: np.ndarray, views: list[View], labels: list[np.ndarray], oid: int, intr: Intrinsics,
+               tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """(support, conflict) view counts per surface point of object ``oid``: views that see the point on a
+    pixel labelled ``oid`` at its depth, and views that see through it or see another surface there."""
+    sup = np.zeros(len(points), np.int64)
+    con = np.zeros(len(points), np.int64)
+    h, w = labels[0].shape
+    c = np.ascontiguousarray(points, np.float32)
+    for view, lab in zip(views, labels, strict=True):
+        w2c = np.linalg.inv(view.pose)
+        pc = c @ w2c[:3, :3].T.astype(np.float32) + w2c[:3, 3].astype(np.float32)
+        z = pc[:, 2]
+        front = z > 1e-3
+        zs = np.where(front, z, np.float32(1.0))
+        u = np.round(intr.fx * pc[:, 0] / zs + intr.cx)
+        v = np.round(intr.fy * pc[:, 1] / zs + intr.cy)
+        k = np.flatnonzero(front & (u >= 0) & (u < w) & (v >= 0) & (v < h))
+        if not len(k):
+            continue
+        pix = v[k].astype(np.int64) * w + u[k].astype(np.int64)
+        d = view.depth.ravel()[pix]
+        own = lab.ravel()[pix] == oid
+        r = d - z[k]
+        has = d > 0
+        sup[k] += has & own & (np.abs(r) <= tol)
+        con[k] += has & ((r > tol) | ((np.abs(r) <= tol) & ~own))
+    return sup, con
+
+
+def lost_parts(f: Fused, views: list[View], labels: list[np.ndarray], oid: int, intr: Intrinsics, vs: float,
+               min_views: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Surface the object's masks show but its TSDF mesh lost: parts under about two voxels across.
+
+    A screwdriver's 6 mm shaft, seen from opposite sides, averages away in a 4 mm TSDF (and its eroded
+    masks are empty), so the mesh ends at the handle and the object's box and footprint are half its
+    length. Here every view's (uneroded) masked depth is voxelised; of the voxels over two voxels from every
+    mesh vertex, one point each (the mean of its samples, with the mean colour) is kept where at least
+    ``min_views`` views see it as this object and at most half as many see through it or see something else
+    there: a region that a few views' masks give the object by mistake (a shelf's panel beside it) is
+    contradicted by the others, as the TSDF's averaging would have it.
+    """
+    from scipy.spatial import cKDTree
+
+    P, C, V = [], [], []
+    for k, (view, lab) in enumerate(zip(views, labels, strict=True)):
+        m = (lab == oid) & view.valid
+        if m.any():
+            P.append(view.points[m])
+            C.append(view.rgb[m])
+            V.append(np.full(int(m.sum()), k, np.int64))
+    empty = np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32)
+    if not P:
+        return empty
+    pts, cols, vid = np.concatenate(P), np.concatenate(C), np.concatenate(V)
+    if len(f.vertices):
+        d = cKDTree(f.vertices).query(pts, k=1, distance_upper_bound=2.0 * vs, workers=-1)[0]
+        far = np.isinf(d)
+        pts, cols, vid = pts[far], cols[far], vid[far]
+    if len(pts) < min_views:
+        return empty
+    key = np.floor(pts / vs).astype(np.int64)
+    key -= key.min(0)
+    span = key.max(0) + 1
+    flat = (key[:, 0] * span[1] + key[:, 1]) * span[2] + key[:, 2]
+    cells, inv = np.unique(flat, return_inverse=True)
+    # distinct views per voxel
+    pairs = np.unique(inv * len(views) + vid)
+    n_views = np.bincount(pairs // len(views), minlength=len(cells))
+    n = np.bincount(inv, minlength=len(cells)).astype(np.float64)
+    mean_p = np.stack([np.bincount(inv, pts[:, i], len(cells)) for i in range(3)], 1) / n[:, None]
+    mean_c = np.stack([np.bincount(inv, cols[:, i].astype(np.float64), len(cells)) for i in range(3)], 1) / n[:, None]
+    ok = n_views >= min_views
+    mean_p, mean_c = mean_p[ok], mean_c[ok]
+    if len(mean_p):
+        sup, con = view_votes(mean_p, views, labels, oid, intr, max(vs, 0.003))
+        ok = (sup >= min_views) & (2 * con <= sup)
+        mean_p, mean_c = mean_p[ok], mean_c[ok]
+    return mean_p.astype(np.float32), (mean_c / 255.0).astype(np.float32)
+
+
 def first_view_cloud(view: View, mask: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
     from dream2real.perception.associate import voxel_down
 
@@ -367,8 +456,14 @@ def build_object(oid: int, views: list[View], labels: list[np.ndarray], intr: In
     fv_p, fv_c = first_view_cloud(views[0], erode(labels[0] == oid, px), cfg.voxel_size)
     if len(fv_p) == 0:
         fv_p, fv_c = first_view_cloud(views[0], labels[0] == oid, cfg.voxel_size)
-    sdf = object_field(f, pts, views, labels, oid, intr, support, cfg)
-    return ObjectModel(oid, f"object {oid}", "", f.vertices, f.colors, f.normals, f.vertices, f.triangles, f.colors,
+    lost_p, lost_c = lost_parts(f, views, labels, oid, intr, cfg.voxel_size) if len(f.triangles) else (
+        np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32))
+    sdf = object_field(f, pts, views, labels, oid, intr, support, cfg, lost_p)
+    # the lost parts join the points (boxes, footprints, collisions), not the mesh, which has no faces for them
+    points = np.concatenate([f.vertices, lost_p]) if len(lost_p) else f.vertices
+    colors = np.concatenate([f.colors, lost_c]) if len(lost_p) else f.colors
+    normals = np.concatenate([f.normals, np.zeros_like(lost_p)]) if len(lost_p) else f.normals
+    return ObjectModel(oid, f"object {oid}", "", points, colors, normals, f.vertices, f.triangles, f.colors,
                        sdf, fv_p, fv_c)
 
 

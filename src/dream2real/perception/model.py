@@ -283,13 +283,16 @@ class SceneModel:
         return union_fields(fields)
 
     def summaries(self) -> list[dict[str, Any]]:
-        from dream2real.perception.supports import object_base, scene_levels
+        from dream2real.perception.supports import furniture_levels, object_base, scene_levels
 
-        levels = scene_levels(self)
+        levels, furniture = scene_levels(self), furniture_levels(self)
         out = []
         for o in self.objects:
             base = object_base(self, o)
-            out.append({**o.summary(), "levels": [v.to_dict() for v in levels.get(o.id, [])],
+            own = levels.get(o.id, [])
+            unit = furniture.get(o.id, [])
+            out.append({**o.summary(), "levels": [v.to_dict() for v in own],
+                        **({"furniture_levels": [v.to_dict() for v in unit]} if len(unit) > len(own) else {}),
                         "base": round(base, 4) if base is not None else None})
         return out
 

@@ -146,7 +146,7 @@ def scene_levels(model) -> dict[int, list[Level]]:
     from dream2real.perception.model import support_height
 
     floor = support_height(model)
-    bg = support_levels(model.support.points, model.support.normals, floor) if len(model.support.points) else []
+    bg = _background_levels(model)
     out: dict[int, list[Level]] = {}
     for o in model.objects:
         own = support_levels(o.points, o.normals, floor) if len(o.points) else []
@@ -162,6 +162,57 @@ def scene_levels(model) -> dict[int, list[Level]]:
             merged.append(lv)
         out[o.id] = mark_covered(merged)
     model.__dict__["_levels_cache"] = out
+    return out
+
+
+def _background_levels(model) -> list[Level]:
+    cache = model.__dict__.get("_bg_levels_cache")
+    if cache is None:
+        from dream2real.perception.model import support_height
+
+        floor = support_height(model)
+        sup = model.support
+        cache = support_levels(sup.points, sup.normals, floor) if len(sup.points) else []
+        model.__dict__["_bg_levels_cache"] = cache
+    return cache
+
+
+def _box_overlap(a: Level, b: Level) -> float:
+    """Overlap of two levels' x-y boxes as a share of the smaller box."""
+    alo, ahi, blo, bhi = a.hull.min(0), a.hull.max(0), b.hull.min(0), b.hull.max(0)
+    inter = float(np.prod(np.maximum(np.minimum(ahi, bhi) - np.maximum(alo, blo), 0.0)))
+    small = min(float(np.prod(np.maximum(ahi - alo, 1e-9))), float(np.prod(np.maximum(bhi - blo, 1e-9))))
+    return inter / small
+
+
+def furniture_levels(model, overlap: float = 0.5) -> dict[int, list[Level]]:
+    """Per object id: every level of the piece of furniture its levels belong to, lowest first.
+
+    Furniture is mostly segmented into the background, and what perception keeps of it as objects are pieces
+    (a side panel, a board's edge) that each see some of its levels: the ones under them
+    (:func:`scene_levels`). Named as furniture ("the top shelf"), such a piece stands for the whole unit:
+    its levels are extended by every background level whose x-y box overlaps, by at least ``overlap`` of the
+    smaller box, a level already in the set (boards stacked over one footprint), until none is added.
+    """
+    cache = model.__dict__.get("_furniture_cache")
+    if cache is not None:
+        return cache
+    bg = _background_levels(model)
+    out: dict[int, list[Level]] = {}
+    for oid, levels in scene_levels(model).items():
+        stack = list(levels)
+        grown = True
+        while grown:
+            grown = False
+            for lv in bg:
+                if any(abs(lv.z - m.z) < 0.012 for m in stack):
+                    continue
+                if any(_box_overlap(lv, m) >= overlap for m in stack):
+                    stack.append(lv)
+                    grown = True
+        stack.sort(key=lambda lv: lv.z)
+        out[oid] = mark_covered(stack) if len(stack) > len(levels) else levels
+    model.__dict__["_furniture_cache"] = out
     return out
 
 

@@ -16,18 +16,19 @@ def peak(x: np.ndarray, s: float, wide: float = 6.0) -> np.ndarray:
 
 
 def _support_level(ctx: RelationContext):
-    from dream2real.perception.supports import scene_levels
+    from dream2real.perception.supports import furniture_levels, scene_levels
 
     g = ctx.geometry
     owner, idx = g.params.get("support"), g.params.get("level")
+    unit = bool(g.params.get("unit"))  # the level indexes the whole piece of furniture's levels
 
     def find():
-        levels = scene_levels(g.model).get(int(owner), [])
+        levels = (furniture_levels if unit else scene_levels)(g.model).get(int(owner), [])
         if not levels:
             return None
         return levels[int(idx) if idx is not None else -1]
 
-    return g.cached(("level", owner, idx), find)
+    return g.cached(("level", owner, idx, unit), find)
 
 
 def _furniture_hulls(ctx: RelationContext) -> list[np.ndarray]:

@@ -33,9 +33,52 @@ def symmetry_error(P: np.ndarray, c: np.ndarray, chunk: int = 2048) -> np.ndarra
             S = np.concatenate([np.broadcast_to(P, (len(cc), *P.shape)), cc[:, None]], axis=1)
             m = S.mean(1, keepdims=True)
             Sr = (S - m) @ rot.T + m
-            err = np.linalg.norm(Sr[:, :, None] - S[:, None], axis=-1).min(2).mean(1)
+            diff = Sr[:, :, None] - S[:, None]
+            d2 = diff[..., 0] ** 2 + diff[..., 1] ** 2  # the root of the minimum only: same values, faster
+            err = np.sqrt(d2.min(2)).mean(1)
             out[s:s + chunk] = np.minimum(out[s:s + chunk], err)
     return out
+
+
+def _fit(P: np.ndarray, c: np.ndarray, d: float) -> np.ndarray:
+    """(N,) how well candidates ``c`` (N, 2) complete the points ``P`` at spacing ``d``: symmetric, and at about
+    the spacing from the nearest point."""
+    err = symmetry_error(P, c)
+    nn = np.linalg.norm(c[:, None] - P[None], axis=-1).min(1)
+    return np.exp(-err / (0.08 * d)) * gauss(nn - d, 0.3 * d)
+
+
+def pattern_members(P: np.ndarray, better: float = 1.5) -> np.ndarray:
+    """Indices of the references that form the pattern: all, or all but one stray.
+
+    An object of the pattern's kind lying near it but off it (a ninth lemon beside a square of eight) breaks
+    every symmetry of the set. With five references or more, each is left out in turn and the pattern
+    completed on a raster of candidate sites around the references (0.15 of the spacing); a reference is
+    dropped when the best completion without it fits ``better`` times as well as the best with all.
+    """
+    idx = np.arange(len(P))
+    if len(P) < 5:
+        return idx
+    d_all = _spacing(P)
+    lo, hi = P.min(0) - 1.5 * d_all, P.max(0) + 1.5 * d_all
+    step = 0.15 * d_all
+    gx, gy = np.meshgrid(np.arange(lo[0], hi[0] + step, step), np.arange(lo[1], hi[1] + step, step))
+    grid = np.stack([gx.ravel(), gy.ravel()], 1)
+    nn = np.linalg.norm(grid[:, None] - P[None], axis=-1).min(1)
+    grid = grid[np.abs(nn - d_all) < 0.6 * d_all]  # a completion sits about a spacing from its neighbours
+    best, keep = float(_fit(P, grid, d_all).max()), idx
+    for i in range(len(P)):
+        sub = np.delete(idx, i)
+        s = float(_fit(P[sub], grid, _spacing(P[sub])).max())
+        if s > better * best:
+            best, keep = s, sub
+    return keep
+
+
+def _spacing(P: np.ndarray) -> float:
+    d = np.linalg.norm(P[:, None] - P[None], axis=-1)
+    d[np.eye(len(P), dtype=bool)] = np.inf
+    return float(np.median(d.min(1)))
 
 
 @register_relation("pattern", pattern=True)
@@ -43,10 +86,10 @@ def pattern(ctx: RelationContext) -> np.ndarray:
     # box centres, not centroids: a scan sees each object's near side more, and the moved object is often of
     # another kind than the pattern's, so their centroids lean differently
     refs = ctx.refs
-    P = np.array([r.center[:2] for r in refs])
+    P_all = np.array([r.center[:2] for r in refs])
+    keep = ctx.geometry.cached(("pattern_members",), lambda: pattern_members(P_all))
+    P = P_all[keep]
     c = 0.5 * (ctx.lo + ctx.hi)
-    d = spacing(refs)
-    err = symmetry_error(P, c[:, :2])
-    nn = np.linalg.norm(c[:, None, :2] - P[None], axis=-1).min(1)
-    zref = float(np.mean([r.lo[2] for r in refs]))
-    return np.exp(-err / (0.08 * d)) * gauss(nn - d, 0.3 * d) * gauss(ctx.lo[:, 2] - zref, 0.015)
+    d = spacing([refs[i] for i in keep])
+    zref = float(np.mean([refs[i].lo[2] for i in keep]))
+    return _fit(P, c[:, :2], d) * gauss(ctx.lo[:, 2] - zref, 0.015)
