@@ -428,7 +428,26 @@ def lost_parts(f: Fused, views: list[View], labels: list[np.ndarray], oid: int, 
         sup, con = view_votes(mean_p, views, labels, oid, intr, max(vs, 0.003))
         ok = (sup >= min_views) & (2 * con <= sup)
         mean_p, mean_c = mean_p[ok], mean_c[ok]
+    if len(mean_p) and len(f.vertices):
+        keep = _attached(mean_p, f.vertices, vs)
+        mean_p, mean_c = mean_p[keep], mean_c[keep]
     return mean_p.astype(np.float32), (mean_c / 255.0).astype(np.float32)
+
+
+def _attached(p: np.ndarray, mesh: np.ndarray, vs: float) -> np.ndarray:
+    """(N,) the points ``p`` in chains (neighbours within two voxels) that reach within three voxels of the mesh:
+    a lost part is a part of the object (a shaft from its handle), not surface somewhere else that some views'
+    masks gave it (a shelf's bottom board, far below the piece of the shelf the object is)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    n = len(p)
+    pairs = cKDTree(p).query_pairs(2.0 * vs, output_type="ndarray")
+    g = coo_matrix((np.ones(len(pairs), np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, comp = connected_components(g, directed=False)
+    touch = np.isfinite(cKDTree(mesh).query(p, k=1, distance_upper_bound=3.0 * vs)[0])
+    return np.isin(comp, np.unique(comp[touch]))
 
 
 def first_view_cloud(view: View, mask: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
