@@ -88,6 +88,13 @@ def test_lookup_prefers_the_longest_noun_said():
     assert all(0 <= lo < hi for n in NOUNS.values() for lo, hi in [n.extent])
 
 
+def test_lookup_takes_the_head_noun_the_phrase_ends_in():
+    # a colour that is also a noun, or a noun used as a modifier, comes before the head
+    assert lookup(["orange", "jar"])[0] == "jar"
+    assert lookup(["jar", "orange"])[0] == "orange"
+    assert lookup(["apple", "bowl"])[0] == "bowl"
+
+
 def test_named_objects_do_not_use_the_lexicon():
     # an object with a real name ("tomato", from a labeller or a user) is grounded by its name as before
     named = [ObjectInfo(1, "tomato", "a red tomato", shape="round", colours=("red",), extent=0.07,

@@ -124,7 +124,7 @@ NOUNS: dict[str, Noun] = {
     "tray": _n(_TRAY, ANY_COLOUR, 0.2, 0.6),
     "sponge": _n({**_BOX, "flat": 0.9}, ("yellow", "green", "blue", "pink"), 0.06, 0.16),
     # containers
-    "basket": _n(_OPEN_BOX, ("brown", "white", "black"), 0.15, 0.6),
+    "basket": _n({**_OPEN_BOX, "bowl": 0.8}, ("brown", "white", "black"), 0.15, 0.6),  # many are round
     "crate": _n(_OPEN_BOX, ANY_COLOUR, 0.2, 0.6),
     "bin": _n({**_OPEN_BOX, "cup": 0.8}, ANY_COLOUR, 0.15, 0.6),
     "bucket": _n({**_CUP, "bowl": 0.6}, ANY_COLOUR, 0.15, 0.4),
@@ -176,7 +176,7 @@ NOUNS: dict[str, Noun] = {
     "car": _n({**_IRREGULAR, "box": 0.6, "long": 0.5}, ANY_COLOUR, 0.05, 0.3),
     "toy robot": _n(_IRREGULAR, ANY_COLOUR, 0.06, 0.35),
     "robot": _n(_IRREGULAR, ANY_COLOUR, 0.06, 0.4),
-    "teddy bear": _n({**_IRREGULAR, "round": 0.7}, ("brown", "white", "yellow", "pink"), 0.1, 0.45),
+    "teddy bear": _n({**_IRREGULAR, "round": 0.7}, ANY_COLOUR, 0.1, 0.45),  # plush comes in every colour
     "bear": _n({**_IRREGULAR, "round": 0.7}, ("brown", "white", "yellow", "pink"), 0.1, 0.45),
     "doll": _n(_IRREGULAR, ANY_COLOUR, 0.1, 0.45),
     "duck": _n({**_IRREGULAR, "round": 0.6}, ("yellow",), 0.04, 0.15),
@@ -215,12 +215,17 @@ def lexicon_words() -> frozenset[str]:
 
 def lookup(words: list[str] | tuple[str, ...]) -> tuple[str, tuple[str, ...]] | None:
     """The lexicon noun a phrase's content words name, and the words it covers: the entry with the most words
-    all said ("cereal box" before "box"), or None when no noun of the lexicon is said."""
-    said = set(words)
+    all said ("cereal box" before "box"); between entries of as many words, the one said last, since an
+    English noun phrase ends in its head ("the orange jar" is a jar, "the apple box" a box). None when no noun
+    of the lexicon is said."""
+    said = {w: i for i, w in enumerate(words)}  # (a word said twice counts where it was said last)
     best: tuple[str, tuple[str, ...]] | None = None
+    best_key = (0, -1)
     for key, noun in _keys().items():
-        if all(w in said for w in key) and (best is None or len(key) > len(best[1])):
-            best = (noun, key)
+        if all(w in said for w in key):
+            rank = (len(key), max(said[w] for w in key))
+            if rank > best_key:
+                best, best_key = (noun, key), rank
     return best
 
 

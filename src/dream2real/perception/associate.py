@@ -150,6 +150,7 @@ def associate(views: list[View], support: Support, seg0: Segmentation, intr: Int
             first_seen[k] = v0.index
     structure = voxel_down(v0.points[seg0.structure], ds * 2)
     next_id = max(points, default=0) + 1
+    votes: dict[tuple[int, int], list[int]] = {}
 
     for full in progress(views[1:], desc="associating views", total=len(views) - 1):
         # matching needs no full resolution: large views are clustered at half size (4x fewer pixels)
@@ -164,6 +165,7 @@ def associate(views: list[View], support: Support, seg0: Segmentation, intr: Int
         comp = seg.objects.ravel()[sel]
         struct_px = seg.structure.ravel()[sel]
         new_pts: dict[int, list[np.ndarray]] = {}
+        joined, cut = _boundary_votes(view, vintr, fg, near, seg.objects)
         n_comp = int(seg.objects.max())
         for c in range(1, n_comp + 1):
             mc = comp == c
@@ -187,6 +189,10 @@ def associate(views: list[View], support: Support, seg0: Segmentation, intr: Int
             cand = cand[cand != STRUCTURE]
             if not len(cand):
                 continue
+            # one cluster of this view covers several known objects (a few pixels of each at least): it sees
+            # them as one where they meet
+            both = ids[(cnt >= 0.15 * matched.sum()) & (cnt >= 8) & (ids != STRUCTURE)]
+            joined.update((int(a), int(b)) for i, a in enumerate(both) for b in both[i + 1:])
             # unmatched pixels of the cluster grow the candidate object they are nearest to, if they are
             # within a few cm of it: new sides of an object border its known surface, while a cluster that
             # leaked onto the shelf behind a book must not make the shelf part of the book
@@ -207,6 +213,10 @@ def associate(views: list[View], support: Support, seg0: Segmentation, intr: Int
                     d_obj, _ = index.obj_tree.query(qs, k=1, distance_upper_bound=0.03, workers=-1)
                     qs = qs[~np.isfinite(d_obj)]
                 new_pts.setdefault(STRUCTURE, []).append(qs)
+        for pair in joined:
+            votes.setdefault(pair, [0, 0])[0] += 1
+        for pair in cut - joined:
+            votes.setdefault(pair, [0, 0])[1] += 1
         for oid, lst in new_pts.items():
             add = np.concatenate(lst)
             if oid == STRUCTURE:
@@ -214,6 +224,7 @@ def associate(views: list[View], support: Support, seg0: Segmentation, intr: Int
             elif oid in points:
                 points[oid] = voxel_down(np.concatenate([points[oid], add]), ds)
 
+    merge_by_votes(points, votes, first_seen, border)
     # drop objects that stayed tiny (noise found once in a single view)
     for oid in [o for o, p in points.items() if len(p) < 20]:
         del points[oid]
@@ -238,6 +249,66 @@ def associate(views: list[View], support: Support, seg0: Segmentation, intr: Int
     return Association(labels, {int(remap[o]): points[o] for o in keep}, structure,
                        {int(remap[o]): bool(border.get(o, False)) for o in keep},
                        {int(remap[o]): int(first_seen.get(o, 0)) for o in keep})
+
+
+def _boundary_votes(view: View, intr: Intrinsics, fg: np.ndarray, near: np.ndarray, comp: np.ndarray,
+                    min_pairs: int = 8) -> tuple[set[tuple[int, int]], set[tuple[int, int]]]:
+    """Where two known objects touch in this view (neighbouring pixels on either's surface, a link's distance
+    apart in 3D), does the view's own segmentation join them or cut them apart? The pairs (smaller id first)
+    it joins and those it cuts, where the touching boundary is long enough to tell."""
+    lab = np.zeros(fg.shape, np.int32)
+    lab[fg] = np.maximum(near, 0)
+    P = view.points
+    n_touch: dict[tuple[int, int], int] = {}
+    n_joined: dict[tuple[int, int], int] = {}
+    for a_sl, b_sl in (((slice(None, -1), slice(None)), (slice(1, None), slice(None))),
+                       ((slice(None), slice(None, -1)), (slice(None), slice(1, None)))):
+        la, lb = lab[a_sl], lab[b_sl]
+        m = (la > 0) & (lb > 0) & (la != lb)
+        if not m.any():
+            continue
+        d = np.linalg.norm(P[a_sl][m] - P[b_sl][m], axis=-1)
+        t = d < np.maximum(0.005, 4.0 * view.depth[a_sl][m] / intr.fx)  # the links' jump threshold
+        x, y = la[m][t], lb[m][t]
+        ca, cb = comp[a_sl][m][t], comp[b_sl][m][t]
+        key = np.minimum(x, y).astype(np.int64) * 100000 + np.maximum(x, y)
+        uk, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+        nj = np.bincount(inv, weights=(ca == cb) & (ca > 0), minlength=len(uk))
+        for k_, n_, j_ in zip(uk.tolist(), cnt.tolist(), nj.tolist(), strict=True):
+            pair = (k_ // 100000, k_ % 100000)
+            n_touch[pair] = n_touch.get(pair, 0) + n_
+            n_joined[pair] = n_joined.get(pair, 0) + int(j_)
+    joined = {p for p, n in n_touch.items() if n >= min_pairs and n_joined[p] >= 0.8 * n}
+    cut = {p for p, n in n_touch.items() if n >= min_pairs and n_joined[p] <= 0.2 * n}
+    return joined, cut
+
+
+def merge_by_votes(points: dict[int, np.ndarray], votes: dict[tuple[int, int], list[int]],
+                   first_seen: dict[int, int], border: dict[int, bool], min_join: int = 2) -> None:
+    """Join objects that the other views see as one where they touch.
+
+    The first view cuts a teddy bear's head from its body at the depth jump under the chin, a plate's far
+    half from its near half where a fork lies across it, a mug's side from its front; seen from elsewhere,
+    the same surfaces meet without a jump, and those views' links join them. Two objects are one when at
+    least ``min_join`` views join them where they touch and more views join than cut them apart (two
+    objects that touch meet at a crease with a colour change, or a depth jump, which the views cut).
+    """
+    parent = {o: o for o in points}
+
+    def root(o: int) -> int:
+        while parent[o] != o:
+            o = parent[o]
+        return o
+
+    for (a, b), (join, cut) in sorted(votes.items()):
+        if a in points and b in points and join >= min_join and join > cut:
+            ra, rb = root(a), root(b)
+            if ra != rb:
+                parent[max(ra, rb)] = min(ra, rb)
+    for o in sorted(points, reverse=True):
+        r = root(o)
+        if r != o:
+            _fold(points, first_seen, border, r, o)
 
 
 def _rests(p: np.ndarray, support: Support, tol: float = 0.03) -> bool:
