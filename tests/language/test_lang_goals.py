@@ -165,3 +165,47 @@ def test_a_piece_of_the_shelf_stands_for_the_whole_unit():
     assert go("put the mug on the middle shelf") == [("on_support", [6], {"support": 6, "level": 1, "unit": True})]
     assert go("put the mug on the highest shelf") == [("on_support", [6], {"support": 6, "level": 2, "unit": True})]
     assert go("put the mug on top of the shelf") == [("on_support", [6], {"support": 6, "level": 3, "unit": True})]
+
+
+def _described(i, name, shape, centroid, size, base, levels=(), unit=()):
+    return {"id": i, "name": name, "description": f"a {name}", "centroid": centroid, "size": size, "base": base,
+            "shape": shape, "colours": [name.split()[0]], "extent": max(size),
+            "label_source": "basic", "levels": list(levels), **({"furniture_levels": list(unit)} if unit else {})}
+
+
+def test_pieces_of_one_unfurnished_shelf_are_one_unit():
+    """Weight-free names: two pieces of a shelf perception kept as objects each see the same boards, and a box
+    on the third board sees them and its own top. "The middle shelf" is the unit's middle level whichever
+    piece stands for it; "the bottom level of the cabinet" names it too, though nothing is named cabinet."""
+    boards = [{"z": z, "covered": z < 0.6, "bounds": [0.3, -0.3, 0.5, 0.3]} for z in (0.02, 0.22, 0.42, 0.62)]
+    scene = objects_from_data([
+        _described(1, "white cup", "cup", [0.0, 0.0, 0.045], [0.08, 0.08, 0.09], 0.0),
+        _described(4, "brown object 1", "object", [0.45, 0.25, 0.3], [0.02, 0.03, 0.6], 0.0, boards[:3], boards),
+        _described(5, "brown object 2", "object", [0.45, -0.25, 0.3], [0.02, 0.03, 0.6], 0.0, boards[:3], boards),
+        _described(7, "red box", "box", [0.4, 0.0, 0.46], [0.1, 0.1, 0.05], 0.42,
+                   boards[:3] + [{"z": 0.47, "covered": False, "bounds": [0.35, -0.05, 0.45, 0.05]}]),
+    ])
+
+    def go(text):
+        return goal(parse_instruction(text, scene, view=VIEW))
+
+    assert go("put the cup on the middle shelf") == [("on_support", [4], {"support": 4, "level": 1, "unit": True})]
+    assert go("put the cup on the bottom level of the cabinet") == [
+        ("on_support", [4], {"support": 4, "level": 0, "unit": True})]
+    # pieces that see different boards are not known to be one unit: say whose
+    apart = objects_from_data([
+        _described(1, "white cup", "cup", [0.0, 0.0, 0.045], [0.08, 0.08, 0.09], 0.0),
+        _described(4, "brown object 1", "object", [0.45, 0.25, 0.3], [0.02, 0.03, 0.6], 0.0, boards[:3], boards),
+        _described(5, "brown object 2", "object", [-0.45, 0.25, 0.3], [0.02, 0.03, 0.6], 0.0,
+                   [{**b, "bounds": [-0.5, -0.3, -0.3, 0.3]} for b in boards[:3]]),
+    ])
+    with pytest.raises(GroundingError, match="several objects have levels"):
+        parse_instruction("put the cup on the middle shelf", apart, view=VIEW)
+    # a furniture word names the furniture only when perception could not have named it: a named scene keeps
+    # its refusal
+    named = objects_from_data([
+        {"id": 1, "name": "cup", "description": "a cup", "centroid": [0.0, 0.0, 0.045], "size": [0.08, 0.08, 0.09]},
+        {"id": 4, "name": "bookcase", "description": "a bookcase", "centroid": [0.45, 0.25, 0.3],
+         "size": [0.2, 0.6, 0.6], "base": 0.0, "levels": boards[:3]}])
+    with pytest.raises(GroundingError, match='matches "cabinet"'):
+        parse_instruction("put the cup on the bottom level of the cabinet", named, view=VIEW)

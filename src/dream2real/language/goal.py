@@ -10,10 +10,11 @@ import re
 from typing import Any
 
 from dream2real.language.clauses import Clause, level_index
-from dream2real.language.errors import GroundingError, InstructionError
+from dream2real.language.errors import AmbiguityError, GroundingError, InstructionError
 from dream2real.language.grounding import Grounder
 from dream2real.language.objects import ObjectInfo
 from dream2real.language.taskspec import TABLE, Relation
+from dream2real.language.text import FURNITURE_NOUNS
 
 DIRECTIONAL = {"left_of": "left", "right_of": "right", "in_front_of": "front", "behind": "behind"}
 _OTHERS = ("other", "others", "rest", "remaining", "everything", "all")
@@ -36,33 +37,80 @@ def _furniture(o: ObjectInfo) -> bool:
 SHELF_GAP = 0.08  # metres between a piece of furniture's lowest and highest level, at least
 
 
+def _same_level(a: tuple[float, bool, tuple[float, ...]], b: tuple[float, bool, tuple[float, ...]]) -> bool:
+    """One surface: the same height (within 12 mm) and x-y boxes overlapping by half the smaller one."""
+    (za, _, ba), (zb, _, bb) = a, b
+    w = max(0.0, min(ba[2], bb[2]) - max(ba[0], bb[0]))
+    h = max(0.0, min(ba[3], bb[3]) - max(ba[1], bb[1]))
+    small = min((ba[2] - ba[0]) * (ba[3] - ba[1]), (bb[2] - bb[0]) * (bb[3] - bb[1]))
+    return abs(za - zb) < 0.012 and w * h >= 0.5 * max(small, 1e-12)
+
+
+def _standing_on_floor(ids: list[int], objects: list[ObjectInfo]) -> list[int]:
+    """Those of ``ids`` that stand where the furniture stands (the table or floor), when some do: furniture is
+    not held up by a board, the things standing on its boards are (a box on the third shelf has the boards
+    under it, and its own top, as levels)."""
+    floor = min((o.bottom for o in objects if o.bottom is not None), default=0.0)
+    by_id = {o.id: o for o in objects}
+    low = [i for i in ids if on_table(by_id[i], floor)]
+    return low or ids
+
+
+def _one_unit(ids: list[int], by_id: dict[int, ObjectInfo]) -> int | None:
+    """The first of ``ids`` when every one of them has the same levels (its unit's, or its own): pieces of one
+    piece of furniture that perception kept as objects, each seeing the boards under it, so whichever
+    stands for the unit, a level named by its place ("the bottom shelf") is the same surface. None otherwise."""
+    sets = [by_id[i].furniture_levels or by_id[i].levels for i in ids]
+    if not ids or any(len(s) != len(sets[0]) for s in sets):
+        return None
+    ok = all(_same_level(a, b) for s in sets[1:] for a, b in zip(sorted(sets[0]), sorted(s), strict=True))
+    return ids[0] if ok else None
+
+
+def _level_owner(clause: Clause, g: Grounder, objects: list[ObjectInfo], movable: int) -> int:
+    """The object whose levels a support clause that names no furniture means ("on the bottom shelf")."""
+    by_id = {o.id: o for o in objects}
+    noun = clause.level_noun
+    ranked = [m for m in g.rank([noun]) if m.id != movable and m.head >= 0.8 and by_id[m.id].levels]
+    with_levels = [o.id for o in objects if o.id != movable and len(o.levels) >= 2]
+    # furniture: levels one above another (shelves a hand apart), not a plate's rim and floor
+    stacked = [i for i in with_levels if max(z for z, _, _ in by_id[i].levels)
+               - min(z for z, _, _ in by_id[i].levels) >= SHELF_GAP]
+    if ranked:
+        return ranked[0].id
+    if len(with_levels) == 1:
+        return with_levels[0]
+    if len(stacked) == 1:
+        return stacked[0]
+    if not with_levels:
+        raise GroundingError(f'"{clause.text}": no furniture with levels (a shelf, a cabinet) was found in '
+                             f"the scene; {g.scene()}")
+    one = _one_unit(_standing_on_floor(stacked or with_levels, objects), by_id)
+    if one is not None:
+        return one  # pieces of one piece of furniture, each with the boards over its footprint
+    names = ", ".join(by_id[i].name for i in with_levels)
+    raise GroundingError(f'"{clause.text}": several objects have levels ({names}); say whose')
+
+
 def support(clause: Clause, g: Grounder, objects: list[ObjectInfo], movable: int) -> Relation:
     """The ``on_support`` constraint a support clause names."""
     if clause.level_noun is None:  # the table
         return Relation("on_support", [], {"support": TABLE})
     by_id = {o.id: o for o in objects}
+    owner = None
     if clause.furniture:
         words = clause.furniture.split()
-        owner = g.one(clause.furniture, words, exclude={movable}).ids[0]
-    else:
-        noun = clause.level_noun
-        ranked = [m for m in g.rank([noun]) if m.id != movable and m.head >= 0.8 and by_id[m.id].levels]
-        with_levels = [o.id for o in objects if o.id != movable and len(o.levels) >= 2]
-        # furniture: levels one above another (shelves a hand apart), not a plate's rim and floor
-        stacked = [i for i in with_levels if max(z for z, _, _ in by_id[i].levels)
-                   - min(z for z, _, _ in by_id[i].levels) >= SHELF_GAP]
-        if ranked:
-            owner = ranked[0].id
-        elif len(with_levels) == 1:
-            owner = with_levels[0]
-        elif len(stacked) == 1:
-            owner = stacked[0]
-        elif not with_levels:
-            raise GroundingError(f'"{clause.text}": no furniture with levels (a shelf, a cabinet) was found in '
-                                 f"the scene; {g.scene()}")
-        else:
-            names = ", ".join(by_id[i].name for i in with_levels)
-            raise GroundingError(f'"{clause.text}": several objects have levels ({names}); say whose')
+        try:
+            owner = g.one(clause.furniture, words, exclude={movable}).ids[0]
+        except AmbiguityError:
+            raise
+        except GroundingError:
+            # perception names objects only by their looks ("a large brown object"): a piece of furniture
+            # named by its noun ("the cabinet") is then the furniture the scene's levels show, if there is one
+            if not (set(words) & FURNITURE_NOUNS) or not any(o.described for o in objects):
+                raise
+    if owner is None:
+        owner = _level_owner(clause, g, objects, movable)
     o = by_id[owner]
     if clause.level_noun == "top" and len(o.levels) < 2:
         return Relation("on", [owner])  # "on the top of the box": on it

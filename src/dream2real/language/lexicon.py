@@ -160,7 +160,7 @@ NOUNS: dict[str, Noun] = {
     "keyboard": _n({"flat": 1.0, "box": 0.7, "long": 0.7}, ("black", "grey", "white"), 0.25, 0.5),
     "battery": _n(_CYL, ANY_COLOUR, 0.03, 0.08),
     # tools
-    "hammer": _n({**_LONG, "object": 0.6}, ANY_COLOUR, 0.2, 0.4),
+    "hammer": _n({**_LONG, "object": 0.6, "flat": 0.7}, ANY_COLOUR, 0.2, 0.4),  # lying, its head widens it
     "screwdriver": _n(_LONG, ANY_COLOUR, 0.12, 0.3),
     "wrench": _n({**_LONG, "flat": 0.7}, ("grey", "black", "red", "blue"), 0.12, 0.35),
     "spanner": _n({**_LONG, "flat": 0.7}, ("grey", "black", "red", "blue"), 0.12, 0.35),

@@ -204,6 +204,9 @@ VERBS = {
 CONTAINERS = {"bowl", "basket", "box", "bin", "cup", "mug", "jar", "pot", "pan", "bucket", "drawer", "bag",
               "crate", "container", "tin", "can", "vase", "dish", "case", "carton", "chest", "sink",
               "bath", "tub", "pitcher", "jug", "glass", "trunk", "hamper", "cupboard", "cabinet", "tray"}
+# Furniture with levels: what "the bottom level of the cabinet" names when perception names nothing so.
+FURNITURE_NOUNS = {"shelf", "shelving", "bookcase", "bookshelf", "cabinet", "cupboard", "dresser", "sideboard",
+                   "rack", "wardrobe", "unit", "etagere", "hutch", "credenza"}
 SURFACES = {"shelf", "table", "plate", "book", "board", "mat", "desk", "counter", "stand", "coaster",
             "platform", "chair", "stool", "saucer", "lid", "block", "brick", "laptop", "notebook", "napkin"}
 
