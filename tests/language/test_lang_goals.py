@@ -209,3 +209,18 @@ def test_pieces_of_one_unfurnished_shelf_are_one_unit():
          "size": [0.2, 0.6, 0.6], "base": 0.0, "levels": boards[:3]}])
     with pytest.raises(GroundingError, match='matches "cabinet"'):
         parse_instruction("put the cup on the bottom level of the cabinet", named, view=VIEW)
+
+
+def test_the_one_on_the_shelf_among_objects_named_by_their_looks():
+    """Nothing is named "shelf" when perception names objects by their looks: "the cup that is on the shelf"
+    is the cup standing on a raised board of the scene's furniture, not the one on the table."""
+    boards = [{"z": z, "covered": z < 0.4, "bounds": [0.3, -0.3, 0.5, 0.3]} for z in (0.02, 0.22, 0.42)]
+    scene = objects_from_data([
+        _described(1, "blue cup 1", "cup", [0.4, 0.0, 0.265], [0.08, 0.08, 0.09], 0.22, boards[:2]),
+        _described(2, "blue cup 2", "cup", [0.0, 0.1, 0.045], [0.08, 0.08, 0.09], 0.0),
+        _described(4, "brown object", "object", [0.45, 0.25, 0.3], [0.02, 0.03, 0.6], 0.0, boards, boards),
+    ])
+    spec = parse_instruction("put the cup that is on the shelf to the left of the brown object", scene, view=VIEW)
+    assert spec.movable == 1
+    with pytest.raises(AmbiguityError):  # "on the shelf" is then the goal, and "the cup" fits both
+        parse_instruction("put the cup on the shelf", scene, view=VIEW)

@@ -22,7 +22,7 @@ from dream2real.language.goal import on_table
 from dream2real.language.grounding import Grounder
 from dream2real.language.lexicon import lexicon_words
 from dream2real.language.objects import ObjectInfo
-from dream2real.language.text import COLOURS, ORDINALS, canon_colour, singular
+from dream2real.language.text import COLOURS, FURNITURE_NOUNS, ORDINALS, canon_colour, singular
 
 _SIDE = {"left": "left", "right": "right", "front": "front", "back": "behind", "rear": "behind"}
 _PREFIX = {  # selector word before the noun -> (kind, argument)
@@ -60,7 +60,7 @@ class Resolver:
         self.view = view or ViewFrame()
         self.vocab = {singular(w) for o in grounder.objects for w in o.words} | set(COLOURS)
         if any(o.info.described for o in grounder.objects):  # "the leftmost apple" among objects named by looks
-            self.vocab |= lexicon_words()
+            self.vocab |= lexicon_words() | FURNITURE_NOUNS  # (and "the cup on the shelf": see _placed)
         self.has_goal = has_goal
         bottoms = [o.bottom for o in objects if o.bottom is not None]
         self.floor = min(bottoms) if bottoms else 0.0
@@ -236,17 +236,31 @@ class Resolver:
             return False
         if where in (["table"], ["tabletop"]) and "table" not in self.vocab:
             return on_table(o, self.floor)
+        xy = np.asarray(o.centroid[:2])
+
+        def stands_on(levels, raised_only: bool = False) -> bool:
+            for z, _, (x0, y0, x1, y1) in levels:
+                raised = z - self.floor > 0.01
+                if raised_only and not raised:
+                    continue
+                if abs(o.bottom - z) < 0.012 and x0 <= xy[0] <= x1 and y0 <= xy[1] <= y1 \
+                        and (not raised or o.bottom - self.floor > 0.008):
+                    return True
+            return False
+
         try:
             ref = self.g.one(" ".join(where), where, exclude={i}).ids[0]
-        except (GroundingError, AmbiguityError):
+        except AmbiguityError:
+            return False
+        except GroundingError:
+            # named only by their looks, objects cannot be "the shelf": on the shelf is then on a raised board
+            # of the scene's furniture (the levels every object sees under it)
+            if set(where) & FURNITURE_NOUNS and any(x.described for x in self.by_id.values()):
+                return stands_on([lv for x in self.by_id.values() for lv in x.levels], raised_only=True)
             return False
         r = self.by_id[ref]
-        xy = np.asarray(o.centroid[:2])
-        for z, _, (x0, y0, x1, y1) in r.levels:
-            raised = z - self.floor > 0.01
-            if abs(o.bottom - z) < 0.012 and x0 <= xy[0] <= x1 and y0 <= xy[1] <= y1 \
-                    and (not raised or o.bottom - self.floor > 0.008):
-                return True
+        if stands_on(r.levels):
+            return True
         if r.centroid is None or r.size is None:
             return False
         lo = np.asarray(r.centroid) - np.asarray(r.size) / 2
