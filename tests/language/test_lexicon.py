@@ -124,3 +124,19 @@ def test_a_goal_that_stands_the_object_up_means_the_lying_one():
     # without a goal that stands it up, three bottles fit and the user is asked which
     with pytest.raises(UserError, match="ambiguous"):
         parse_instruction("put the bottle in front of the red box", scene, parser="rules")
+
+
+def test_a_colour_singles_out_one_of_everything_the_noun_may_name():
+    # the white bear with grey paws fits "teddy bear" best (measured irregular), the pink and the grey ones
+    # were measured round: "the teddy bear that is pink" is still the pink one, and "... that is grey" the one
+    # mostly grey, not the white one with some grey
+    scene = [_obj(1, "white and grey object", "object", ("white", "grey"), 0.11, 0.0),
+             _obj(2, "pink round object", "round", ("pink",), 0.115, 0.15),
+             _obj(3, "grey round object", "round", ("grey",), 0.12, 0.3),
+             _obj(4, "red round object", "round", ("red",), 0.065, 0.45)]
+    task = parse_instruction("move the teddy bear that is pink to the front of the teddy bear that is grey", scene,
+                             parser="rules")
+    assert task.movable == 2 and task.relation.references == [3]
+    task = parse_instruction("move the white teddy bear so that it is behind the teddy bear that is grey", scene,
+                             parser="rules")
+    assert task.movable == 1 and task.relation.references == [3]

@@ -148,12 +148,13 @@ class Resolver:
         return None
 
     # ------------------------------------------------------------------ resolving
-    def candidates(self, words: list[str]) -> list[int]:
+    def candidates(self, words: list[str], band: float = 0.15) -> list[int]:
+        """The objects ``words`` fit: within ``band`` of the best match (and at least the grounder's minimum)."""
         ranked = self.g.rank(words)
         if not ranked or ranked[0].score < self.g.min_score:
             raise self.g.not_found(" ".join(words), ranked)
         best = ranked[0].score
-        return [m.id for m in ranked if m.score >= max(self.g.min_score, best - 0.15)]
+        return [m.id for m in ranked if m.score >= max(self.g.min_score, best - band)]
 
     def _pos(self, i: int) -> np.ndarray:
         c = self.by_id[i].centroid
@@ -178,8 +179,14 @@ class Resolver:
                 return None  # "the can on the table" may be the goal, not which can
             names = ", ".join(self.by_id[i].name for i in inside)
             raise AmbiguityError(f'"{phrase}" fits {names}; say which one; {self.g.scene()}')
-        if hit.kind == "colour":  # of the candidates, the one(s) of that colour
-            coloured = [i for i in cands if canon_colour(hit.arg) in self.g.by_id[i].colours]
+        if hit.kind == "colour":
+            # of everything the noun may name (the colour is what singles it out: "the teddy bear that is pink"
+            # among others that fit "teddy bear" better), the ones of that colour; those mostly of it first
+            # ("the teddy bear that is grey" is the grey one, not the white one with grey paws)
+            colour = canon_colour(hit.arg)
+            cands = self.candidates(hit.words, band=1.0)
+            coloured = [i for i in cands if colour in self.g.by_id[i].colours]
+            coloured = [i for i in coloured if tuple(self.by_id[i].colours[:1]) == (colour,)] or coloured
             if not coloured:
                 raise GroundingError(f'no {hit.arg} {" ".join(hit.words)} in the scene; {self.g.scene()}')
             words = [hit.arg, *hit.words]
