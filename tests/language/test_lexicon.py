@@ -140,3 +140,10 @@ def test_a_colour_singles_out_one_of_everything_the_noun_may_name():
     task = parse_instruction("move the white teddy bear so that it is behind the teddy bear that is grey", scene,
                              parser="rules")
     assert task.movable == 1 and task.relation.references == [3]
+
+
+def test_between_names_the_part_it_cannot_ground():
+    scene = [_obj(1, "blue box 1", "box", ("blue",), 0.2, 0.0), _obj(2, "blue box 2", "box", ("blue",), 0.2, 0.2),
+             _obj(3, "white cup", "cup", ("white",), 0.09, 0.4), _obj(4, "grey long object", "long", ("grey",), 0.2, 0.6)]
+    with pytest.raises(UserError, match='"book" is ambiguous'):
+        parse_instruction("put the knife between the book and the cup", scene, parser="rules")

@@ -149,12 +149,14 @@ class Resolver:
 
     # ------------------------------------------------------------------ resolving
     def candidates(self, words: list[str], band: float = 0.15) -> list[int]:
-        """The objects ``words`` fit: within ``band`` of the best match (and at least the grounder's minimum)."""
+        """The objects ``words`` fit: within ``band`` of the best match or a match the grounder would not call
+        weak (an object measured as a long yellow object is a banana as well as the curved ones), and at least
+        the grounder's minimum."""
         ranked = self.g.rank(words)
         if not ranked or ranked[0].score < self.g.min_score:
             raise self.g.not_found(" ".join(words), ranked)
         best = ranked[0].score
-        return [m.id for m in ranked if m.score >= max(self.g.min_score, best - band)]
+        return [m.id for m in ranked if m.score >= max(self.g.min_score, min(best - band, self.g.weak_score))]
 
     def _pos(self, i: int) -> np.ndarray:
         c = self.by_id[i].centroid

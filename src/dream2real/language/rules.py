@@ -354,6 +354,7 @@ class RulesParser:
                 f'"{rel_text}" what? no reference object is named; {g.scene()}'))
         phrase = _phrase(y)
         parts = [p for p in _split(y, _CONJ) if content_words(p, GROUND_STOP)]
+        part_error: GroundingError | None = None
         if len(parts) >= 2:
             grounded: list[Grounded] = []
             for p in parts:
@@ -362,7 +363,8 @@ class RulesParser:
                         grounded.append(g.group(_phrase(p), content_words(p, GROUND_STOP), {movable}))
                     else:
                         grounded.append(g.one(_phrase(p), content_words(p, GROUND_STOP), exclude={movable}))
-                except GroundingError:
+                except GroundingError as e:
+                    part_error = e
                     break
             ids = [i for gr in grounded for i in gr.ids]
             if len(grounded) == len(parts) and len(set(ids)) == len(ids):
@@ -384,6 +386,8 @@ class RulesParser:
                 got = [g.group(phrase, words, {movable})]
             else:
                 got = [g.one(phrase, words, exclude={movable})]
+            if sp.type == "between" and part_error is not None and len(got[0].ids) < 2:
+                raise _Failure(1, sp.prior, part_error)  # "between A and B" where B fits nothing or several: say so
             if note:
                 got[0].warnings.append(note)
             return got
