@@ -127,23 +127,29 @@ def test_a_goal_that_stands_the_object_up_means_the_lying_one():
 
 
 def test_a_colour_singles_out_one_of_everything_the_noun_may_name():
-    # the white bear with grey paws fits "teddy bear" best (measured irregular), the pink and the grey ones
-    # were measured round: "the teddy bear that is pink" is still the pink one, and "... that is grey" the one
-    # mostly grey, not the white one with some grey
-    scene = [_obj(1, "white and grey object", "object", ("white", "grey"), 0.11, 0.0),
+    # the white bear fits "teddy bear" best (measured irregular), the pink and the grey ones were measured
+    # round: "the teddy bear that is pink" is still the pink one
+    scene = [_obj(1, "white object", "object", ("white",), 0.11, 0.0),
              _obj(2, "pink round object", "round", ("pink",), 0.115, 0.15),
              _obj(3, "grey round object", "round", ("grey",), 0.12, 0.3),
              _obj(4, "red round object", "round", ("red",), 0.065, 0.45)]
     task = parse_instruction("move the teddy bear that is pink to the front of the teddy bear that is grey", scene,
                              parser="rules")
     assert task.movable == 2 and task.relation.references == [3]
-    task = parse_instruction("move the white teddy bear so that it is behind the teddy bear that is grey", scene,
-                             parser="rules")
-    assert task.movable == 1 and task.relation.references == [3]
+    # a cup that is red before a red jar, which "cup" fits less well; a cup with only some red against a red jar
+    # is not decided
+    scene = [_obj(1, "red cup", "cup", ("red",), 0.09, 0.0),
+             _obj(2, "red cylinder", "cylinder", ("red",), 0.1, 0.15),
+             _obj(3, "blue cup", "cup", ("blue",), 0.09, 0.3)]
+    assert parse_instruction("turn the cup that is red upside down", scene, parser="rules").movable == 1
+    scene[0] = _obj(1, "white and red cup", "cup", ("white", "red"), 0.09, 0.0)
+    with pytest.raises(UserError, match="could each be meant"):
+        parse_instruction("turn the cup that is red upside down", scene, parser="rules")
 
 
 def test_between_names_the_part_it_cannot_ground():
     scene = [_obj(1, "blue box 1", "box", ("blue",), 0.2, 0.0), _obj(2, "blue box 2", "box", ("blue",), 0.2, 0.2),
-             _obj(3, "white cup", "cup", ("white",), 0.09, 0.4), _obj(4, "grey long object", "long", ("grey",), 0.2, 0.6)]
+             _obj(3, "white cup", "cup", ("white",), 0.09, 0.4),
+             _obj(4, "grey long object", "long", ("grey",), 0.2, 0.6)]
     with pytest.raises(UserError, match='"book" is ambiguous'):
         parse_instruction("put the knife between the book and the cup", scene, parser="rules")

@@ -182,13 +182,19 @@ class Resolver:
             names = ", ".join(self.by_id[i].name for i in inside)
             raise AmbiguityError(f'"{phrase}" fits {names}; say which one; {self.g.scene()}')
         if hit.kind == "colour":
-            # of everything the noun may name (the colour is what singles it out: "the teddy bear that is pink"
-            # among others that fit "teddy bear" better), the ones of that colour; those mostly of it first
-            # ("the teddy bear that is grey" is the grey one, not the white one with grey paws)
+            # the candidates mostly of that colour; else those of everything the noun may name, since the
+            # colour is what singles it out ("the teddy bear that is pink" among others that fit "teddy bear"
+            # better); a candidate with only some of it against another thing mostly of it is not decided
             colour = canon_colour(hit.arg)
-            cands = self.candidates(hit.words, band=1.0)
-            coloured = [i for i in cands if colour in self.g.by_id[i].colours]
-            coloured = [i for i in coloured if tuple(self.by_id[i].colours[:1]) == (colour,)] or coloured
+            wide = self.candidates(hit.words, band=1.0)
+            some = [i for i in cands if colour in self.g.by_id[i].colours]
+            mostly = [i for i in some if tuple(self.by_id[i].colours[:1]) == (colour,)]
+            wide_some = [i for i in wide if colour in self.g.by_id[i].colours]
+            wide_mostly = [i for i in wide_some if tuple(self.by_id[i].colours[:1]) == (colour,)]
+            if not mostly and some and wide_mostly:
+                names = ", ".join(self.by_id[i].name for i in some + wide_mostly)
+                raise AmbiguityError(f'"{phrase}": {names} could each be meant; say which one; {self.g.scene()}')
+            coloured = mostly or some or wide_mostly or wide_some
             if not coloured:
                 raise GroundingError(f'no {hit.arg} {" ".join(hit.words)} in the scene; {self.g.scene()}')
             words = [hit.arg, *hit.words]

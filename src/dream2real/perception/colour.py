@@ -36,10 +36,11 @@ def colour_words(rgb: np.ndarray, white: float = 0.75) -> np.ndarray:
     chroma = (sat > 0.18) & (mx > 0.15)
     for lim, name in reversed(_HUES):
         names[chroma & (hue < lim)] = name
-    # pink is a pale red or magenta; brown a dark, duller orange or red (a red or an orange in shadow keeps its
-    # hue and saturation, so only the dull ones are brown: the colour-naming systems' brown spans red to orange)
+    # pink is a pale purplish red or magenta (a pale orange-red is the highlight on a red, which stays red);
+    # brown a dark, duller orange or red (a red or an orange in shadow keeps its hue and saturation, so only
+    # the dull ones are brown: the colour-naming systems' brown spans red to orange)
     reddish = (hue >= 345) | (hue < 15)
-    pink = chroma & ((hue >= 290) | (hue < 15)) & (sat < 0.55) & (mx >= 0.45)
+    pink = chroma & (hue >= 290) & (sat < 0.55) & (mx >= 0.45)
     names[pink] = "pink"
     dull = np.where(reddish, sat < 0.7, sat < 0.8)
     names[chroma & ~pink & (reddish | ((hue >= 15) & (hue < 45))) & (mx < 0.65) & dull] = "brown"
