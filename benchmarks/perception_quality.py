@@ -12,7 +12,8 @@ ground truth (evaluation code may read masks/ and scene.json):
 - surface distance: mean distance from the fused mesh's vertices to the true mesh
   (regenerated with dream2real.sim.assets.generate, placed at scene.json's pose), and
   the reverse (true surface -> fused) over the true surface that some view saw;
-- whole objects: true objects split over several perceived ones, perceived objects merging several;
+- whole objects: true objects split over several perceived ones, perceived objects merging several (or
+  joining one to a piece of furniture);
 - everyday names: each true object with a name unique in its scene, looked for by that name ("the box of
   cookies") among the objects as weight-free perception names them (measured shape, colour, size, through
   the lexicon): found, ambiguous, wrong, not found; and the shape classes measured per true kind;
@@ -137,6 +138,18 @@ def evaluate(scan_dir: Path, model) -> dict:
     split = [objs[i]["name"] for i in range(len(G)) if pieces[i].sum() >= 2]
     merged = [[objs[i]["name"] for i in np.flatnonzero(I[:, j] >= 0.5 * gs)] for j in range(len(P))
               if (I[:, j] >= 0.5 * gs).sum() >= 2]
+    # a true object whose pixels mostly went to a perceived object that is mostly furniture (a book joined to
+    # the cabinet it stands in): furniture is not in G, so the count above cannot see it
+    furn = [int(o["id"]) for o in gt["objects"] if "furniture" in set(o.get("tags", []))]
+    if P and furn:
+        fpix = np.zeros(len(P))
+        for v in views:
+            gm, pm = gmasks[v].astype(np.int64), model.labels[v].astype(np.int64)
+            fpix += np.bincount(pm[np.isin(gm, furn)], minlength=256)[P]
+        for i in range(len(G)):
+            j = int(I[i].argmax())
+            if I[i, j] >= 0.5 * gs[i] and fpix[j] > I[i, j]:
+                merged.append([objs[i]["name"], "furniture"])
     union = gsz[:, None, :] + psz[None, :, :] - inter
     iou = np.where(union > 0, inter / np.maximum(union, 1), 0)
     match: dict[int, int] = {}

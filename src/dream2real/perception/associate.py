@@ -165,7 +165,7 @@ def associate(views: list[View], support: Support, seg0: Segmentation, intr: Int
         comp = seg.objects.ravel()[sel]
         struct_px = seg.structure.ravel()[sel]
         new_pts: dict[int, list[np.ndarray]] = {}
-        joined, cut = _boundary_votes(view, vintr, fg, near, seg.objects)
+        joined, cut, touch, area = _boundary_votes(view, vintr, fg, near, seg.objects)
         n_comp = int(seg.objects.max())
         for c in range(1, n_comp + 1):
             mc = comp == c
@@ -189,10 +189,12 @@ def associate(views: list[View], support: Support, seg0: Segmentation, intr: Int
             cand = cand[cand != STRUCTURE]
             if not len(cand):
                 continue
-            # one cluster of this view covers several known objects (a few pixels of each at least): it sees
-            # them as one where they meet
+            # one cluster of this view covers several known objects (a few pixels of each at least) that touch
+            # along a seam, not at a point: it sees them as one where they meet. Two balls in a rack touch at a
+            # point, and a link or two there joins their clusters; a bear's head meets its body along its neck
             both = ids[(cnt >= 0.15 * matched.sum()) & (cnt >= 8) & (ids != STRUCTURE)]
-            joined.update((int(a), int(b)) for i, a in enumerate(both) for b in both[i + 1:])
+            joined.update((a, b) for i, a in enumerate(both.tolist()) for b in both[i + 1:].tolist()
+                          if touch.get((a, b), 0) >= max(3.0, 0.3 * np.sqrt(min(area.get(a, 0), area.get(b, 0)))))
             # unmatched pixels of the cluster grow the candidate object they are nearest to, if they are
             # within a few cm of it: new sides of an object border its known surface, while a cluster that
             # leaked onto the shelf behind a book must not make the shelf part of the book
@@ -224,7 +226,7 @@ def associate(views: list[View], support: Support, seg0: Segmentation, intr: Int
             elif oid in points:
                 points[oid] = voxel_down(np.concatenate([points[oid], add]), ds)
 
-    merge_by_votes(points, votes, first_seen, border)
+    merge_by_votes(points, votes, first_seen, border, support)
     # drop objects that stayed tiny (noise found once in a single view)
     for oid in [o for o, p in points.items() if len(p) < 20]:
         del points[oid]
@@ -251,13 +253,19 @@ def associate(views: list[View], support: Support, seg0: Segmentation, intr: Int
                        {int(remap[o]): int(first_seen.get(o, 0)) for o in keep})
 
 
+Pair = tuple[int, int]
+
+
 def _boundary_votes(view: View, intr: Intrinsics, fg: np.ndarray, near: np.ndarray, comp: np.ndarray,
-                    min_pairs: int = 8) -> tuple[set[tuple[int, int]], set[tuple[int, int]]]:
+                    min_pairs: int = 8) -> tuple[set[Pair], set[Pair], dict[Pair, int], dict[int, int]]:
     """Where two known objects touch in this view (neighbouring pixels on either's surface, a link's distance
     apart in 3D), does the view's own segmentation join them or cut them apart? The pairs (smaller id first)
-    it joins and those it cuts, where the touching boundary is long enough to tell."""
+    it joins and those it cuts, where the touching boundary is long enough to tell; every pair's touching
+    boundary (pixel pairs); each object's pixels in the view."""
     lab = np.zeros(fg.shape, np.int32)
     lab[fg] = np.maximum(near, 0)
+    ids, px = np.unique(lab[lab > 0], return_counts=True)
+    area = dict(zip(ids.tolist(), px.tolist(), strict=True))
     P = view.points
     n_touch: dict[tuple[int, int], int] = {}
     n_joined: dict[tuple[int, int], int] = {}
@@ -280,18 +288,21 @@ def _boundary_votes(view: View, intr: Intrinsics, fg: np.ndarray, near: np.ndarr
             n_joined[pair] = n_joined.get(pair, 0) + int(j_)
     joined = {p for p, n in n_touch.items() if n >= min_pairs and n_joined[p] >= 0.8 * n}
     cut = {p for p, n in n_touch.items() if n >= min_pairs and n_joined[p] <= 0.2 * n}
-    return joined, cut
+    return joined, cut, n_touch, area
 
 
 def merge_by_votes(points: dict[int, np.ndarray], votes: dict[tuple[int, int], list[int]],
-                   first_seen: dict[int, int], border: dict[int, bool], min_join: int = 2) -> None:
+                   first_seen: dict[int, int], border: dict[int, bool], support: Support | None = None,
+                   min_join: int = 2) -> None:
     """Join objects that the other views see as one where they touch.
 
     The first view cuts a teddy bear's head from its body at the depth jump under the chin, a plate's far
     half from its near half where a fork lies across it, a mug's side from its front; seen from elsewhere,
     the same surfaces meet without a jump, and those views' links join them. Two objects are one when at
     least ``min_join`` views join them where they touch and more views join than cut them apart (two
-    objects that touch meet at a crease with a colour change, or a depth jump, which the views cut).
+    objects that touch meet at a crease with a colour change, or a depth jump, which the views cut), unless
+    they stand side by side (:func:`_side_by_side`: balls in a rack, whose contact a view's links may not
+    cut when their colours are alike).
     """
     parent = {o: o for o in points}
 
@@ -302,6 +313,8 @@ def merge_by_votes(points: dict[int, np.ndarray], votes: dict[tuple[int, int], l
 
     for (a, b), (join, cut) in sorted(votes.items()):
         if a in points and b in points and join >= min_join and join > cut:
+            if support is not None and _side_by_side(points[a], points[b], support):
+                continue
             ra, rb = root(a), root(b)
             if ra != rb:
                 parent[max(ra, rb)] = min(ra, rb)
@@ -309,6 +322,23 @@ def merge_by_votes(points: dict[int, np.ndarray], votes: dict[tuple[int, int], l
         r = root(o)
         if r != o:
             _fold(points, first_seen, border, r, o)
+
+
+def _side_by_side(pa: np.ndarray, pb: np.ndarray, support: Support, compact: float = 0.6) -> bool:
+    """Two whole things standing side by side: each rests on a support with a compact footprint of its own
+    (round or squarish: a ball, a can, not the half of a plate or the side of a mug), and the footprints'
+    centres are as far apart as the two footprints are wide (they touch at their edges, not overlap)."""
+    if not (_rests(pa, support, tol=0.015) and _rests(pb, support, tol=0.015)):
+        return False
+    out = []
+    for p in (pa, pb):
+        p2 = support.to_plane2d(p).astype(np.float64)
+        mn, mj = _axes_2d(p2)
+        if mj <= 0 or mn < compact * mj:
+            return False
+        out.append((p2.mean(0), 2.0 * mj))  # centre, about the footprint's radius (2 standard deviations)
+    (ca, ra), (cb, rb) = out
+    return float(np.linalg.norm(ca - cb)) >= 0.8 * (ra + rb)
 
 
 def _rests(p: np.ndarray, support: Support, tol: float = 0.03) -> bool:
