@@ -165,7 +165,7 @@ def associate(views: list[View], support: Support, seg0: Segmentation, intr: Int
         comp = seg.objects.ravel()[sel]
         struct_px = seg.structure.ravel()[sel]
         new_pts: dict[int, list[np.ndarray]] = {}
-        joined, cut, touch, area = _boundary_votes(view, vintr, fg, near, seg.objects)
+        joined, cut = _boundary_votes(view, vintr, fg, near, seg.objects)
         n_comp = int(seg.objects.max())
         for c in range(1, n_comp + 1):
             mc = comp == c
@@ -189,12 +189,10 @@ def associate(views: list[View], support: Support, seg0: Segmentation, intr: Int
             cand = cand[cand != STRUCTURE]
             if not len(cand):
                 continue
-            # one cluster of this view covers several known objects (a few pixels of each at least) that touch
-            # along a seam, not at a point: it sees them as one where they meet. Two balls in a rack touch at a
-            # point, and a link or two there joins their clusters; a bear's head meets its body along its neck
-            both = ids[(cnt >= 0.15 * matched.sum()) & (cnt >= 8) & (ids != STRUCTURE)]
-            joined.update((a, b) for i, a in enumerate(both.tolist()) for b in both[i + 1:].tolist()
-                          if touch.get((a, b), 0) >= max(3.0, 0.3 * np.sqrt(min(area.get(a, 0), area.get(b, 0)))))
+            # one cluster of this view covers several known objects (a few pixels of each at least): it sees
+            # them as one where they meet
+            both = ids[(cnt >= 0.15 * matched.sum()) & (cnt >= 8) & (ids != STRUCTURE)].tolist()
+            joined.update((a, b) for i, a in enumerate(both) for b in both[i + 1:])
             # unmatched pixels of the cluster grow the candidate object they are nearest to, if they are
             # within a few cm of it: new sides of an object border its known surface, while a cluster that
             # leaked onto the shelf behind a book must not make the shelf part of the book
@@ -257,15 +255,12 @@ Pair = tuple[int, int]
 
 
 def _boundary_votes(view: View, intr: Intrinsics, fg: np.ndarray, near: np.ndarray, comp: np.ndarray,
-                    min_pairs: int = 8) -> tuple[set[Pair], set[Pair], dict[Pair, int], dict[int, int]]:
+                    min_pairs: int = 8) -> tuple[set[Pair], set[Pair]]:
     """Where two known objects touch in this view (neighbouring pixels on either's surface, a link's distance
     apart in 3D), does the view's own segmentation join them or cut them apart? The pairs (smaller id first)
-    it joins and those it cuts, where the touching boundary is long enough to tell; every pair's touching
-    boundary (pixel pairs); each object's pixels in the view."""
+    it joins and those it cuts, where the touching boundary is long enough to tell."""
     lab = np.zeros(fg.shape, np.int32)
     lab[fg] = np.maximum(near, 0)
-    ids, px = np.unique(lab[lab > 0], return_counts=True)
-    area = dict(zip(ids.tolist(), px.tolist(), strict=True))
     P = view.points
     n_touch: dict[tuple[int, int], int] = {}
     n_joined: dict[tuple[int, int], int] = {}
@@ -288,7 +283,7 @@ def _boundary_votes(view: View, intr: Intrinsics, fg: np.ndarray, near: np.ndarr
             n_joined[pair] = n_joined.get(pair, 0) + int(j_)
     joined = {p for p, n in n_touch.items() if n >= min_pairs and n_joined[p] >= 0.8 * n}
     cut = {p for p, n in n_touch.items() if n >= min_pairs and n_joined[p] <= 0.2 * n}
-    return joined, cut, n_touch, area
+    return joined, cut
 
 
 def merge_by_votes(points: dict[int, np.ndarray], votes: dict[tuple[int, int], list[int]],
