@@ -146,9 +146,10 @@ def evaluate(scan_dir: Path, model) -> dict:
         for v in views:
             gm, pm = gmasks[v].astype(np.int64), model.labels[v].astype(np.int64)
             fpix += np.bincount(pm[np.isin(gm, furn)], minlength=256)[P]
+        counted = {n for group in merged for n in group}
         for i in range(len(G)):
             j = int(I[i].argmax())
-            if I[i, j] >= 0.5 * gs[i] and fpix[j] > I[i, j]:
+            if I[i, j] >= 0.5 * gs[i] and fpix[j] > I[i, j] and objs[i]["name"] not in counted:
                 merged.append([objs[i]["name"], "furniture"])
     union = gsz[:, None, :] + psz[None, :, :] - inter
     iou = np.where(union > 0, inter / np.maximum(union, 1), 0)
