@@ -124,6 +124,12 @@ def test_a_goal_that_stands_the_object_up_means_the_lying_one():
     # without a goal that stands it up, three bottles fit and the user is asked which
     with pytest.raises(UserError, match="ambiguous"):
         parse_instruction("put the bottle in front of the red box", scene, parser="rules")
+    # lying, its shape could not be told ("object"): it fits "bottle" far less than the standing ones, but it
+    # is the one that can be stood up
+    scene[2] = ObjectInfo(3, "green object", "a medium-sized green object lying on its side on the table",
+                          (0.3, 0.3, 0.03), (0.25, 0.07, 0.07), shape="object", colours=("green",), extent=0.25,
+                          label_source="basic")
+    assert parse_instruction("stand the bottle upright in front of the red box", scene, parser="rules").movable == 3
 
 
 def test_a_colour_singles_out_one_of_everything_the_noun_may_name():

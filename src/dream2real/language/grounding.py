@@ -41,7 +41,6 @@ from dream2real.language.text import (
     typo_budget,
 )
 
-RESTORE_MARGIN = 0.25  # how much less a lying object may fit a phrase and still be the one a goal stands up
 PLACEHOLDER = re.compile(r"^@(\d+)$")  # a referring expression resolved to one object (language.referring)
 
 # Words never used to tell objects apart. Relation words go too ("the bowl on the
@@ -324,14 +323,14 @@ class Grounder:
             exclude: set[int] | frozenset[int] = frozenset(), restore: bool = False) -> Grounded:
         """Ground a singular phrase to exactly one object (never one in ``exclude``), or raise.
 
-        ``restore``: the goal stands the object up, so the phrase means one that is not standing: a lying
-        object that fits it (within RESTORE_MARGIN of the best) is chosen over standing ones, saying so."""
+        ``restore``: the goal stands the object up, so the phrase means one that is not standing: the one lying
+        object that fits it at all (a standing one needs no standing up, however well it fits) is chosen over
+        standing ones, saying so."""
         matches = [m for m in self.rank(words) if m.id not in exclude]
         if not matches or matches[0].score < self.min_score:
             raise self.not_found(phrase, matches)
         if restore and not matches[0].obj.displaced:
-            lying = [m for m in matches if m.obj.displaced
-                     and m.score >= max(self.min_score, matches[0].score - RESTORE_MARGIN)]
+            lying = [m for m in matches if m.obj.displaced and m.score >= self.min_score]
             if len(lying) == 1:
                 standing = ", ".join(m.name for m in self.ties(matches))
                 return Grounded([lying[0].id], lying[0].score * 0.95, phrase, [
