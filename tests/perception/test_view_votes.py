@@ -78,3 +78,23 @@ def test_votes_join_chains_of_pieces():
     points = _blobs()
     merge_by_votes(points, {(2, 3): [3, 0], (3, 4): [2, 0]}, {k: 0 for k in points}, {k: False for k in points})
     assert sorted(points) == [1, 2] and len(points[2]) == 150
+
+
+def test_votes_never_join_two_whole_things_standing_side_by_side():
+    """Two balls resting on the table, touching at a point: however many views join them, they stay two; a
+    head resting on a body (not on the table) is joined."""
+    from dream2real.perception.associate import merge_by_votes
+    from dream2real.perception.geometry import Support
+
+    table = Support(np.array([0.0, 0.0, 1.0, 0.0]), 0.003, 0.001, np.array([[1.0, 0, 0], [0, 1.0, 0]]),
+                    np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]))
+    rng = np.random.default_rng(1)
+
+    def ball(x: float, z0: float = 0.0, r: float = 0.03) -> np.ndarray:
+        d = rng.normal(size=(400, 3))
+        return (np.array([x, 0.0, z0 + r]) + r * d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)
+
+    points = {1: ball(0.0), 2: ball(0.06), 3: ball(0.3), 4: ball(0.3, z0=0.06, r=0.025)}
+    merge_by_votes(points, {(1, 2): [5, 0], (3, 4): [5, 0]}, {k: 0 for k in points}, {k: False for k in points},
+                   table)
+    assert sorted(points) == [1, 2, 3] and len(points[3]) == 800

@@ -24,6 +24,7 @@ from dream2real.scan.camera import Intrinsics
 from dream2real.utils.progress import progress
 
 STRUCTURE = -1  # label of scene-structure points in the association trees
+Pair = tuple[int, int]  # two object ids, the smaller first
 
 
 def voxel_down(pts: np.ndarray, size: float, cols: np.ndarray | None = None):
@@ -150,7 +151,7 @@ def associate(views: list[View], support: Support, seg0: Segmentation, intr: Int
             first_seen[k] = v0.index
     structure = voxel_down(v0.points[seg0.structure], ds * 2)
     next_id = max(points, default=0) + 1
-    votes: dict[tuple[int, int], list[int]] = {}
+    votes: dict[Pair, list[int]] = {}  # pair -> [views joining them where they touch, views cutting them apart]
 
     for full in progress(views[1:], desc="associating views", total=len(views) - 1):
         # matching needs no full resolution: large views are clustered at half size (4x fewer pixels)
@@ -251,9 +252,6 @@ def associate(views: list[View], support: Support, seg0: Segmentation, intr: Int
                        {int(remap[o]): int(first_seen.get(o, 0)) for o in keep})
 
 
-Pair = tuple[int, int]
-
-
 def _boundary_votes(view: View, intr: Intrinsics, fg: np.ndarray, near: np.ndarray, comp: np.ndarray,
                     min_pairs: int = 8) -> tuple[set[Pair], set[Pair]]:
     """Where two known objects touch in this view (neighbouring pixels on either's surface, a link's distance
@@ -262,8 +260,8 @@ def _boundary_votes(view: View, intr: Intrinsics, fg: np.ndarray, near: np.ndarr
     lab = np.zeros(fg.shape, np.int32)
     lab[fg] = np.maximum(near, 0)
     P = view.points
-    n_touch: dict[tuple[int, int], int] = {}
-    n_joined: dict[tuple[int, int], int] = {}
+    n_touch: dict[Pair, int] = {}
+    n_joined: dict[Pair, int] = {}
     for a_sl, b_sl in (((slice(None, -1), slice(None)), (slice(1, None), slice(None))),
                        ((slice(None), slice(None, -1)), (slice(None), slice(1, None)))):
         la, lb = lab[a_sl], lab[b_sl]
@@ -286,7 +284,7 @@ def _boundary_votes(view: View, intr: Intrinsics, fg: np.ndarray, near: np.ndarr
     return joined, cut
 
 
-def merge_by_votes(points: dict[int, np.ndarray], votes: dict[tuple[int, int], list[int]],
+def merge_by_votes(points: dict[int, np.ndarray], votes: dict[Pair, list[int]],
                    first_seen: dict[int, int], border: dict[int, bool], support: Support | None = None,
                    min_join: int = 2) -> None:
     """Join objects that the other views see as one where they touch.
