@@ -12,6 +12,33 @@ from dream2real.scan.camera import Intrinsics
 from dream2real.scan.format import Frame, write_scan
 
 
+def perceive_scene(root: Path, scene: dict, views: int, seed: int, width: int = 480, height: int = 360):
+    """Scan a scene given as a dict (free camera) into ``root/scan`` and perceive it with weight-free
+    back-ends: (scan folder, SceneModel)."""
+    import yaml
+
+    from dream2real.perception import PerceptionConfig, load_or_build
+    from dream2real.sim.scanner import ScanConfig, scan_scene
+    from dream2real.sim.scene import load_scene
+
+    scene_file = root / "scene.yaml"
+    scene_file.write_text(yaml.safe_dump(scene))
+    scan = root / "scan"
+    scan_scene(load_scene(str(scene_file)), scan, ScanConfig(views=views, width=width, height=height, camera="free",
+                                                             seed=seed))
+    return scan, load_or_build(scan, PerceptionConfig(labels="basic"))
+
+
+def pixels_by_object(scan, model, gid: int) -> np.ndarray:
+    """(256,) pixels of ground-truth object ``gid`` (evaluation only) labelled as each perceived id, over the
+    used views; index 0 (no object) zeroed."""
+    inter = np.zeros(256)
+    for v in model.config["used_views"]:
+        inter += np.bincount(model.labels[v][scan.mask(v) == gid], minlength=256)[:256]
+    inter[0] = 0
+    return inter
+
+
 @pytest.fixture(scope="session")
 def shop_scan(tmp_path_factory) -> Path:
     """The shopping scene, 4 free-camera views at 320x240 (about a second to render)."""

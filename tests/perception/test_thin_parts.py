@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
+
+from tests.perception.conftest import perceive_scene, pixels_by_object
 
 LENGTH = 0.22
 SCENE = {
@@ -29,16 +30,7 @@ SCENE = {
 
 @pytest.fixture(scope="module")
 def model(tmp_path_factory):
-    from dream2real.perception import PerceptionConfig, load_or_build
-    from dream2real.sim.scanner import ScanConfig, scan_scene
-    from dream2real.sim.scene import load_scene
-
-    root = tmp_path_factory.mktemp("thin_parts")
-    scene_file = root / "scene.yaml"
-    scene_file.write_text(yaml.safe_dump(SCENE))
-    scan = root / "scan"
-    scan_scene(load_scene(str(scene_file)), scan, ScanConfig(views=8, width=480, height=360, camera="free", seed=2))
-    return scan, load_or_build(scan, PerceptionConfig(labels="basic"))
+    return perceive_scene(tmp_path_factory.mktemp("thin_parts"), SCENE, views=8, seed=2)
 
 
 def _owner(scan_dir: Path, model, name: str):
@@ -46,11 +38,7 @@ def _owner(scan_dir: Path, model, name: str):
 
     scan = load_scan(Path(scan_dir))
     gid = next(int(o["id"]) for o in scan.ground_truth()["objects"] if o["name"] == name)
-    votes = np.zeros(256)
-    for v in model.config["used_views"]:
-        votes += np.bincount(model.labels[v][scan.mask(v) == gid], minlength=256)[:256]
-    votes[0] = 0
-    return model.object(int(votes.argmax()))
+    return model.object(int(pixels_by_object(scan, model, gid).argmax()))
 
 
 def test_the_shaft_is_part_of_the_screwdriver(model):

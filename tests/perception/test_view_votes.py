@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
+
+from tests.perception.conftest import perceive_scene, pixels_by_object
 
 SCENE = {
     "name": "bear",
@@ -28,16 +29,7 @@ SCENE = {
 
 @pytest.fixture(scope="module")
 def bear_model(tmp_path_factory):
-    from dream2real.perception import PerceptionConfig, load_or_build
-    from dream2real.sim.scanner import ScanConfig, scan_scene
-    from dream2real.sim.scene import load_scene
-
-    root = tmp_path_factory.mktemp("bear")
-    scene_file = root / "bear.yaml"
-    scene_file.write_text(yaml.safe_dump(SCENE))
-    scan = root / "scan"
-    scan_scene(load_scene(str(scene_file)), scan, ScanConfig(views=8, width=480, height=360, camera="free", seed=1))
-    return scan, load_or_build(scan, PerceptionConfig(labels="basic"))
+    return perceive_scene(tmp_path_factory.mktemp("bear"), SCENE, views=8, seed=1)
 
 
 def test_the_bears_head_and_body_are_one_object(bear_model):
@@ -47,10 +39,7 @@ def test_the_bears_head_and_body_are_one_object(bear_model):
     scan = load_scan(Path(scan_dir))
     owners = {}
     for o in scan.ground_truth()["objects"]:
-        inter = np.zeros(256)
-        for v in model.config["used_views"]:
-            inter += np.bincount(model.labels[v][scan.mask(v) == int(o["id"])], minlength=256)[:256]
-        inter[0] = 0
+        inter = pixels_by_object(scan, model, int(o["id"]))
         assert inter.max() >= 0.9 * inter.sum(), f"the {o['name']} is split: {np.flatnonzero(inter).tolist()}"
         owners[o["name"]] = int(inter.argmax())
     assert len(model.objects) == 2 and len(set(owners.values())) == 2, owners

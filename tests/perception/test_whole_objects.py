@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
+
+from tests.perception.conftest import perceive_scene, pixels_by_object
 
 SCENE = {
     "name": "cutlery",
@@ -33,16 +34,7 @@ SCENE = {
 
 @pytest.fixture(scope="module")
 def cutlery_model(tmp_path_factory):
-    from dream2real.perception import PerceptionConfig, load_or_build
-    from dream2real.sim.scanner import ScanConfig, scan_scene
-    from dream2real.sim.scene import load_scene
-
-    root = tmp_path_factory.mktemp("thin")
-    scene_file = root / "cutlery.yaml"
-    scene_file.write_text(yaml.safe_dump(SCENE))
-    scan = root / "scan"
-    scan_scene(load_scene(str(scene_file)), scan, ScanConfig(views=6, width=480, height=360, camera="free", seed=1))
-    return scan, load_or_build(scan, PerceptionConfig(labels="basic"))
+    return perceive_scene(tmp_path_factory.mktemp("thin"), SCENE, views=6, seed=1)
 
 
 def test_each_piece_of_cutlery_is_one_object(cutlery_model):
@@ -54,11 +46,7 @@ def test_each_piece_of_cutlery_is_one_object(cutlery_model):
     assert len(model.objects) == 4, [o.description for o in model.objects]
     owners = {}
     for name, gid in gt.items():
-        inter = np.zeros(256)
-        for v in model.config["used_views"]:
-            sel = scan.mask(v) == gid
-            inter += np.bincount(model.labels[v][sel], minlength=256)[:256]
-        inter[0] = 0
+        inter = pixels_by_object(scan, model, gid)
         assert inter.sum() > 0, f"the {name} is not found"
         owners[name] = int(inter.argmax())
         assert inter.max() >= 0.9 * inter.sum(), f"the {name} is split: {np.flatnonzero(inter).tolist()}"

@@ -46,14 +46,12 @@ def _same_level(a: tuple[float, bool, tuple[float, ...]], b: tuple[float, bool, 
     return abs(za - zb) < 0.012 and w * h >= 0.5 * max(small, 1e-12)
 
 
-def _standing_on_floor(ids: list[int], objects: list[ObjectInfo]) -> list[int]:
+def _standing_on_floor(ids: list[int], by_id: dict[int, ObjectInfo]) -> list[int]:
     """Those of ``ids`` that stand where the furniture stands (the table or floor), when some do: furniture is
     not held up by a board, the things standing on its boards are (a box on the third shelf has the boards
     under it, and its own top, as levels)."""
-    floor = min((o.bottom for o in objects if o.bottom is not None), default=0.0)
-    by_id = {o.id: o for o in objects}
-    low = [i for i in ids if on_table(by_id[i], floor)]
-    return low or ids
+    floor = min((o.bottom for o in by_id.values() if o.bottom is not None), default=0.0)
+    return [i for i in ids if on_table(by_id[i], floor)] or ids
 
 
 def _one_unit(ids: list[int], by_id: dict[int, ObjectInfo]) -> int | None:
@@ -85,7 +83,7 @@ def _level_owner(clause: Clause, g: Grounder, objects: list[ObjectInfo], movable
     if not with_levels:
         raise GroundingError(f'"{clause.text}": no furniture with levels (a shelf, a cabinet) was found in '
                              f"the scene; {g.scene()}")
-    one = _one_unit(_standing_on_floor(stacked or with_levels, objects), by_id)
+    one = _one_unit(_standing_on_floor(stacked or with_levels, by_id), by_id)
     if one is not None:
         return one  # pieces of one piece of furniture, each with the boards over its footprint
     names = ", ".join(by_id[i].name for i in with_levels)

@@ -1,9 +1,9 @@
 """Colour words for perceived objects, measured under the scene's light.
 
 A white balance from the scene's brightest near-neutral surfaces, a scene-relative level for "white", then a
-hue bin per point (neutral points are white, grey or black; pink is a pale red, brown a dark, duller orange
-or red). Used by the
-weight-free descriptions (perception/describe.py) and the ``basic`` labeller.
+hue bin per point (neutral points are white, grey or black; pink is a pale purplish red, brown a dark,
+duller orange or red). Used by the weight-free descriptions (perception/describe.py) and the ``basic``
+labeller.
 """
 
 from __future__ import annotations
@@ -39,11 +39,11 @@ def colour_words(rgb: np.ndarray, white: float = 0.75) -> np.ndarray:
     # pink is a pale purplish red or magenta (a pale orange-red is the highlight on a red, which stays red);
     # brown a dark, duller orange or red (a red or an orange in shadow keeps its hue and saturation, so only
     # the dull ones are brown: the colour-naming systems' brown spans red to orange)
-    reddish = (hue >= 345) | (hue < 15)
     pink = chroma & (hue >= 290) & (sat < 0.55) & (mx >= 0.45)
     names[pink] = "pink"
+    reddish = (hue >= 345) | (hue < 15)
     dull = np.where(reddish, sat < 0.7, sat < 0.8)
-    names[chroma & ~pink & (reddish | ((hue >= 15) & (hue < 45))) & (mx < 0.65) & dull] = "brown"
+    names[chroma & ~pink & (reddish | (hue < 45)) & (mx < 0.65) & dull] = "brown"
     names[~chroma & (mx >= white)] = "white"
     names[~chroma & (mx < 0.15)] = "black"
     return names.astype(str)
