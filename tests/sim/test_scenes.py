@@ -87,3 +87,24 @@ def test_unknown_scene_and_missing_file(tmp_path, capsys):
     code, _, err = run_cli(capsys, "scan", "--scene", tmp_path / "nope.yaml", "--out", tmp_path / "o")
     assert_one_line_error(code, err, "not found")
     assert not (tmp_path / "o").exists()
+
+
+def test_a_ball_set_still_on_the_pool_felt_stays_where_it_was_put():
+    """Balls collide as true spheres: a 96-vertex hull set down on a vertex tipped over and rolled about 2 cm."""
+    from dream2real.sim.world import SimWorld
+
+    with SimWorld(load_scene("pool"), with_robot=False) as world:
+        p, cid = world.p, world.client
+        ball = world.objects["black ball"].body
+        z = p.getBasePositionAndOrientation(ball, physicsClientId=cid)[0][2]
+        others = np.array([p.getBasePositionAndOrientation(o.body, physicsClientId=cid)[0][:2]
+                           for n, o in world.objects.items() if o.body != ball and "ball" in n])
+        for x, y in ((0.0, 0.12), (-0.06, -0.13), (0.2, 0.05)):
+            assert np.linalg.norm(others - [x, y], axis=1).min() > 0.06  # clear of the other balls
+            quat = [0.2, -0.3, 0.1, 0.927]  # any orientation: a sphere has no facet to tip over onto
+            p.resetBasePositionAndOrientation(ball, [x, y, z], quat, physicsClientId=cid)
+            p.resetBaseVelocity(ball, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
+            for _ in range(480):
+                p.stepSimulation(physicsClientId=cid)
+            pos = p.getBasePositionAndOrientation(ball, physicsClientId=cid)[0]
+            assert np.hypot(pos[0] - x, pos[1] - y) < 1e-3

@@ -17,7 +17,7 @@ import hashlib
 import json
 import os
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +38,13 @@ class Asset:
     mesh: trimesh.Trimesh
     face_colors: np.ndarray  # (F, 3) float in [0, 1]
     concave: bool  # needs a concave collision mesh (static bodies only in PyBullet)
+    # when a concave asset is made of axis-aligned boxes (boards, walls, a table top and legs): their (centre,
+    # half extents), in the mesh's frame. A static body then collides as a compound of boxes: its triangle mesh has
+    # internal edges between the (subdivided) faces that push a ball resting on one sideways (2 cm on a pool felt)
+    boxes: list[tuple[np.ndarray, np.ndarray]] | None = None
+    # a true sphere collides as one: its 96-vertex hull rests on a facet, and a ball set still on a vertex tips
+    # over and rolls on (2 cm on a pool felt)
+    sphere_radius: float | None = None
 
 
 def _part(mesh: trimesh.Trimesh, color: RGB | ColorFn) -> tuple[trimesh.Trimesh, np.ndarray]:
@@ -56,8 +63,18 @@ def _combine(parts: list[tuple[trimesh.Trimesh, np.ndarray]], concave: bool) -> 
         colors.append(fc)
         off += len(m.vertices)
     mesh = trimesh.Trimesh(np.vstack(verts), np.vstack(faces), process=False)
-    mesh.apply_translation(-mesh.bounds.mean(axis=0))
-    return Asset(mesh, np.vstack(colors), concave)
+    offset = -mesh.bounds.mean(axis=0)
+    mesh.apply_translation(offset)
+    boxes = None
+    if concave and all(_is_axis_box(m) for m, _ in parts):
+        boxes = [(m.bounds.mean(0) + offset, (m.bounds[1] - m.bounds[0]) / 2) for m, _ in parts]
+    return Asset(mesh, np.vstack(colors), concave, boxes)
+
+
+def _is_axis_box(m: trimesh.Trimesh) -> bool:
+    """The mesh fills its axis-aligned bounding box (a box, however finely subdivided)."""
+    ext = m.bounds[1] - m.bounds[0]
+    return bool(np.all(ext > 0)) and m.is_convex and abs(m.volume - np.prod(ext)) <= 1e-6 * np.prod(ext) + 1e-12
 
 
 def _noise(points: np.ndarray, seed: int, freq: float) -> np.ndarray:
@@ -81,7 +98,7 @@ def _subdivided_box(extents, levels: int = 3) -> trimesh.Trimesh:
 def _sphere(p: dict[str, Any]) -> Asset:
     r = p.get("radius", 0.03)
     m = trimesh.creation.icosphere(subdivisions=3, radius=r)
-    return _combine([_part(m, p.get("color", (0.8, 0.2, 0.2)))], False)
+    return replace(_combine([_part(m, p.get("color", (0.8, 0.2, 0.2)))], False), sphere_radius=r)
 
 
 def _ball(p: dict[str, Any]) -> Asset:
@@ -93,8 +110,8 @@ def _ball(p: dict[str, Any]) -> Asset:
         def col(c, n):
             band = np.abs(c[:, 2]) < 0.45 * r
             return np.where(band[:, None], base, np.array([0.95, 0.95, 0.92]))
-        return _combine([_part(m, col)], False)
-    return _combine([_part(m, tuple(base))], False)
+        return replace(_combine([_part(m, col)], False), sphere_radius=r)
+    return replace(_combine([_part(m, tuple(base))], False), sphere_radius=r)
 
 
 def _apple(p: dict[str, Any]) -> Asset:

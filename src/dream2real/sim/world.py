@@ -86,6 +86,15 @@ class SimWorld:
         p = self.p
         vis, col = write_obj(asset, self._asset_dir)
         vshape = p.createVisualShape(p.GEOM_MESH, fileName=str(vis), physicsClientId=self.client)
+        if asset.sphere_radius is not None:
+            return vshape, p.createCollisionShape(p.GEOM_SPHERE, radius=asset.sphere_radius,
+                                                  physicsClientId=self.client)
+        if asset.concave and concave_ok and asset.boxes:
+            centres, halves = zip(*asset.boxes, strict=True)
+            cshape = p.createCollisionShapeArray([p.GEOM_BOX] * len(centres), halfExtents=[h.tolist() for h in halves],
+                                                 collisionFramePositions=[c.tolist() for c in centres],
+                                                 physicsClientId=self.client)
+            return vshape, cshape
         flags = p.GEOM_FORCE_CONCAVE_TRIMESH if (asset.concave and concave_ok) else 0
         cshape = p.createCollisionShape(p.GEOM_MESH, fileName=str(col), flags=flags, physicsClientId=self.client)
         return vshape, cshape
