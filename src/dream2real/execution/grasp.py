@@ -1,9 +1,12 @@
 """Grasp candidates on the movable object's observed surface.
 
-The paper's robot used a compliant suction cup: a grasp is a point on the surface
-plus an approach direction along the inward normal. Planners are registered by
-name in :data:`GRASP_PLANNERS`, so another grasp planner (e.g. a learned grasp
-network) plugs in by registering a factory that returns a :class:`GraspPlanner`.
+The paper's robot used a compliant suction cup: a suction grasp is a point on the surface
+plus an approach direction along the inward normal (``suction``). The Panda's own
+parallel-jaw hand needs two contacts facing each other across the object (``antipodal``):
+a grasp centre, a closing axis, an opening width and an approach perpendicular to the
+closing axis. Planners are registered by name in :data:`GRASP_PLANNERS`, so another grasp
+planner (e.g. a learned grasp network) plugs in by registering a factory that returns a
+:class:`GraspPlanner`.
 """
 
 from __future__ import annotations
@@ -18,24 +21,34 @@ from dream2real.registry import Registry
 
 @dataclass
 class GraspCandidate:
-    """A suction grasp: touch ``position`` with the tool moving along ``approach``."""
+    """A suction grasp (touch ``position`` with the tool moving along ``approach``) or, with ``closing`` and
+    ``width``, a parallel-jaw grasp (the fingers close along ``closing`` on the two sides of ``position``)."""
 
-    position: np.ndarray  # (3,) world point on the object's surface
-    approach: np.ndarray  # (3,) unit direction the tool moves in to make contact (= -surface normal)
+    position: np.ndarray  # (3,) world point: on the surface (suction) or between the two contacts (jaw)
+    approach: np.ndarray  # (3,) unit direction the tool moves in to make contact (suction: -surface normal)
     quality: float  # higher is better, in [0, 1]
     scores: dict[str, float] = field(default_factory=dict)  # the terms of the quality score
+    closing: np.ndarray | None = None  # (3,) unit axis the fingers close along (jaw grasps only)
+    width: float | None = None  # distance between the two contacts (m; jaw grasps only)
 
     def tool_pose(self, yaw: float = 0.0) -> np.ndarray:
         """Tool (``panda_grasptarget``) pose at contact: z along the approach, roll ``yaw`` about it.
 
-        The roll reference is world x (the Panda's canonical top-down hand has x = world x),
-        falling back to world y when the approach is nearly horizontal along x.
+        For a jaw grasp y is the closing axis (the Panda's fingers slide along its hand's y), so only ``yaw`` 0
+        and pi (the hand turned over) give the same grasp. Otherwise the roll reference is world x (the
+        Panda's canonical top-down hand has x = world x), falling back to world y when the approach is nearly
+        horizontal along x.
         """
         z = self.approach / np.linalg.norm(self.approach)
-        ref = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        x = ref - ref.dot(z) * z
-        x /= np.linalg.norm(x)
-        y = np.cross(z, x)
+        if self.closing is not None:
+            y = self.closing - self.closing.dot(z) * z
+            y /= np.linalg.norm(y)
+            x = np.cross(y, z)
+        else:
+            ref = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+            x = ref - ref.dot(z) * z
+            x /= np.linalg.norm(x)
+            y = np.cross(z, x)
         c, s = np.cos(yaw), np.sin(yaw)
         x, y = c * x + s * y, -s * x + c * y
         T = np.eye(4)
@@ -44,13 +57,18 @@ class GraspCandidate:
         return T
 
     def to_dict(self) -> dict[str, Any]:
-        return {"position": np.round(self.position, 5).tolist(), "approach": np.round(self.approach, 5).tolist(),
-                "quality": round(float(self.quality), 4),
-                "scores": {k: round(float(v), 4) for k, v in self.scores.items()}}
+        d = {"position": np.round(self.position, 5).tolist(), "approach": np.round(self.approach, 5).tolist(),
+             "quality": round(float(self.quality), 4),
+             "scores": {k: round(float(v), 4) for k, v in self.scores.items()}}
+        if self.closing is not None and self.width is not None:
+            d.update(closing=np.round(self.closing, 5).tolist(), width_m=round(float(self.width), 5))
+        return d
 
 
 class GraspPlanner(Protocol):
-    """Anything that proposes ranked grasps (best first) from an object's surface points."""
+    """Anything that proposes ranked grasps (best first) from an object's surface points, for one hand."""
+
+    hand: str  # the hand (``execution.hand``) its grasps are for
 
     def candidates(self, points: np.ndarray, normals: np.ndarray) -> list[GraspCandidate]: ...
 
@@ -77,6 +95,8 @@ class SuctionConfig:
 @GRASP_PLANNERS.register("suction")
 class SuctionGraspPlanner:
     """Analytic suction grasps: flat patches near the centre of mass, approached along the normal."""
+
+    hand = "suction"
 
     def __init__(self, cfg: SuctionConfig | None = None) -> None:
         self.cfg = cfg or SuctionConfig()
@@ -138,6 +158,104 @@ class SuctionGraspPlanner:
         for c in cands:  # non-maximum suppression so the top-k are spread over the surface
             if all(np.linalg.norm(c.position - k.position) >= cfg.nms_radius for k in kept):
                 kept.append(c)
+            if len(kept) >= cfg.top_k:
+                break
+        return kept
+
+
+@dataclass
+class AntipodalConfig:
+    max_width: float = 0.07  # the Panda opens 8 cm; the rest is clearance for the fingers on the way in
+    min_width: float = 0.008
+    friction_deg: float = 20.0  # each contact normal within this of the closing line (inside the friction cone)
+    max_points: int = 500  # surface points paired (a random subset: all pairs are scored at once)
+    max_pairs: int = 3000  # antipodal pairs kept for the approaches
+    approaches: int = 12  # approach directions tried around each closing axis
+    max_rise: float = 0.2  # an approach's z at most this: from above or the side, never from below (the support)
+    palm_depth: float = 0.04  # the palm is this far behind the grasp centre: the object may not reach further back
+    com_sigma: float = 0.03  # distance of the grasp centre from the centre of mass that scores exp(-1/2)
+    nms_radius: float = 0.01  # one candidate per this distance and ...
+    nms_angle_deg: float = 25.0  # ... per this angle between approaches
+    top_k: int = 40
+    seed: int = 0
+    weights: tuple[float, float, float] = (0.3, 0.4, 0.3)  # antipodality, centre of mass, from above
+
+
+@GRASP_PLANNERS.register("antipodal")
+class AntipodalGraspPlanner:
+    """Parallel-jaw grasps from pairs of surface points whose normals face away from each other along the line
+    joining them (both inside the friction cone), approached perpendicular to that line."""
+
+    hand = "parallel-jaw"
+
+    def __init__(self, cfg: AntipodalConfig | None = None) -> None:
+        self.cfg = cfg or AntipodalConfig()
+
+    def candidates(self, points: np.ndarray, normals: np.ndarray) -> list[GraspCandidate]:
+        cfg = self.cfg
+        pts = np.asarray(points, np.float64)
+        nrm = np.asarray(normals, np.float64)
+        if len(pts) < 2 or pts.shape != nrm.shape:
+            return []
+        nrm = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-9)
+        rng = np.random.default_rng(cfg.seed)
+        if len(pts) > cfg.max_points:
+            keep = rng.choice(len(pts), cfg.max_points, replace=False)
+            pts_s, nrm_s = pts[keep], nrm[keep]
+        else:
+            pts_s, nrm_s = pts, nrm
+        com = pts.mean(0)
+        com[2] = 0.5 * (pts[:, 2].min() + pts[:, 2].max())  # as for suction: the top is seen more densely
+        # every pair at once: u runs from i to j; the outward normal at i must point along -u, at j along +u
+        d = pts_s[None, :, :] - pts_s[:, None, :]
+        w = np.linalg.norm(d, axis=2)
+        u = d / np.maximum(w, 1e-9)[..., None]
+        cos_i = -np.einsum("ik,ijk->ij", nrm_s, u)
+        cos_j = np.einsum("jk,ijk->ij", nrm_s, u)
+        cos_f = np.cos(np.deg2rad(cfg.friction_deg))
+        ok = (w >= cfg.min_width) & (w <= cfg.max_width) & (cos_i >= cos_f) & (cos_j >= cos_f)
+        ok &= np.triu(np.ones_like(ok), 1)  # each unordered pair once
+        ii, jj = np.nonzero(ok)
+        if len(ii) == 0:
+            return []
+        if len(ii) > cfg.max_pairs:
+            pick = rng.choice(len(ii), cfg.max_pairs, replace=False)
+            ii, jj = ii[pick], jj[pick]
+        centre = 0.5 * (pts_s[ii] + pts_s[jj])
+        axis = u[ii, jj]
+        anti = 0.5 * (cos_i[ii, jj] + cos_j[ii, jj])
+        # approaches: unit vectors perpendicular to the closing axis, at evenly spaced angles about it
+        ref = np.where(np.abs(axis[:, 2:3]) < 0.9, np.array([[0.0, 0.0, 1.0]]), np.array([[1.0, 0.0, 0.0]]))
+        e1 = np.cross(axis, ref)
+        e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+        e2 = np.cross(axis, e1)
+        ang = np.linspace(0.0, 2 * np.pi, cfg.approaches, endpoint=False)
+        appr = np.cos(ang)[None, :, None] * e1[:, None, :] + np.sin(ang)[None, :, None] * e2[:, None, :]
+        down = -appr[..., 2]  # 1 for straight down
+        # how far the object reaches back towards the palm from the grasp centre, per approach
+        # max over points of (p - c) . (-a) = c . a - min over points of p . a
+        behind = np.einsum("kd,kad->ka", centre, appr) - (appr.reshape(-1, 3) @ pts_s.T).min(axis=1).reshape(
+            appr.shape[:2])
+        valid = (appr[..., 2] <= cfg.max_rise) & (behind <= cfg.palm_depth)
+        com_score = np.exp(-0.5 * (np.linalg.norm(centre - com, axis=1) / cfg.com_sigma) ** 2)
+        wa, wc, wd = cfg.weights
+        q = wa * anti[:, None] + wc * com_score[:, None] + wd * np.clip(down, 0.0, 1.0)
+        q = np.where(valid, q, -np.inf)
+        order = np.argsort(-q, axis=None, kind="stable")
+        cos_nms = np.cos(np.deg2rad(cfg.nms_angle_deg))
+        kept: list[GraspCandidate] = []
+        for flat in order:  # greedy suppression over the best first; stops after top_k (a few hundred looks)
+            k, a = divmod(int(flat), cfg.approaches)
+            if not np.isfinite(q[k, a]):
+                break
+            c, ap = centre[k], appr[k, a]
+            if any(np.linalg.norm(c - g.position) < cfg.nms_radius and float(ap @ g.approach) > cos_nms
+                   for g in kept):
+                continue
+            kept.append(GraspCandidate(c.copy(), ap.copy(), float(q[k, a]),
+                                       {"antipodal": float(anti[k]), "centre_of_mass": float(com_score[k]),
+                                        "from_above": float(max(down[k, a], 0.0))},
+                                       closing=axis[k].copy(), width=float(w[ii[k], jj[k]])))
             if len(kept) >= cfg.top_k:
                 break
         return kept

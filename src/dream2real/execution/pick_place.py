@@ -1,9 +1,9 @@
-"""Pick and place with the simulated Panda and a suction cup, as the paper's robot did.
+"""Pick and place with the simulated Panda: a suction cup, as the paper's robot did, or its own two fingers.
 
 :meth:`PickPlace.run` is a sequence of steps, each returning a dataclass of :mod:`.result`:
 
 1. :meth:`~PickPlace.grasp_candidates` and :meth:`~PickPlace.choose_grasp` -> :class:`GraspChoice`:
-   suction grasps on the perceived surface, IK for pre-grasp, grasp, lift, pre-place and place
+   grasps of the hand (:mod:`.hands`) on the perceived surface, IK for pre-grasp, grasp, lift, pre-place and place
    (goal candidates unreachable with the chosen grasp are dropped);
 2. :meth:`~PickPlace.plan_motion` -> :class:`MotionPlan`: RRT-Connect between them, before moving;
 3. :meth:`~PickPlace.execute` -> :class:`ExecutionTrace`: the motion under physics with position control;
@@ -26,8 +26,10 @@ from typing import TYPE_CHECKING, NoReturn
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from dream2real.errors import UserError
 from dream2real.execution.config import ExecutionConfig
 from dream2real.execution.grasp import GRASP_PLANNERS, GraspCandidate
+from dream2real.execution.hands import HANDS, shift
 from dream2real.execution.planning import CollisionChecker, Held, interpolate, plan_rrt_connect
 from dream2real.execution.result import (
     ExecutionResult,
@@ -47,12 +49,6 @@ if TYPE_CHECKING:
 # the closed fingertips of the Panda form the "cup"; their tips sit at the grasp target
 TIP_LINKS = (9, 10)
 ARM_FORCES = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)  # the Panda's joint torque limits (N m)
-
-
-def _shift(T: np.ndarray, d: np.ndarray) -> np.ndarray:
-    out = T.copy()
-    out[:3, 3] = T[:3, 3] + d
-    return out
 
 
 @contextmanager
@@ -107,6 +103,7 @@ class PickPlace:
         self.p = world.p
         self.cid = world.client
         self.cfg = cfg or ExecutionConfig()
+        self.hand = HANDS.create(self.cfg.hand)
         self.frames: list[np.ndarray] = []
         self.tool_path: list[list[float]] = []  # the tool point every TOOL_PATH_EVERY steps (world, m), for viewers
         self._steps = 0
@@ -116,9 +113,10 @@ class PickPlace:
         # every body but the arm: the table, the floor and the scene's objects
         self.bodies = [b for b in range(self.p.getNumBodies(physicsClientId=self.cid))
                        if self.p.getBodyUniqueId(b, physicsClientId=self.cid) != self.robot.body]
-        # the closed fingertips are the suction cup
-        for j in self.robot.finger_joints:
-            self.p.resetJointState(self.robot.body, j, 0.0, physicsClientId=self.cid)
+        # the arm starts with its fingers closed (the suction cup; the jaw opens them on the way to a grasp)
+        self.robot.set_fingers(0.0)
+        self.finger_target, self.finger_force = 0.0, 20.0
+        self._q_cmd: np.ndarray | None = None  # the arm's last commanded joints
         self.cup_offset = self._measure_cup_offset()
 
     def _measure_cup_offset(self) -> float:
@@ -136,7 +134,7 @@ class PickPlace:
         cfg = self.cfg
         t_all = time.perf_counter()
         q_home = self.robot.joints()
-        self._pose0 = {b: self._body_pose(b) for b in self.bodies}
+        self._pose0 = {b: self.body_pose(b) for b in self.bodies}
         if cfg.gif_every:
             self._record()
         goals = [np.asarray(G, float) for G in goals[: cfg.max_goals]]
@@ -175,11 +173,18 @@ class PickPlace:
     # ------------------------------------------------------------------ step 1: grasp choice
     def grasp_candidates(self, points: np.ndarray, normals: np.ndarray) -> list[GraspCandidate]:
         """The best-ranked grasps of the configured planner on the perceived surface."""
-        planner = GRASP_PLANNERS.create(self.cfg.grasp_planner)
+        name = self.cfg.grasp_planner or self.hand.planner
+        planner = GRASP_PLANNERS.create(name)
+        if getattr(planner, "hand", self.cfg.hand) != self.cfg.hand:
+            raise UserError(f"grasp planner {name!r} proposes grasps for the {planner.hand} hand, not "
+                            f"{self.cfg.hand}; pass --grasp-planner {self.hand.planner} (the hand's own, "
+                            "also used when none is set)")
         grasps = planner.candidates(points, normals)[: self.cfg.max_grasps]
         if not grasps:
-            raise StepFailed(Outcome.NO_GRASP_CANDIDATES, "no suction grasp candidate on the object's observed "
-                                                          "surface (no flat, upward-facing patch)")
+            why = {"suction": "no flat, upward-facing patch", "antipodal": "no two surface points facing away from "
+                   "each other within the fingers' opening"}.get(name, "none proposed")
+            raise StepFailed(Outcome.NO_GRASP_CANDIDATES, f"no {name} grasp candidate on the object's observed "
+                                                          f"surface ({why})")
         return grasps
 
     def choose_grasp(self, grasps: list[GraspCandidate], goals: list[np.ndarray],
@@ -187,7 +192,7 @@ class PickPlace:
         """The grasp that reaches the best-ranked goal; the goals it cannot reach are dropped and counted."""
         best: tuple[int, _GraspPlan] | None = None
         any_grasp = False
-        for g, yaw in itertools.product(grasps, np.deg2rad(self.cfg.yaws_deg)):
+        for g, yaw in itertools.product(grasps, self.hand.yaws(self)):
             gp = self._grasp_plan(g, float(yaw), q_home)
             if gp is None:
                 continue
@@ -229,7 +234,7 @@ class PickPlace:
             return None
         return hit[0], float(np.linalg.norm(np.array(hit[3]) - grasp.position))
 
-    def _body_pose(self, body: int) -> np.ndarray:
+    def body_pose(self, body: int) -> np.ndarray:
         pos, quat = self.p.getBasePositionAndOrientation(body, physicsClientId=self.cid)
         T = np.eye(4)
         T[:3, :3] = Rotation.from_quat(quat).as_matrix()
@@ -245,20 +250,27 @@ class PickPlace:
         return T[:3, 3].tolist(), Rotation.from_matrix(T[:3, :3]).as_quat().tolist()
 
     def _grasp_plan(self, g: GraspCandidate, yaw: float, q_home: np.ndarray) -> _GraspPlan | None:
-        cfg = self.cfg
         self.robot.set_joints(q_home)  # the ray test below must not hit the arm left over the object
         found = self._body_at(g)
-        if found is None or found[1] > 0.01:
-            return None  # the perceived surface point has no simulated surface under it
+        # the perceived surface point has no simulated surface under it (a jaw grasp's centre is inside the object:
+        # its surface is hit before, at most the opening away)
+        if found is None or found[1] > (0.01 if g.width is None else max(0.01, g.width)):
+            return None
         body = found[0]
         if body in (self.world._table, self.world._floor):
             return None
+        for T_grasp, T_press in self.hand.tool_poses(self, g, yaw):  # the hand's alternatives, best first
+            gp = self._grasp_plan_at(g, yaw, body, T_grasp, T_press, q_home)
+            if gp is not None:
+                return gp
+        return None
+
+    def _grasp_plan_at(self, g: GraspCandidate, yaw: float, body: int, T_grasp: np.ndarray, T_press: np.ndarray,
+                       q_home: np.ndarray) -> _GraspPlan | None:
+        cfg = self.cfg
         a = g.approach / np.linalg.norm(g.approach)
-        # the tool point stands off so that the fingertips (the cup) touch the surface point
-        T_grasp = _shift(g.tool_pose(yaw), -self.cup_offset * a)
-        T_press = _shift(T_grasp, cfg.contact_offset * a)
-        T_pregrasp = _shift(T_grasp, -cfg.pregrasp_dist * a)
-        T_lift = _shift(T_grasp, np.array([0, 0, cfg.lift_height]))
+        T_pregrasp = shift(T_grasp, -cfg.pregrasp_dist * a)
+        T_lift = shift(T_grasp, np.array([0, 0, cfg.lift_height]))
         q_pre = self._ik(T_pregrasp, q_home)
         if q_pre is None:
             return None
@@ -268,18 +280,12 @@ class PickPlace:
         q_lift = self._ik(T_lift, q_grasp)
         if q_lift is None:
             return None
-        tool_to_object = np.linalg.inv(T_grasp) @ self._body_pose(body)
-        free = CollisionChecker(self.world)
-        if not free.valid(q_pre):
+        tool_to_object = np.linalg.inv(T_grasp) @ self.body_pose(body)
+        if not CollisionChecker(self.world, fingers=self.hand.opening(g, False)).valid(q_pre):
             return None
-        # at the stand-off the fingertips are just short of the surface: nothing, the object included, may be hit
-        if not CollisionChecker(self.world, ignore_bodies={body}, margin=0.001).valid(q_grasp):
+        if not self.hand.grasp_free(self, q_grasp, g, body):
             return None
-        # the compliant cup may press a few millimetres into the object (perceived surfaces are
-        # a few mm off and the closed fingertips are wider than a point); the rigid hand may not
-        if not CollisionChecker(self.world, margin=cfg.cup_compliance).valid(q_grasp):
-            return None
-        carry = CollisionChecker(self.world, held=Held(body, tool_to_object))
+        carry = CollisionChecker(self.world, held=Held(body, tool_to_object), fingers=self.hand.opening(g, True))
         ok = carry.valid(q_lift)
         self._reset_body(body)
         if not ok:
@@ -291,7 +297,7 @@ class PickPlace:
         object needs to clear the scene (None: unreachable)."""
         T_place = G @ gp.T_grasp  # the object moves by G, and the cup with it
         for back in self._free_directions(T_place):
-            pl = self._placement_from(gp, T_place, _shift(T_place, self.cfg.preplace_height * back), q_seed)
+            pl = self._placement_from(gp, T_place, shift(T_place, self.cfg.preplace_height * back), q_seed)
             if pl is not None:
                 return pl
         return None
@@ -321,15 +327,16 @@ class PickPlace:
             return None
         held = Held(gp.body, gp.tool_to_object)
         try:
-            free = CollisionChecker(self.world, held=held)
+            fingers = self.hand.opening(gp.grasp, True)
+            free = CollisionChecker(self.world, held=held, fingers=fingers)
             if not free.valid(q_pp):
                 return None
-            checker = CollisionChecker(self.world, held=held, margin=cfg.place_margin)
+            checker = CollisionChecker(self.world, held=held, margin=cfg.place_margin, fingers=fingers)
             n_raise = int(np.floor(cfg.max_place_raise / cfg.place_raise_step + 1e-9)) if cfg.place_raise_step else 0
             q_prev = q_pp
             for i in range(n_raise + 1):
                 dz = i * cfg.place_raise_step
-                T_raised = _shift(T_place, np.array([0, 0, dz]))
+                T_raised = shift(T_place, np.array([0, 0, dz]))
                 q_place = self._ik(T_raised, q_prev)
                 if q_place is None:
                     return None
@@ -345,10 +352,13 @@ class PickPlace:
     def plan_motion(self, choice: GraspChoice, q_home: np.ndarray) -> MotionPlan:
         """Plan every free-space segment before moving, so that "no plan" leaves the arm at home."""
         cfg = self.cfg
-        p1 = plan_rrt_connect(CollisionChecker(self.world), q_home, choice.q_pregrasp, cfg.plan_time_s)
+        hand = self.hand
+        p1 = plan_rrt_connect(CollisionChecker(self.world, fingers=hand.opening(choice.grasp, False)), q_home,
+                              choice.q_pregrasp, cfg.plan_time_s)
         held = Held(choice.body, choice.tool_to_object)
-        p2 = plan_rrt_connect(CollisionChecker(self.world, held=held), choice.q_lift, choice.q_preplace,
-                              cfg.plan_time_s)
+        p2 = plan_rrt_connect(CollisionChecker(self.world, held=held, fingers=hand.opening(choice.grasp, True)),
+                              choice.q_lift, choice.q_preplace, cfg.plan_time_s)
+        self.robot.set_fingers(0.0)
         self._reset_body(choice.body)
         self.robot.set_joints(q_home)
         plan = MotionPlan(p1, p2)
@@ -366,46 +376,53 @@ class PickPlace:
         cfg = self.cfg
         trace = ExecutionTrace()
         assert plan.home_to_pregrasp.path is not None and plan.lift_to_preplace.path is not None
+        hand = self.hand
+        self.set_finger_target(hand.opening(choice.grasp, False), cfg.grip_force)  # (the jaw opens on the way)
         self._command(q_home)
         self.track(plan.home_to_pregrasp.path)
         self.track([choice.q_pregrasp, choice.q_grasp], hold_steps=60, speed=cfg.contact_speed)
-        body = self._contact_body(choice.grasp)
-        if body is None:
+        held = hand.grip(self, choice.grasp)
+        if held is None:
             self.track([self.robot.joints(), choice.q_pregrasp])
             trace.final_arm = self._go_home(q_home)
             trace.sim_steps = self._steps
-            raise StepFailed(Outcome.NO_CONTACT, f"the suction cup found no surface within "
-                                                 f"{cfg.attach_dist * 1000:.0f} mm at the grasp point", trace)
+            raise StepFailed(Outcome.NO_CONTACT, f"the {hand.what} caught nothing at the grasp point" +
+                             (f" (no surface within {cfg.attach_dist * 1000:.0f} mm)" if choice.grasp.width is None
+                              else ""), trace)
+        body = held.body
         trace.contact, trace.body = True, int(body)
-        held = self._attach(body)
         trace.attached = True
-        self._step(24)  # let the cup seal
+        self.step(24)  # let the cup seal / the grip settle
         trace.q_place = q_place = self._place_as_held(choice, held)
         self.track([self.robot.joints(), choice.q_lift])
         if self._drift(held) > cfg.slip_tol:
-            self._drop(held, trace, q_home, "while lifting")
+            self._drop(held, choice, trace, q_home, "while lifting")
         self.track(plan.lift_to_preplace.path)
         if self._drift(held) > cfg.slip_tol:
-            self._drop(held, trace, q_home, "while carrying")
+            self._drop(held, choice, trace, q_home, "while carrying")
         self.track([choice.q_preplace, q_place], hold_steps=120, speed=cfg.contact_speed)
         trace.lowered_m = self._lower_until_contact(choice, held)
-        self.settle(held.body, seconds=1.0, every=8)  # still on the cup before it lets go
-        self._release()
+        self.settle(held.body, seconds=1.0, every=8)  # still in the hand before it lets go
+        hand.release(self, choice.grasp)
         trace.released = True
-        self._step(24)
         self.track([self.robot.joints(), choice.q_preplace])
-        self._restore_collisions(body)
+        hand.restore(self, body)
         trace.final_arm = self._go_home(q_home)
         self.settle(body)
         trace.sim_steps = self._steps
         return trace
+
+    def set_finger_target(self, opening: float, force: float) -> None:
+        """Where the fingers are driven (each, m) and with what force (N), from the next command on."""
+        self.finger_target, self.finger_force = float(opening), float(force)
+        self._command(self.robot.joints() if self._q_cmd is None else self._q_cmd)
 
     def _place_as_held(self, choice: GraspChoice, held: Held) -> np.ndarray:
         """The place configuration for the grasp as it actually is (the object may have shifted slightly
         before contact), released ``place_clearance`` above the (raised) goal; the planned one if IK fails."""
         cfg = self.cfg
         T_place = choice.goal_pose @ np.linalg.inv(held.tool_to_object)
-        q_real = self._ik_kept(_shift(T_place, np.array([0, 0, cfg.place_clearance + choice.place_raise_m])),
+        q_real = self._ik_kept(shift(T_place, np.array([0, 0, cfg.place_clearance + choice.place_raise_m])),
                                choice.q_place)
         return q_real if q_real is not None else choice.q_place
 
@@ -437,23 +454,24 @@ class PickPlace:
         for k in range(1, int(round(cfg.max_lower / cfg.lower_step)) + 1):
             if self._resting(held.body):
                 break
-            q = self._ik_kept(_shift(T_place, np.array([0, 0, top - k * cfg.lower_step])), self.robot.joints())
+            q = self._ik_kept(shift(T_place, np.array([0, 0, top - k * cfg.lower_step])), self.robot.joints())
             if q is None:
                 break
             self.track([self.robot.joints(), q], hold_steps=60, speed=cfg.contact_speed)
             lowered = k * cfg.lower_step
         return lowered
 
-    def _drop(self, held: Held, trace: ExecutionTrace, q_home: np.ndarray, when: str) -> NoReturn:
+    def _drop(self, held: Held, choice: GraspChoice, trace: ExecutionTrace, q_home: np.ndarray,
+              when: str) -> NoReturn:
         """The object slipped: release it, go home, and fail with where it came to rest."""
-        self._release()
+        self.hand.release(self, choice.grasp)
         trace.released = True
-        self._restore_collisions(held.body)
+        self.hand.restore(self, held.body)
         trace.final_arm = self._go_home(q_home)
         self.settle(held.body)
-        trace.rest_pose = self._body_pose(held.body)
+        trace.rest_pose = self.body_pose(held.body)
         trace.sim_steps = self._steps
-        raise StepFailed(Outcome.SLIPPED, f"the object slipped off the suction cup {when}; released it", trace)
+        raise StepFailed(Outcome.SLIPPED, f"the object slipped in the {self.hand.what} {when}; released it", trace)
 
     def _go_home(self, q_home: np.ndarray) -> str:
         """Return home if a free path exists; otherwise stay where it is (above the scene)."""
@@ -470,7 +488,7 @@ class PickPlace:
             self._cam = overview_camera(*self.cfg.gif_size)
         self.frames.append(render_rgb(self.world, *self._cam, shadows=False))
 
-    def _step(self, n: int = 1) -> None:
+    def step(self, n: int = 1) -> None:
         for _ in range(n):
             self.p.stepSimulation(physicsClientId=self.cid)
             self._steps += 1
@@ -481,11 +499,13 @@ class PickPlace:
 
     def _command(self, q: np.ndarray) -> None:
         p = self.p
+        self._q_cmd = np.asarray(q, float)
         p.setJointMotorControlArray(self.robot.body, self.robot.arm_joints, p.POSITION_CONTROL,
                                     targetPositions=[float(v) for v in q], forces=list(ARM_FORCES),
                                     positionGains=[0.3] * 7, velocityGains=[1.0] * 7, physicsClientId=self.cid)
         p.setJointMotorControlArray(self.robot.body, self.robot.finger_joints, p.POSITION_CONTROL,
-                                    targetPositions=[0.0, 0.0], forces=[20.0, 20.0], physicsClientId=self.cid)
+                                    targetPositions=[self.finger_target] * 2, forces=[self.finger_force] * 2,
+                                    physicsClientId=self.cid)
 
     def track(self, path: list[np.ndarray], hold_steps: int = 240, tol: float = 2e-3,
               speed: float | None = None) -> float:
@@ -493,13 +513,13 @@ class PickPlace:
         step = (speed or self.cfg.max_joint_speed) * self.cfg.time_step * 2
         for q in interpolate(path, step)[1:]:
             self._command(q)
-            self._step(2)
+            self.step(2)
         goal = np.asarray(path[-1], float)
         err = float(np.abs(self.robot.joints() - goal).max())
         for _ in range(hold_steps):  # converge on the last waypoint, bounded
             if err < tol:
                 break
-            self._step(1)
+            self.step(1)
             err = float(np.abs(self.robot.joints() - goal).max())
         return err
 
@@ -507,7 +527,7 @@ class PickPlace:
         """Step physics until ``body`` comes to rest, at most ``seconds`` (default ``settle_s``) of simulated time,
         looking every ``every`` steps."""
         for _ in range(max(1, int((seconds or self.cfg.settle_s) / self.cfg.time_step) // every)):
-            self._step(every)
+            self.step(every)
             v, w = self.p.getBaseVelocity(body, physicsClientId=self.cid)
             if np.linalg.norm(v) < 2e-3 and np.linalg.norm(w) < 2e-2:
                 break
@@ -517,7 +537,7 @@ class PickPlace:
              for c in self.p.getClosestPoints(self.robot.body, body, 0.05, linkIndexA=link, physicsClientId=self.cid)]
         return min(d) if d else np.inf
 
-    def _contact_body(self, grasp: GraspCandidate) -> int | None:
+    def contact_body(self, grasp: GraspCandidate) -> int | None:
         """The body the suction cup touches now (the perceived object is matched to a body only here)."""
         a = grasp.approach / np.linalg.norm(grasp.approach)
         tip = self.robot.tool_pose()[:3, 3] + self.cup_offset * a
@@ -531,11 +551,11 @@ class PickPlace:
                 return b
         return None
 
-    def _attach(self, body: int) -> Held:
+    def attach(self, body: int) -> Held:
         """Suction on: a force-limited fixed constraint from the tool to ``body`` as they are now."""
         p = self.p
         T_tool = self.robot.tool_pose()
-        rel = np.linalg.inv(self._body_pose(body)) @ T_tool  # tool in the object's frame, as it is now
+        rel = np.linalg.inv(self.body_pose(body)) @ T_tool  # tool in the object's frame, as it is now
         pos, quat = self._pos_quat(rel)
         self._constraint = p.createConstraint(self.robot.body, self.robot.tool_link, body, -1, p.JOINT_FIXED,
                                               [0, 0, 0], [0, 0, 0], pos, childFrameOrientation=quat,
@@ -546,24 +566,24 @@ class PickPlace:
                 p.setCollisionFilterPair(self.robot.body, body, link, -1, 0, physicsClientId=self.cid)
         return Held(body, np.linalg.inv(rel))
 
-    def _release(self) -> None:
+    def detach(self) -> None:
         if self._constraint is not None:
             self.p.removeConstraint(self._constraint, physicsClientId=self.cid)
             self._constraint = None
 
-    def _restore_collisions(self, body: int) -> None:
+    def restore_collisions(self, body: int) -> None:
         for link in range(7, self.p.getNumJoints(self.robot.body, physicsClientId=self.cid)):
             self.p.setCollisionFilterPair(self.robot.body, body, link, -1, 1, physicsClientId=self.cid)
 
     def _drift(self, held: Held) -> float:
         """How far the held object has moved from where the cup holds it (m): large means it slipped."""
         T = self.robot.tool_pose() @ held.tool_to_object
-        return float(np.linalg.norm(self._body_pose(held.body)[:3, 3] - T[:3, 3]))
+        return float(np.linalg.norm(self.body_pose(held.body)[:3, 3] - T[:3, 3]))
 
     # ------------------------------------------------------------------ step 4: measurement
     def measure(self, choice: GraspChoice, trace: ExecutionTrace) -> Measurement:
         """The pose of the body the cup held, at rest, against the goal pose."""
         assert trace.body is not None
-        T_ach = self._body_pose(trace.body)
+        T_ach = self.body_pose(trace.body)
         dp, dr = pose_error(T_ach, choice.goal_pose)
         return Measurement(T_ach, choice.goal_pose, dp, dr, choice.place_raise_m, other_body=trace.body != choice.body)

@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from dream2real.sim.robot import Panda
     from dream2real.sim.world import SimWorld
 
-# links of the hand that the suction cup's object may touch without it counting as a collision
+# links of the hand that the held object may touch without it counting as a collision
 HAND_LINKS = (7, 8, 9, 10, 11)
 
 
@@ -42,7 +42,7 @@ def _ompl():
 
 @dataclass
 class Held:
-    """An object carried by the suction cup: its pose is ``tool_pose @ tool_to_object``."""
+    """An object carried by the hand: its pose is ``tool_pose @ tool_to_object``."""
 
     body: int
     tool_to_object: np.ndarray  # (4, 4)
@@ -65,6 +65,7 @@ class CollisionChecker:
     held: Held | None = None
     ignore_bodies: set[int] = field(default_factory=set)  # e.g. the object about to be grasped
     margin: float = 0.0  # penetration (m) tolerated: contact at exactly 0 is fine
+    fingers: float | None = None  # each finger's opening (m) to check with; None: as they are
     checks: int = 0
 
     def __post_init__(self) -> None:
@@ -85,6 +86,8 @@ class CollisionChecker:
 
     def set_config(self, q: np.ndarray) -> None:
         self.robot.set_joints(q)
+        if self.fingers is not None:
+            self.robot.set_fingers(self.fingers)
         if self.held is not None:
             self._held_pose()
 

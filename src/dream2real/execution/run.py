@@ -22,6 +22,7 @@ from dream2real.utils.io import read_json, replace_file, require_dir
 @dataclass
 class RunInput:
     goals: list[np.ndarray]  # goal transforms, best first (the chosen goal first)
+    scores: list[float | None]  # each goal's score from imagine (None: not recorded)
     movable_id: int
     movable_name: str
     instruction: str | None
@@ -86,6 +87,7 @@ def read_result(run_dir: Path) -> RunInput:
     def motion(pose: np.ndarray) -> np.ndarray:
         return pose @ np.linalg.inv(scan_frame) if scan_frame is not None else pose
 
+    scores: list[float | None] = [_score(res.get("score"))]
     if "motion" in goal:
         goals = [_matrix(goal["motion"], f"{where}: goal.motion")]
         if "transform" in goal:
@@ -98,10 +100,31 @@ def read_result(run_dir: Path) -> RunInput:
         T = motion(_pose(t, f"{where}: {key}[{i}]"))
         if not any(np.allclose(T, G, atol=1e-5) for G in goals):
             goals.append(T)
+            scores.append(_score(t.get("score")) if isinstance(t, dict) else None)
     task = res.get("task") if isinstance(res.get("task"), dict) else {}
     instruction = res.get("instruction") or task.get("instruction")
     task_name = res.get("task_name") or task.get("name") or instruction
-    return RunInput(goals, int(mov["id"]), str(mov.get("name", "")), instruction, task_name)
+    return RunInput(goals, scores, int(mov["id"]), str(mov.get("name", "")), instruction, task_name)
+
+
+def _score(value: Any) -> float | None:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return None
+    return v if np.isfinite(v) else None
+
+
+def goals_worth_executing(inp: RunInput, min_ratio: float) -> list[np.ndarray]:
+    """The goal and the candidates that score at least ``min_ratio`` of its score.
+
+    A candidate far below the chosen goal does not do what was asked as well (a bottle stood on its cap scores
+    a fifth of one stood on its base): reaching it instead is not a success. Without comparable scores (none
+    recorded, or a best score <= 0) every candidate is kept."""
+    best = inp.scores[0] if inp.scores else None
+    if best is None or best <= 0 or min_ratio <= 0:
+        return list(inp.goals)
+    return [G for G, s in zip(inp.goals, inp.scores, strict=True) if s is None or s >= min_ratio * best]
 
 
 def load_movable_surface(scan_root: Path, movable_id: int, movable_name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -179,7 +202,7 @@ def execute_run(scan_root: Path, run_dir: Path, cfg: ExecutionConfig | None = No
     with SimWorld(scene_from_ground_truth(gt)) as world:
         intr, cam = overview_camera()
         before = world.render(intr, cam)[0]
-        result = PickPlace(world, cfg).run(points, normals, inp.goals)
+        result = PickPlace(world, cfg).run(points, normals, goals_worth_executing(inp, cfg.min_goal_score_ratio))
         after = world.render(intr, cam)[0]
         # EVALUATION (privileged ground truth): the task's success region (benchmark/success.py), if one is defined;
         # the simulated bodies are the true meshes, so the moved body's pose is the true achieved pose

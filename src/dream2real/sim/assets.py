@@ -42,6 +42,9 @@ class Asset:
     # half extents), in the mesh's frame. A static body then collides as a compound of boxes: its triangle mesh has
     # internal edges between the (subdivided) faces that push a ball resting on one sideways (2 cm on a pool felt)
     boxes: list[tuple[np.ndarray, np.ndarray]] | None = None
+    # a solid of revolution about z as stacked cylinders (centre z in the mesh's frame, radius, length): its
+    # 96-vertex hull is a prism of a dozen sides, and a bottle or can lying on one edge rolls onto a facet (1 cm)
+    cylinders: list[tuple[float, float, float]] | None = None
     # a true sphere collides as one: its 96-vertex hull rests on a facet, and a ball set still on a vertex tips
     # over and rolls on (2 cm on a pool felt)
     sphere_radius: float | None = None
@@ -231,6 +234,26 @@ def _cookie_box(p: dict[str, Any]) -> Asset:
     return _combine([_part(m, col)], False)
 
 
+def _bands(profile: list[tuple[float, float]], n: int = 6) -> list[tuple[float, float, float]]:
+    """The solid revolved from ``profile`` as ``n`` stacked cylinders (centre z in the centred mesh's frame,
+    radius, length), each as wide as the profile anywhere in its band, so the stack contains the solid."""
+    prof = np.asarray(profile, float)
+    z0, z1 = prof[:, 1].min(), prof[:, 1].max()
+    edges = np.linspace(z0, z1, n + 1)
+    fine = np.linspace(z0, z1, 400)
+    r = np.interp(fine, prof[:, 1], prof[:, 0], left=0.0, right=0.0) if np.all(np.diff(prof[:, 1]) >= 0) else None
+    if r is None:
+        return []
+    out = []
+    mid = 0.5 * (z0 + z1)  # the mesh is centred on its bounding box
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        sel = (fine >= a) & (fine <= b)
+        # the band's profile points as well as the interpolation: a step in the profile falls between samples
+        at = prof[(prof[:, 1] >= a) & (prof[:, 1] <= b), 0]
+        out.append((0.5 * (a + b) - mid, float(max(r[sel].max(), at.max() if len(at) else 0.0)), float(b - a)))
+    return out
+
+
 def _revolved(profile: list[tuple[float, float]], sections: int = 64) -> trimesh.Trimesh:
     """Revolve an (r, z) polyline about z. The profile must start and end on the axis."""
     m = trimesh.creation.revolve(np.asarray(profile, float), sections=sections)
@@ -328,7 +351,7 @@ def _bottle(p: dict[str, Any]) -> Asset:
         out[z > 0.925] = cap
         return out
 
-    return _combine([_part(m, col)], False)
+    return replace(_combine([_part(m, col)], False), cylinders=_bands(profile, 8))
 
 
 def _book(p: dict[str, Any]) -> Asset:
@@ -422,7 +445,8 @@ def _mug(p: dict[str, Any]) -> Asset:
 
 def _can(p: dict[str, Any]) -> Asset:
     r, h = p.get("radius", 0.033), p.get("height", 0.12)
-    m = _revolved([(0.0, 0.0), (r * 0.9, 0.0), (r, 0.006), (r, h - 0.006), (r * 0.9, h), (0.0, h)], 40)
+    profile = [(0.0, 0.0), (r * 0.9, 0.0), (r, 0.006), (r, h - 0.006), (r * 0.9, h), (0.0, h)]
+    m = _revolved(profile, 40)
     color = np.asarray(p.get("color", (0.8, 0.05, 0.1)), float)
 
     def col(c, n):
@@ -431,7 +455,7 @@ def _can(p: dict[str, Any]) -> Asset:
         out[(c[:, 2] < 0.007) | (c[:, 2] > h - 0.007)] = (0.75, 0.75, 0.78)
         return out
 
-    return _combine([_part(m, col)], False)
+    return replace(_combine([_part(m, col)], False), cylinders=[(0.0, r, h)])
 
 
 def _duck(p: dict[str, Any]) -> Asset:

@@ -55,11 +55,24 @@ class Panda:
         self.set_joints(PANDA_HOME)
         for j in self.finger_joints:
             p.resetJointState(self.body, j, 0.04, physicsClientId=cid)
+        # the real hand's fingers are coupled and close symmetrically about the hand's centre line; independent
+        # joints let the first finger to touch push the object aside (a ball rolls away from the grasp)
+        gear = p.createConstraint(self.body, self.finger_joints[0], self.body, self.finger_joints[1],
+                                  p.JOINT_GEAR, [1, 0, 0], [0, 0, 0], [0, 0, 0], physicsClientId=cid)
+        p.changeConstraint(gear, gearRatio=-1, erp=0.1, maxForce=50, physicsClientId=cid)
 
     # -------------------------------------------------------------- kinematics
     def set_joints(self, q) -> None:
         for j, v in zip(self.arm_joints, q, strict=True):
             self.p.resetJointState(self.body, j, float(v), physicsClientId=self.cid)
+
+    def set_fingers(self, opening: float) -> None:
+        """Each finger ``opening`` (m) from the hand's centre line, without physics (0 closed, 0.04 wide open)."""
+        for j in self.finger_joints:
+            self.p.resetJointState(self.body, j, float(opening), physicsClientId=self.cid)
+
+    def fingers(self) -> np.ndarray:
+        return np.array([self.p.getJointState(self.body, j, physicsClientId=self.cid)[0] for j in self.finger_joints])
 
     def joints(self) -> np.ndarray:
         return np.array([self.p.getJointState(self.body, j, physicsClientId=self.cid)[0] for j in self.arm_joints])

@@ -52,6 +52,9 @@ def spec_quaternion(spec: ObjectSpec) -> np.ndarray:
     return Rotation.from_euler("xyz", spec.orientation_deg, degrees=True).as_quat()
 
 
+ROLLING_FRICTION_M = 0.0005
+
+
 class SimWorld:
     """Owns one PyBullet client. Use as a context manager so the client is closed."""
 
@@ -89,6 +92,12 @@ class SimWorld:
         if asset.sphere_radius is not None:
             return vshape, p.createCollisionShape(p.GEOM_SPHERE, radius=asset.sphere_radius,
                                                   physicsClientId=self.client)
+        if asset.cylinders:
+            zs, radii, lengths = zip(*asset.cylinders, strict=True)
+            cshape = p.createCollisionShapeArray([p.GEOM_CYLINDER] * len(zs), radii=list(radii), lengths=list(lengths),
+                                                 collisionFramePositions=[[0.0, 0.0, z] for z in zs],
+                                                 physicsClientId=self.client)
+            return vshape, cshape
         if asset.concave and concave_ok and asset.boxes:
             centres, halves = zip(*asset.boxes, strict=True)
             cshape = p.createCollisionShapeArray([p.GEOM_BOX] * len(centres), halfExtents=[h.tolist() for h in halves],
@@ -108,8 +117,14 @@ class SimWorld:
     def _add_body(self, asset: Asset, pos, quat, fixed: bool, mass: float) -> int:
         # PyBullet only supports concave triangle meshes on static bodies; dynamic ones use the convex hull
         vshape, cshape = self._shapes(asset, fixed)
-        return self.p.createMultiBody(0.0 if fixed else mass, cshape, vshape, basePosition=list(pos),
+        body = self.p.createMultiBody(0.0 if fixed else mass, cshape, vshape, basePosition=list(pos),
                                       baseOrientation=list(quat), physicsClientId=self.client)
+        if not fixed:
+            # a little rolling and spinning resistance, as real objects have (about 0.5 mm: glass or a ball on wood
+            # or felt). Without it a round body set down at rest creeps away on contact noise (1-2 cm in 3 s)
+            self.p.changeDynamics(body, -1, rollingFriction=ROLLING_FRICTION_M, spinningFriction=ROLLING_FRICTION_M,
+                                  physicsClientId=self.client)
+        return body
 
     # ------------------------------------------------------------------ poses
     def object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:

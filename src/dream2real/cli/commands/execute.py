@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 NAME = "execute"
-HELP = "pick and place a run's goal pose with the simulated Panda (suction grasp, IK, RRT-Connect)"
+HELP = "pick and place a run's goal pose with the simulated Panda (suction or its two fingers, IK, RRT-Connect)"
 DESCRIPTION = (HELP + ". Reads RUN/result.json (from `dream2real imagine`) and SCAN's scene model, rebuilds the "
                "simulated world of SCAN, executes, and writes execution.json, before/after images, motion.gif and "
                "an execution section of the report into RUN.")
@@ -43,7 +43,8 @@ def run(args: argparse.Namespace) -> int:
     from dream2real.utils.config import from_args
 
     cfg, chosen = from_args(Dream2RealConfig, args, base=args.run / CONFIG_FILE)  # the run's own config first
-    GRASP_PLANNERS.get(cfg.execution.grasp_planner)  # unknown names fail before any work
+    if cfg.execution.grasp_planner:
+        GRASP_PLANNERS.get(cfg.execution.grasp_planner)  # unknown names fail before any work
     rec = Pipeline(cfg, chosen).execute(args.scan, args.run, gif=not args.no_gif)
     print(add_execution_summary(rec))
     print(f"wrote {args.run / 'execution.json'} and images to {args.run}")
