@@ -39,7 +39,7 @@ def scan_and_run(tmp_path: Path, monkeypatch):
 
     def fake_surface(scan_root, movable_id, movable_name):
         calls.append((movable_id, movable_name))
-        return surface
+        return (*surface, None)
 
     monkeypatch.setattr(run_mod, "load_movable_surface", fake_surface)
     return scan, run, calls

@@ -80,7 +80,7 @@ def test_demo_end_to_end_with_stand_in_stages(tmp_path: Path, capsys, monkeypatc
                      ("write_figures", write_figures),
                      ("view", view)):
         monkeypatch.setattr(Pipeline, name, fn)
-    monkeypatch.setattr(run_mod, "load_movable_surface", lambda *a: surface)
+    monkeypatch.setattr(run_mod, "load_movable_surface", lambda *a: (*surface, None))
     out = tmp_path / "demo"
     rc = main(["demo", "--scene", str(scene_file), "put the box beside the bowl", "--out", str(out), "--fast",
                "--views", "2", "--no-gif"])

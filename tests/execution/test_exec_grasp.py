@@ -107,3 +107,53 @@ def test_dimple_is_avoided():
     for c in cands:
         assert np.linalg.norm(c.position[:2]) > 0.015 or c.position[2] < 0.035  # never in or at the pit's edge
     assert np.linalg.norm(cands[0].position[:2]) > 0.02
+
+
+def cylinder_surface(radius=0.028, length=0.15, lying=True, n=3000, seed=0) -> tuple[np.ndarray, np.ndarray]:
+    """A can or bottle body's side, lying along y on the table (or standing), without the unseen underside."""
+    rng = np.random.default_rng(seed)
+    ang = rng.uniform(0, 2 * np.pi, n)
+    s = rng.uniform(-length / 2, length / 2, n)
+    if lying:
+        nrm = np.stack([np.cos(ang), np.zeros(n), np.sin(ang)], 1)
+        pts = nrm * radius + np.stack([np.zeros(n), s, np.full(n, radius)], 1)
+    else:
+        nrm = np.stack([np.cos(ang), np.sin(ang), np.zeros(n)], 1)
+        pts = nrm * radius + np.stack([np.zeros(n), np.zeros(n), s + length / 2], 1)
+    keep = nrm[:, 2] > -0.3
+    return pts[keep], nrm[keep]
+
+
+def test_antipodal_grasps_close_across_a_lying_cylinder():
+    from dream2real.execution.grasp import AntipodalGraspPlanner
+
+    pts, nrm = cylinder_surface()
+    cands = GRASP_PLANNERS.create("antipodal").candidates(pts, nrm)
+    assert cands and isinstance(GRASP_PLANNERS.create("antipodal"), AntipodalGraspPlanner)
+    for g in cands[:10]:
+        assert g.closing is not None and g.width is not None
+        assert abs(g.closing[1]) < 0.2  # across the body, not along its axis (y)
+        assert 0.045 < g.width < 0.058  # a chord near the diameter (5.6 cm), inside the friction cone
+        assert abs(g.approach @ g.closing) < 1e-6 and g.approach[2] <= 0.2  # perpendicular, never from below
+        # the centre lies near the axis (the line x = 0, z = r)
+        assert np.hypot(g.position[0], g.position[2] - 0.028) < 0.012
+        T = g.tool_pose(0.0)
+        np.testing.assert_allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-9)
+        np.testing.assert_allclose(T[:3, 1], g.closing / np.linalg.norm(g.closing), atol=1e-9)  # fingers slide on y
+        np.testing.assert_allclose(T[:3, 2], g.approach, atol=1e-9)
+    assert cands[0].approach[2] < -0.8  # the best come from above
+    assert cands[0].to_dict()["width_m"] == round(cands[0].width, 5)
+
+
+def test_antipodal_grasps_keep_the_palm_off_a_tall_object():
+    pts, nrm = cylinder_surface(radius=0.03, length=0.2, lying=False)
+    cands = GRASP_PLANNERS.create("antipodal").candidates(pts, nrm)
+    assert cands
+    for g in cands:
+        if g.approach[2] < -0.9:  # from above: the grasp is within the finger length of the top
+            assert 0.2 - g.position[2] <= 0.04 + 1e-6
+
+
+def test_no_antipodal_grasp_on_an_object_wider_than_the_hand_opens():
+    pts, nrm = box_surface(extents=(0.12, 0.12, 0.04))  # sides 12 cm apart; the top has no opposite face
+    assert GRASP_PLANNERS.create("antipodal").candidates(pts, nrm) == []

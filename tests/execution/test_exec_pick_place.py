@@ -141,3 +141,44 @@ def test_a_ball_is_lowered_until_it_rests_and_released_still():
         assert np.linalg.norm(p1[:2] - (p0[:2] + [-0.12, 0.3])) < 0.01
         assert abs(p1[2] - p0[2]) < 0.003  # resting on the table
         assert json.loads(json.dumps(res.to_dict()))["lowered_m"] == res.lowered_m
+
+
+def test_parallel_jaw_picks_a_ball_and_places_it_still():
+    """The Panda's own hand: open around the ball, close with its force, carry by friction alone, open at the goal."""
+    with SimWorld(small_scene(BALL)) as world:
+        p0, _ = world.object_pose("ball")
+        pts, nrm = observed_surface(world, "ball")
+        res = PickPlace(world, ExecutionConfig(hand="parallel-jaw")).run(pts, nrm, [translation([-0.12, 0.3, 0.0])])
+        assert res.outcome is Outcome.SUCCESS, res.message
+        assert res.grasp["width_m"] == pytest.approx(0.05, abs=0.008) and "closing" in res.grasp
+        p1, _ = world.object_pose("ball")
+        assert np.linalg.norm(p1[:2] - (p0[:2] + [-0.12, 0.3])) < 0.015
+        fingers = world.robot.fingers()
+        assert abs(fingers[0] - fingers[1]) < 0.002  # coupled: they open and close together
+
+
+def test_parallel_jaw_that_closes_on_nothing_says_so():
+    """The object is moved away after grasp planning: the fingers close on air, and the outcome says so."""
+    with SimWorld(small_scene(BALL)) as world:
+        pts, nrm = observed_surface(world, "ball")
+        pick = PickPlace(world, ExecutionConfig(hand="parallel-jaw"))
+        grasps = pick.grasp_candidates(pts, nrm)
+        q_home = world.robot.joints()
+        pick._pose0 = {b: pick.body_pose(b) for b in pick.bodies}
+        choice = pick.choose_grasp(grasps, [translation([-0.12, 0.3, 0.0])], q_home)
+        plan = pick.plan_motion(choice, q_home)
+        world.set_object_pose("ball", [0.3, 0.3, 0.03], [0, 0, 0, 1])
+        with pytest.raises(Exception) as err:
+            pick.execute(choice, plan, q_home)
+        assert getattr(err.value, "outcome", None) is Outcome.NO_CONTACT and "fingers caught nothing" in str(
+            err.value.message)
+
+
+def test_a_planner_for_another_hand_is_refused():
+    from dream2real.errors import UserError
+
+    with SimWorld(small_scene()) as world:
+        pts, nrm = observed_surface(world, "box")
+        with pytest.raises(UserError, match="--grasp-planner antipodal"):
+            PickPlace(world, ExecutionConfig(hand="parallel-jaw", grasp_planner="suction")).run(
+                pts, nrm, [translation([0, 0.3, 0])])

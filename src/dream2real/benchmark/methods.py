@@ -144,9 +144,12 @@ def imagine_config(variant: Variant, scene: str, seed: int, grid: str = "paper",
 
 def run_config(variant: Variant, scene: str, seed: int, grid: str = "paper",
                imagine_overrides: dict[str, Any] | None = None,
-               perception_overrides: dict[str, Any] | None = None) -> Any:
-    """The whole config tree one benchmark run uses (the rules parser, default execution)."""
+               perception_overrides: dict[str, Any] | None = None,
+               execution_overrides: dict[str, Any] | None = None) -> Any:
+    """The whole config tree one benchmark run uses (the rules parser; execution's defaults unless overridden)."""
     from dream2real.config import Dream2RealConfig
+    from dream2real.utils.config import apply
 
-    return Dream2RealConfig(perception=perception_config(variant, **(perception_overrides or {})),
-                            imagination=imagine_config(variant, scene, seed, grid, **(imagine_overrides or {})))
+    cfg = Dream2RealConfig(perception=perception_config(variant, **(perception_overrides or {})),
+                           imagination=imagine_config(variant, scene, seed, grid, **(imagine_overrides or {})))
+    return apply(cfg, {f"execution.{k}": v for k, v in (execution_overrides or {}).items()})

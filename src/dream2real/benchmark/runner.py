@@ -75,6 +75,7 @@ class GroupJob:
     imagine_overrides: dict[str, Any] = field(default_factory=dict)
     perception_overrides: dict[str, Any] = field(default_factory=dict)
     execute: bool = False
+    execution_overrides: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -92,6 +93,7 @@ class BenchConfig:
     grid: str = "paper"
     imagine_overrides: dict[str, Any] = field(default_factory=dict)  # e.g. clip_model
     perception_overrides: dict[str, Any] = field(default_factory=dict)  # e.g. sam_model, clip_model
+    execution_overrides: dict[str, Any] = field(default_factory=dict)  # e.g. hand (rows do not key on it: one OUT each)
     rerun: bool = False  # recompute rows already stored
     job: str = DEFAULT_JOB  # "module:function" run per group (tests swap in a stub)
 
@@ -111,7 +113,7 @@ def plan_groups(cfg: BenchConfig, done: set[tuple[Any, ...]] | None = None) -> t
                     continue
                 g = groups.setdefault((t.scene, r), GroupJob(t.scene, r, seed, [], str(cfg.out), cfg.scan, cfg.grid,
                                                              cfg.imagine_overrides, cfg.perception_overrides,
-                                                             cfg.execute))
+                                                             cfg.execute, cfg.execution_overrides))
                 g.runs.append(spec)
     # the biggest groups first, so K workers finish together
     return sorted(groups.values(), key=lambda g: (-len(g.runs), g.scene, g.repeat)), skipped
@@ -354,7 +356,7 @@ def _settings(job: GroupJob, spec: RunSpec, extra: dict[str, Any] | None = None)
     return {"task": spec.task.to_dict(), "method": METHODS.create(spec.variant.method).to_dict(),
             "variant": asdict(spec.variant), "scan": asdict(job.scan), "grid": job.grid,
             "imagine_overrides": job.imagine_overrides, "perception_overrides": job.perception_overrides,
-            "execute": job.execute, **(extra or {})}
+            "execute": job.execute, "execution_overrides": job.execution_overrides, **(extra or {})}
 
 
 def _model_for(pipe: Any, scan_root: Path, models: dict[str, Any]) -> tuple[Any, float]:
@@ -396,7 +398,8 @@ def run_one(job: GroupJob, spec: RunSpec, scan_root: Path, gt: dict[str, Any], m
     extra: dict[str, Any] = {}
     try:
         method = METHODS.create(variant.method)
-        config = run_config(variant, job.scene, spec.seed, job.grid, job.imagine_overrides, job.perception_overrides)
+        config = run_config(variant, job.scene, spec.seed, job.grid, job.imagine_overrides, job.perception_overrides,
+                            job.execution_overrides)
         pipe = Pipeline(config, chosen={"perception"})  # the variant's perception, not whatever the scan holds
         model, perceive_s = _model_for(pipe, scan_root, models)
         timings["perceive"] = perceive_s

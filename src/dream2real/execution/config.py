@@ -16,10 +16,14 @@ class ExecutionConfig:
     grip_force: float = 35.0  # N per finger for the parallel jaw (the Panda's hand: 70 N continuous in all)
     max_grasps: int = 20  # best-ranked grasp candidates considered
     yaws_deg: tuple[float, ...] = (0.0, 90.0, -90.0, 180.0)  # roll of the cup about the approach (free for suction)
-    max_goals: int = opt(50, "goal candidates (best first) checked for reachability", flag="--max-goals")
+    max_goals: int = opt(80, "goal candidates (best first, with their turns about the axis of a round object) "
+                             "checked for reachability", flag="--max-goals")
     # candidates scoring below this fraction of the chosen goal's score are not executed (they do not do what was
     # asked as well: a bottle stood on its cap, a ball beside the gap rather than in it)
     min_goal_score_ratio: float = 0.5
+    # an object round about an axis (a bottle, a can) is tried at this many turns about it at each goal: the same
+    # goal, but the hand arrives from another side (1: only the goals as imagined)
+    axis_turns: int = 12
     pregrasp_dist: float = 0.08  # approach this far along the normal
     # where the rigid fingertips stop relative to the surface (+ = into it); the compliant cup bridges
     # the gap (attach_dist). Pressing in would push round objects away before they are held.

@@ -15,6 +15,7 @@ from dream2real.errors import UserError
 from dream2real.execution.config import ExecutionConfig
 from dream2real.execution.pick_place import PickPlace
 from dream2real.execution.result import ExecutionResult
+from dream2real.execution.symmetry import turned_goals
 from dream2real.execution.views import overview_camera
 from dream2real.utils.io import read_json, replace_file, require_dir
 
@@ -127,8 +128,14 @@ def goals_worth_executing(inp: RunInput, min_ratio: float) -> list[np.ndarray]:
     return [G for G, s in zip(inp.goals, inp.scores, strict=True) if s is None or s >= min_ratio * best]
 
 
-def load_movable_surface(scan_root: Path, movable_id: int, movable_name: str) -> tuple[np.ndarray, np.ndarray]:
-    """The perceived object's fused surface points and normals (the robot's view, not ground truth)."""
+Axis = tuple[np.ndarray, np.ndarray]  # a point on an axis of revolution and its direction
+
+
+def load_movable_surface(scan_root: Path, movable_id: int,
+                         movable_name: str) -> tuple[np.ndarray, np.ndarray, Axis | None]:
+    """The perceived object's fused surface points and normals (the robot's view, not ground truth), and the axis
+    it is round about (None: none)."""
+    from dream2real.execution.symmetry import revolution_axis
     from dream2real.perception.model import SceneModel
 
     folder = Path(scan_root) / "scene_model"
@@ -151,7 +158,7 @@ def load_movable_surface(scan_root: Path, movable_id: int, movable_name: str) ->
                             "was the run imagined on another scan?") from None
     if len(obj.points) == 0:
         raise UserError(f"object {obj.id} ({obj.name}) has no fused surface points; rebuild the scene model")
-    return np.asarray(obj.points), np.asarray(obj.normals)
+    return np.asarray(obj.points), np.asarray(obj.normals), revolution_axis(obj)
 
 
 def _png(rgb: np.ndarray) -> bytes:
@@ -193,7 +200,10 @@ def execute_run(scan_root: Path, run_dir: Path, cfg: ExecutionConfig | None = No
         raise UserError(f"{scan_root} has no scene.json: execution runs in the simulator, so it needs a "
                         "simulated scan (`dream2real scan`)")
     inp = read_result(run_dir)
-    points, normals = load_movable_surface(scan_root, inp.movable_id, inp.movable_name)
+    points, normals, axis = load_movable_surface(scan_root, inp.movable_id, inp.movable_name)
+    goals = goals_worth_executing(inp, cfg.min_goal_score_ratio)
+    if axis is not None and cfg.axis_turns > 1:
+        goals = turned_goals(goals, *axis, steps=cfg.axis_turns)
     gt = scan.ground_truth()
     if gif and not cfg.gif_every:
         from dataclasses import replace
@@ -202,7 +212,7 @@ def execute_run(scan_root: Path, run_dir: Path, cfg: ExecutionConfig | None = No
     with SimWorld(scene_from_ground_truth(gt)) as world:
         intr, cam = overview_camera()
         before = world.render(intr, cam)[0]
-        result = PickPlace(world, cfg).run(points, normals, goals_worth_executing(inp, cfg.min_goal_score_ratio))
+        result = PickPlace(world, cfg).run(points, normals, goals)
         after = world.render(intr, cam)[0]
         # EVALUATION (privileged ground truth): the task's success region (benchmark/success.py), if one is defined;
         # the simulated bodies are the true meshes, so the moved body's pose is the true achieved pose

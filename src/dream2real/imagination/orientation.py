@@ -70,15 +70,24 @@ def circle_fit(q: np.ndarray, axis: np.ndarray) -> tuple[float, float]:
     An algebraic (Kasa) least-squares fit: it needs only an arc, and a scan sees about half of a round
     object. A box's cross-section fits badly (residual above ~0.1), a can's or a bottle's well.
     """
+    cx, cy, R, e1, e2 = _kasa(q, axis)
+    r = np.hypot(q @ e1 - cx, q @ e2 - cy)
+    return R, float(np.sqrt(np.mean((r - R) ** 2)) / max(R, 1e-9))
+
+
+def circle_centre(q: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """The centre of the circle :func:`circle_fit` fits, as a point (the component along ``axis`` is 0)."""
+    cx, cy, _, e1, e2 = _kasa(q, axis)
+    return cx * e1 + cy * e2
+
+
+def _kasa(q: np.ndarray, axis: np.ndarray) -> tuple[float, float, float, np.ndarray, np.ndarray]:
     e1, e2 = _basis(axis)
     x, y = q @ e1, q @ e2
     M = np.stack([x, y, np.ones_like(x)], 1)
-    b = x * x + y * y
-    sol, *_ = np.linalg.lstsq(M, b, rcond=None)
-    cx, cy = sol[0] / 2, sol[1] / 2
-    R = float(np.sqrt(max(sol[2] + cx * cx + cy * cy, 1e-12)))
-    r = np.hypot(x - cx, y - cy)
-    return R, float(np.sqrt(np.mean((r - R) ** 2)) / max(R, 1e-9))
+    sol, *_ = np.linalg.lstsq(M, x * x + y * y, rcond=None)
+    cx, cy = float(sol[0] / 2), float(sol[1] / 2)
+    return cx, cy, float(np.sqrt(max(sol[2] + cx * cx + cy * cy, 1e-12))), e1, e2
 
 
 def round_axis(q: np.ndarray, normals: np.ndarray | None = None, height: float | None = None) -> np.ndarray | None:

@@ -82,16 +82,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _given(args: argparse.Namespace) -> dict:
-    """--set KEY=VALUE options, checked against the config tree (only perception and imagination keys)."""
+    """--set KEY=VALUE options, checked against the config tree (perception, imagination and execution keys)."""
     from dream2real.config import Dream2RealConfig
     from dream2real.errors import UserError
     from dream2real.utils.config import apply, options_given
 
     given = options_given(args)
-    bad = [k for k in given if not k.startswith(("perception.", "imagination."))]
+    bad = [k for k in given if not k.startswith(("perception.", "imagination.", "execution."))]
     if bad:
-        raise UserError(f"--set {bad[0]}: the benchmark takes perception.* and imagination.* keys (the parser is "
-                        "the rules parser, execution its defaults)")
+        raise UserError(f"--set {bad[0]}: the benchmark takes perception.*, imagination.* and execution.* keys (the "
+                        "parser is the rules parser)")
     apply(Dream2RealConfig(), given)  # unknown keys and bad values fail now, not in every run
     return given
 
@@ -181,7 +181,8 @@ def run(args: argparse.Namespace) -> int:
                                          **_section(given, "imagination")},
                       perception_overrides={**{k: v for k, v in (("clip.model", args.clip_model),
                                                                  ("sam.model", args.sam_model)) if v},
-                                            **_section(given, "perception")})
+                                            **_section(given, "perception")},
+                      execution_overrides=_section(given, "execution"))
     wall = None
     if args.reevaluate:
         if not (out / "results.sqlite").is_file():
