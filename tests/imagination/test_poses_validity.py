@@ -319,3 +319,19 @@ def test_point_fallback_support_reads_the_bottom_band_alone(scene):
     sup = np.array(sup)
     assert np.array_equal(got["unsupported"], ~sup[0]) and np.array_equal(got["unstable"], ~sup.all(0))
     assert got["unsupported"].any() and not got["unsupported"].all()  # the sample holds both kinds
+
+
+def test_a_can_standing_half_off_the_block_is_not_balanced(scene):
+    """The support test passes a can whose base is half over the block's edge; the balance test does not:
+    its centre of mass is not over what it rests on."""
+    from dream2real.imagination.config import ImagineConfig
+    from dream2real.imagination.validity import balanced, check_poses
+
+    can = next(o for o in scene.objects if o.name == "can")
+    cfg = ImagineConfig()
+    # the block's top is at z = 0.05 over x in [0.06, 0.14]; the can (radius 3 cm, 10 cm tall) stands on it
+    R = np.repeat(np.eye(3)[None], 3, axis=0)
+    t = np.array([[0.10, 0.0, 0.10], [0.075, 0.0, 0.10], [0.058, 0.0, 0.10]]) + (can.centroid - [-0.1, 0.15, 0.05])
+    ok = balanced(scene, can, R, t, cfg)
+    assert ok.tolist() == [True, True, False]  # centred; its base 1.5 cm over the edge; its axis at the edge
+    assert check_poses(scene, can, R[2:], t[2:], cfg)["unsupported"].tolist() == [False]  # support alone passes it

@@ -33,7 +33,7 @@ class ExecutionConfig:
     # then lower it in these steps until it touches (at most max_lower): released in contact, it does not fall
     # and roll (0: release at place_clearance)
     lower_step: float = 0.001
-    max_lower: float = 0.008
+    max_lower: float = 0.02
     lift_height: float = 0.12
     preplace_height: float = 0.10
     ik_tol_m: float = 0.004

@@ -281,9 +281,14 @@ class PickPlace:
         if q_lift is None:
             return None
         tool_to_object = np.linalg.inv(T_grasp) @ self.body_pose(body)
-        if not CollisionChecker(self.world, fingers=self.hand.opening(g, False)).valid(q_pre):
+        approach = CollisionChecker(self.world, fingers=self.hand.opening(g, False))
+        if not approach.valid(q_pre):
             return None
         if not self.hand.grasp_free(self, q_grasp, g, body):
+            return None
+        # the way in is the straight tool line: free up to the last centimetre (the grasp's own check)
+        way = self.straight(q_pre, T_pregrasp, T_press, kept=False)
+        if way is None or not all(approach.valid(q) for q in way[1:-2]):
             return None
         carry = CollisionChecker(self.world, held=Held(body, tool_to_object), fingers=self.hand.opening(g, True))
         ok = carry.valid(q_lift)
@@ -340,9 +345,12 @@ class PickPlace:
                 q_place = self._ik(T_raised, q_prev)
                 if q_place is None:
                     return None
-                # the way in is followed as a straight joint line: its inner points must be free too
-                if checker.valid(q_place) and all(free.valid(q_pp + f * (q_place - q_pp)) for f in (0.25, 0.5, 0.75)):
-                    return _Placement(T_preplace, T_raised, q_pp, q_place, dz)
+                # the way in is the straight tool line: its inner points must be free too
+                if checker.valid(q_place):
+                    way = self.straight(q_pp, T_preplace, T_raised, kept=False)
+                    if way is not None and np.abs(way[-1] - q_place).max() <= 0.3 and \
+                            all(free.valid(q) for q in way[1:-1]):
+                        return _Placement(T_preplace, T_raised, q_pp, q_place, dz)
                 q_prev = q_place  # the next, higher pose starts from this solution
             return None
         finally:
@@ -380,10 +388,10 @@ class PickPlace:
         self.set_finger_target(hand.opening(choice.grasp, False), cfg.grip_force)  # (the jaw opens on the way)
         self._command(q_home)
         self.track(plan.home_to_pregrasp.path)
-        self.track([choice.q_pregrasp, choice.q_grasp], hold_steps=60, speed=cfg.contact_speed)
+        self._track_straight(choice.q_grasp, choice.T_press, hold_steps=60, speed=cfg.contact_speed)
         held = hand.grip(self, choice.grasp)
         if held is None:
-            self.track([self.robot.joints(), choice.q_pregrasp])
+            self._track_straight(choice.q_pregrasp, choice.T_pregrasp)
             trace.final_arm = self._go_home(q_home)
             trace.sim_steps = self._steps
             raise StepFailed(Outcome.NO_CONTACT, f"the {hand.what} caught nothing at the grasp point" +
@@ -394,18 +402,20 @@ class PickPlace:
         trace.attached = True
         self.step(24)  # let the cup seal / the grip settle
         trace.q_place = q_place = self._place_as_held(choice, held)
-        self.track([self.robot.joints(), choice.q_lift])
+        self._track_straight(choice.q_lift, choice.T_lift)
         if self._drift(held) > cfg.slip_tol:
             self._drop(held, choice, trace, q_home, "while lifting")
         self.track(plan.lift_to_preplace.path)
         if self._drift(held) > cfg.slip_tol:
             self._drop(held, choice, trace, q_home, "while carrying")
-        self.track([choice.q_preplace, q_place], hold_steps=120, speed=cfg.contact_speed)
+        self._track_straight(q_place, self._place_pose_as_held(choice, held), hold_steps=120, speed=cfg.contact_speed)
         trace.lowered_m = self._lower_until_contact(choice, held)
         self.settle(held.body, seconds=1.0, every=8)  # still in the hand before it lets go
         hand.release(self, choice.grasp)
         trace.released = True
-        self.track([self.robot.joints(), choice.q_preplace])
+        # back out the way it came in: along the approach line, not across what it has just set down
+        T_now = self.robot.tool_pose()
+        self._track_straight(choice.q_preplace, shift(T_now, choice.T_preplace[:3, 3] - choice.T_place[:3, 3]))
         hand.restore(self, body)
         trace.final_arm = self._go_home(q_home)
         self.settle(body)
@@ -417,13 +427,15 @@ class PickPlace:
         self.finger_target, self.finger_force = float(opening), float(force)
         self._command(self.robot.joints() if self._q_cmd is None else self._q_cmd)
 
-    def _place_as_held(self, choice: GraspChoice, held: Held) -> np.ndarray:
-        """The place configuration for the grasp as it actually is (the object may have shifted slightly
-        before contact), released ``place_clearance`` above the (raised) goal; the planned one if IK fails."""
-        cfg = self.cfg
+    def _place_pose_as_held(self, choice: GraspChoice, held: Held) -> np.ndarray:
+        """The tool pose that puts the object, as it is actually held (it may have shifted slightly before
+        contact), ``place_clearance`` above the (raised) goal."""
         T_place = choice.goal_pose @ np.linalg.inv(held.tool_to_object)
-        q_real = self._ik_kept(shift(T_place, np.array([0, 0, cfg.place_clearance + choice.place_raise_m])),
-                               choice.q_place)
+        return shift(T_place, np.array([0, 0, self.cfg.place_clearance + choice.place_raise_m]))
+
+    def _place_as_held(self, choice: GraspChoice, held: Held) -> np.ndarray:
+        """The place configuration of :meth:`_place_pose_as_held`; the planned one if IK fails."""
+        q_real = self._ik_kept(self._place_pose_as_held(choice, held), choice.q_place)
         return q_real if q_real is not None else choice.q_place
 
     def _ik_kept(self, T: np.ndarray, seed: np.ndarray) -> np.ndarray | None:
@@ -433,6 +445,40 @@ class PickPlace:
         self.p.restoreState(state, physicsClientId=self.cid)
         self.p.removeState(state, physicsClientId=self.cid)
         return q
+
+    def straight(self, q_start: np.ndarray, T_start: np.ndarray, T_goal: np.ndarray, step: float = 0.01,
+                 kept: bool = True) -> list[np.ndarray] | None:
+        """Joint waypoints that move the tool along the straight line from ``T_start`` to ``T_goal`` (turning
+        evenly on the way), IK solved from each previous one without moving the arm; None if one fails.
+
+        A straight joint-space line between the ends bows the tool off that line (centimetres over 10 cm):
+        into a shelf's board, or across the object the hand has just let go of. ``kept``: restore the simulation
+        after each IK (needed while physics runs; planning sets joints freely)."""
+        from scipy.spatial.transform import Slerp
+
+        d = float(np.linalg.norm(T_goal[:3, 3] - T_start[:3, 3]))
+        ang = float((Rotation.from_matrix(T_start[:3, :3]).inv() * Rotation.from_matrix(T_goal[:3, :3])).magnitude())
+        n = max(1, int(np.ceil(max(d / step, ang / np.deg2rad(5.0)))))
+        slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([T_start[:3, :3], T_goal[:3, :3]])))
+        path, q = [np.asarray(q_start, float)], np.asarray(q_start, float)
+        for t in np.linspace(0.0, 1.0, n + 1)[1:]:
+            T = np.eye(4)
+            T[:3, :3] = slerp([t]).as_matrix()[0]
+            T[:3, 3] = (1 - t) * T_start[:3, 3] + t * T_goal[:3, 3]
+            q = self._ik_kept(T, q) if kept else self._ik(T, q)
+            if q is None:
+                return None
+            path.append(q)
+        return path
+
+    def _track_straight(self, q_goal: np.ndarray, T_goal: np.ndarray, **kw) -> float:
+        """Track the straight tool line from where the arm is to ``T_goal`` (the joint line to ``q_goal`` if
+        IK fails along it)."""
+        q_now = self.robot.joints()
+        path = self.straight(q_now, self.robot.tool_pose(), T_goal)
+        if path is None or np.abs(path[-1] - q_goal).max() > 0.3:  # another IK branch: keep the planned end
+            path = [q_now, q_goal]
+        return self.track(path, **kw)
 
     def _resting(self, body: int) -> bool:
         """``body`` touches something below it that can bear it (a contact whose normal points up into it: its

@@ -136,6 +136,8 @@ class ValidityConfig:
     # floor (a bowl's, a box's) has a height within reach above it, and settle then lowers the goal onto it
     max_height_step: float = opt(0.016, "largest gap between grid heights, metres (0: off)")
     settle: bool = opt(True, "lower the chosen pose (within one height step) while it stays valid")
+    balance: bool = opt(True, "goals whose centre of mass is not over what they rest on are passed over (they would "
+                              "tip over when let go)")
     max_voxels: int = opt(4_000_000, "cap on the background lattice (memory); the voxel grows to fit")
 
     def __post_init__(self) -> None:

@@ -160,6 +160,21 @@ def settle(model, movable, grid: CandidateGrid, cfg: ImagineConfig, T: np.ndarra
     return float(drops[last]) if last >= 0 else 0.0
 
 
+def _balanced_choice(model, movable, grid: CandidateGrid, cfg: ImagineConfig, res) -> tuple[int, set[int]]:
+    """The best-scoring of the search's best pose and its goal candidates that stands (its centre of mass over
+    what it rests on), and the candidates that would tip over. When none stands, the best pose is kept."""
+    from dream2real.imagination.validity import balanced
+
+    order = [res.best, *(f for f in res.candidates if f != res.best)]
+    P = grid.poses(np.array(order))
+    ok = balanced(model, movable, P[:, :3, :3], P[:, :3, 3], cfg)
+    tipping = {f for f, good in zip(order, ok, strict=True) if not good}
+    if not ok.any():
+        return res.best, set()
+    score = res.smoothed.reshape(-1)
+    return max((f for f, good in zip(order, ok, strict=True) if good), key=lambda f: float(score[f])), tipping
+
+
 def refine(model, movable, grid: CandidateGrid, cfg: ImagineConfig, ctx: ScoringContext, scorer, best: int,
            score: float) -> np.ndarray:
     """The x-y shift (3,) within half a grid cell that most raises the best pose's score and keeps it valid."""
@@ -262,9 +277,17 @@ def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool |
     timings["search"] = total - acc["render"] - acc["score"]
 
     best = res.best
+    notes: list[str] = []
+    tipping: set[int] = set()
+    if cfg.validity.balance:
+        t = time.perf_counter()
+        best, tipping = _balanced_choice(model, movable, grid, cfg, res)
+        timings["balance"] = time.perf_counter() - t
+        if best != res.best:
+            notes.append("the best-scoring pose would tip over (its centre of mass is not over what it rests on): "
+                         "took the best one that stands")
     T = grid.poses(np.array([best]))[0]
     M = grid.motions(np.array([best]))[0]
-    notes: list[str] = []
     if sc.refine > 1 and hasattr(scorer, "score_at"):
         t = time.perf_counter()
         shift = refine(model, movable, grid, cfg, ctx, scorer, best, float(res.scores.reshape(-1)[best]))
@@ -291,7 +314,8 @@ def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool |
                 "grid_index": [int(x[0]) for x in grid.unravel(np.array([f]))]}
 
     top = [entry(f) for f in res.top]
-    candidates = [entry(f) for f in res.candidates]
+    # the chosen goal first, then the others that stand (execution tries them in this order)
+    candidates = [entry(f) for f in [best, *(f for f in res.candidates if f != best)] if f not in tipping]
 
     timings["total"] = sum(timings.values())
 

@@ -919,3 +919,45 @@ def check_poses(model: SceneModel, movable: ObjectModel, rotations: np.ndarray, 
     unstable = ~sup.all(0)
     return {"valid": ~(coll | unsupported | unstable | outside), "colliding": coll, "unsupported": unsupported,
             "unstable": unstable, "outside": outside}
+
+
+def balanced(model: SceneModel, movable: ObjectModel, rotations: np.ndarray, translations: np.ndarray,
+             cfg: ImagineConfig, contact_gap: float = 0.008, margin: float = 0.15) -> np.ndarray:
+    """(N,) whether each pose's centre of mass stands over what bears it: inside the outline of its lowest
+    points that rest within ``contact_gap`` of the background, by ``margin`` x the square root of that area.
+
+    The support test (something within ``support_gap`` below a bottom point, also after a small shift) passes
+    a bottle standing half over a shelf's edge; one whose centre of mass is not over what it rests on tips over
+    when it is let go. The centre of mass is that of the field's inside (uniform density; the surface points
+    crowd on the top a scan sees most), else of the solid's points."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    fld = background_union(model, movable.id)
+    q = (solid_points(movable) - movable.centroid).astype(np.float32)
+    com0 = q.mean(0)
+    if movable.sdf is not None and (movable.sdf.values < 0).any():
+        inner = np.argwhere(movable.sdf.values < 0)
+        com0 = (movable.sdf.origin + movable.sdf.voxel_size * inner.mean(0) - movable.centroid).astype(np.float32)
+    # a candidate may hover up to a height step above its support (settle lowers only the chosen one): contact is
+    # measured from the lowest gap under its bottom points
+    steps = np.arange(0.0, cfg.validity.support_gap + contact_gap + 1e-9, 0.001, dtype=np.float32)
+    out = np.zeros(len(rotations), bool)
+    for n, (R, t) in enumerate(zip(np.asarray(rotations, np.float32), np.asarray(translations, np.float32),
+                                   strict=True)):
+        p = q @ R.T + t
+        base = p[p[:, 2] <= p[:, 2].min() + cfg.validity.support_band]
+        gap = np.full(len(base), np.inf, np.float32)
+        for dz in steps[::-1]:  # the smallest drop at which each bottom point meets the background
+            gap[fld.query(base - np.array([0.0, 0.0, dz], np.float32)) < 0.001] = dz
+        if not np.isfinite(gap.min()):
+            continue
+        foot = base[gap <= gap.min() + contact_gap, :2].astype(np.float64)
+        com = (com0 @ R.T + t)[:2].astype(np.float64)
+        try:
+            hull = ConvexHull(foot)
+        except QhullError:  # a point or a line of contact: balanced only with the centre of mass right above it
+            out[n] = bool(np.linalg.norm(foot - com, axis=1).min() < 0.003)
+            continue
+        inside = float(-(hull.equations[:, :2] @ com + hull.equations[:, 2]).max())  # distance to the nearest edge
+        out[n] = inside >= margin * np.sqrt(hull.volume)  # a 2-D hull's volume is its area
+    return out

@@ -60,6 +60,11 @@ class Panda:
         gear = p.createConstraint(self.body, self.finger_joints[0], self.body, self.finger_joints[1],
                                   p.JOINT_GEAR, [1, 0, 0], [0, 0, 0], [0, 0, 0], physicsClientId=cid)
         p.changeConstraint(gear, gearRatio=-1, erp=0.1, maxForce=50, physicsClientId=cid)
+        # the finger pads are rubber of about a square centimetre, not points: they resist an object turning
+        # about the line between them (torque about 0.2 N m at the hand's force). Bullet's default of none lets a
+        # bottle held off its centre swing about the fingers
+        for j in self.finger_joints:
+            p.changeDynamics(self.body, j, spinningFriction=0.005, physicsClientId=cid)
 
     # -------------------------------------------------------------- kinematics
     def set_joints(self, q) -> None:
