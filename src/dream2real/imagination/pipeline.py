@@ -322,8 +322,10 @@ def imagine(model, task, cfg: ImagineConfig | None = None, show_progress: bool |
     def figures() -> dict[str, Any]:
         from dream2real.imagination.output import heatmap_image
 
-        ims = renderer().render(grid.poses(np.array(res.top)))[:, 0].permute(0, 2, 3, 1).cpu().numpy()
-        return {"best": ims[res.top.index(best)], "topk": list(ims),
+        # the chosen goal is one of the top poses unless balance passed over those before it
+        shown = list(res.top) if best in res.top else [*res.top, best]
+        ims = renderer().render(grid.poses(np.array(shown)))[:, 0].permute(0, 2, 3, 1).cpu().numpy()
+        return {"best": ims[shown.index(best)], "topk": list(ims[:len(res.top)]),
                 "heatmap": heatmap_image(model, grid, res.smoothed, vres.valid, best)}
     return ImagineResult(
         movable_id=movable.id, movable_name=movable.name, goal_transform=T, goal_motion=M,
