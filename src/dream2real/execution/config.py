@@ -24,6 +24,8 @@ class ExecutionConfig:
     # an object round about an axis (a bottle, a can) is tried at this many turns about it at each goal: the same
     # goal, but the hand arrives from another side (1: only the goals as imagined)
     axis_turns: int = 12
+    closed_loop: bool = opt(True, "after letting go, look with the wrist camera and, if the object is not at the "
+                                  "goal, try once more from where it is", flag="--no-closed-loop")
     pregrasp_dist: float = 0.08  # approach this far along the normal
     # where the rigid fingertips stop relative to the surface (+ = into it); the compliant cup bridges
     # the gap (attach_dist). Pressing in would push round objects away before they are held.

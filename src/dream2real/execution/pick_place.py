@@ -115,6 +115,7 @@ class PickPlace:
                        if self.p.getBodyUniqueId(b, physicsClientId=self.cid) != self.robot.body]
         # the arm starts with its fingers closed (the suction cup; the jaw opens them on the way to a grasp)
         self.robot.set_fingers(0.0)
+        self.home_joints = self.robot.joints()  # where the arm starts (and returns to)
         self.finger_target, self.finger_force = 0.0, 20.0
         self._q_cmd: np.ndarray | None = None  # the arm's last commanded joints
         self.cup_offset = self._measure_cup_offset()

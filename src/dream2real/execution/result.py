@@ -164,6 +164,19 @@ class ExecutionResult:
     final_arm: str = "home"
     tool_path: list[list[float]] = field(default_factory=list, repr=False)  # the tool point over the run (m)
     frames: list[np.ndarray] = field(default_factory=list, repr=False)
+    # the closed loop: what the wrist camera saw after each attempt, and the attempts (when there were two)
+    sighting: dict[str, Any] | None = None
+    attempts: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def executed(self) -> bool:
+        """The arm moved the object and let it go (it may lie anywhere now)."""
+        return self.outcome in (Outcome.SUCCESS, Outcome.MISSED_GOAL, Outcome.SLIPPED)
+
+    def summary(self) -> dict[str, Any]:
+        return {"outcome": Outcome(self.outcome).value, "message": self.message, "goal_index": self.goal_index,
+                "position_error_m": self.position_error_m, "orientation_error_deg": self.orientation_error_deg,
+                "sighting": self.sighting}
 
     def __post_init__(self) -> None:
         self.outcome = Outcome(self.outcome)  # a plain string from older callers still gets checked

@@ -136,6 +136,15 @@ def load_movable_surface(scan_root: Path, movable_id: int,
     """The perceived object's fused surface points and normals (the robot's view, not ground truth), and the axis
     it is round about (None: none)."""
     from dream2real.execution.symmetry import revolution_axis
+
+    obj = movable_of(load_scene_model(scan_root), scan_root, movable_id, movable_name)
+    if len(obj.points) == 0:
+        raise UserError(f"object {obj.id} ({obj.name}) has no fused surface points; rebuild the scene model")
+    return np.asarray(obj.points), np.asarray(obj.normals), revolution_axis(obj)
+
+
+def load_scene_model(scan_root: Path):
+    """The scene model imagine used (cached in SCAN/scene_model), else perceived now."""
     from dream2real.perception.model import SceneModel
 
     folder = Path(scan_root) / "scene_model"
@@ -148,17 +157,19 @@ def load_movable_surface(scan_root: Path, movable_id: int,
         except ImportError:
             raise UserError(f"no scene model in {folder}; run `dream2real perceive {scan_root}` first") from None
         model = load_or_build(scan_root)
+    return model
+
+
+def movable_of(model, scan_root: Path, movable_id: int, movable_name: str):
+    """The run's movable object in ``model`` (by id, else by name)."""
     try:
-        obj = model.object(movable_id)
+        return model.object(movable_id)
     except KeyError:
         try:
-            obj = model.find(movable_name)
+            return model.find(movable_name)
         except KeyError:
             raise UserError(f"the scene model of {scan_root} has no object {movable_id} ({movable_name!r}); "
                             "was the run imagined on another scan?") from None
-    if len(obj.points) == 0:
-        raise UserError(f"object {obj.id} ({obj.name}) has no fused surface points; rebuild the scene model")
-    return np.asarray(obj.points), np.asarray(obj.normals), revolution_axis(obj)
 
 
 def _png(rgb: np.ndarray) -> bytes:
@@ -212,7 +223,10 @@ def execute_run(scan_root: Path, run_dir: Path, cfg: ExecutionConfig | None = No
     with SimWorld(scene_from_ground_truth(gt)) as world:
         intr, cam = overview_camera()
         before = world.render(intr, cam)[0]
-        result = PickPlace(world, cfg).run(points, normals, goals)
+        pick = PickPlace(world, cfg)
+        result = pick.run(points, normals, goals)
+        if cfg.closed_loop and result.executed and result.goal_index is not None:
+            result = _closed_loop(pick, result, scan_root, inp, points, normals, goals)
         after = world.render(intr, cam)[0]
         # EVALUATION (privileged ground truth): the task's success region (benchmark/success.py), if one is defined;
         # the simulated bodies are the true meshes, so the moved body's pose is the true achieved pose
@@ -228,6 +242,38 @@ def execute_run(scan_root: Path, run_dir: Path, cfg: ExecutionConfig | None = No
     replace_file(run_dir / "execution.json", (json.dumps(record, indent=2) + "\n").encode())
     write_report_section(run_dir, record)
     return record
+
+
+def _closed_loop(pick: PickPlace, first: ExecutionResult, scan_root: Path, inp: RunInput, points: np.ndarray,
+                 normals: np.ndarray, goals: list[np.ndarray]) -> ExecutionResult:
+    """Look with the wrist camera; if the object is not at the goal, one more attempt from where it is seen."""
+    from dream2real.execution.closed_loop import look, move_to
+    from dream2real.imagination.validity import background_union
+
+    cfg = pick.cfg
+    model = load_scene_model(scan_root)
+    obj = movable_of(model, scan_root, inp.movable_id, inp.movable_name)
+    G = goals[first.goal_index]
+    q_home = np.array(pick.home_joints, float)
+    seen = look(pick, points, background_union(model, obj.id), G, cfg.success_tol_m)
+    first.sighting = seen.to_dict()
+    if seen.motion is None or seen.error_m is None or seen.error_m <= cfg.success_tol_m:
+        move_to(pick, q_home)
+        return first
+    move_to(pick, q_home)
+    M = seen.motion  # where the robot sees the object now, from its scan pose
+    # the object's points moved to where it is seen, and each goal as the motion from there
+    again = pick.run(points @ M[:3, :3].T + M[:3, 3], normals @ M[:3, :3].T,
+                     [Gk @ np.linalg.inv(M) for Gk in goals])
+    if again.executed and again.goal_index is not None:  # a last look, to report (goals[k] = goals2[k] @ M)
+        again.sighting = look(pick, points, background_union(model, obj.id), goals[again.goal_index],
+                              cfg.success_tol_m).to_dict()
+        move_to(pick, q_home)
+    again.attempts = [first.summary(), again.summary()]
+    again.message = f"second attempt ({seen.message} after the first): {again.message}"
+    again.frames = pick.frames
+    again.tool_path = pick.tool_path
+    return again
 
 
 def build_record(result: ExecutionResult, inp: RunInput, region: dict[str, Any] | None) -> dict[str, Any]:
