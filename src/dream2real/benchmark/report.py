@@ -9,6 +9,7 @@ installation is not mistaken for a weak method.
 from __future__ import annotations
 
 from collections import defaultdict
+from collections.abc import Callable
 from pathlib import Path
 from statistics import median
 from typing import Any
@@ -117,7 +118,9 @@ def markdown_report(rows: list[RunRow], tasks: list[TaskDef], wall_s: float | No
         parts += [_table("All tasks", tasks, summary), ""]
     paper = [t for t in tasks if not t.category]
     if paper and any(r.exec_success is not None for r in rows):
-        parts += [execution_table(rows, paper), ""]
+        parts += [execution_table(rows, paper), "",
+                  "**Execution of the predicted goals** (runs whose goal prediction succeeded)", "",
+                  execution_details(rows, lambda r: r.task, [t.name for t in paper]), ""]
     parts += ["**Timings**", "", timing_table(rows), ""]
     errors = [r for r in rows if r.status != "ok"]
     if errors:
@@ -143,6 +146,47 @@ def execution_table(rows: list[RunRow], tasks: list[TaskDef]) -> str:
     for v, per in by.items():
         cells = [f"{100 * per[n][0] / per[n][1]:.0f}% ({per[n][0]}/{per[n][1]})" if per[n][1] else "–" for n in names]
         lines.append(f"| {_label(v)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def execution_details(rows: list[RunRow], group_of: Callable[[RunRow], str | None], groups: list[str],
+                      title: str = "task") -> str:
+    """Execution of the runs whose goal prediction succeeded, per group: how many ended in the success region,
+    the achieved pose's median distance from the goal, the outcomes, the second attempts, the median time, and
+    any "success" outcome outside the region (the executor's own tolerance said placed, the region did not)."""
+    stats: dict[str, dict[str, Any]] = {g: {"n": 0, "ok": 0, "err": [], "out": defaultdict(int), "t": [], "two": 0,
+                                            "false_ok": 0} for g in groups}
+    for r in rows:
+        g = group_of(r)
+        if r.exec_success is None or not r.success or g not in stats:
+            continue
+        st, ex = stats[g], (r.detail or {}).get("execution", {})
+        st["n"] += 1
+        st["ok"] += int(bool(r.exec_success))
+        st["out"][ex.get("outcome", "unknown")] += 1
+        st["two"] += int(ex.get("attempts", 1) > 1)
+        st["false_ok"] += int(ex.get("outcome") == "success" and not r.exec_success)
+        if ex.get("position_error_m") is not None:
+            st["err"].append(100 * float(ex["position_error_m"]))
+        if r.timings.get("execute") is not None:
+            st["t"].append(float(r.timings["execute"]))
+    lines = [f"| {title} | goals predicted | executed in the region | median error (cm) | outcomes | second "
+             "attempts | \"success\" outside the region | median time (s) |", "|" + "---|" * 8]
+    tot = {"n": 0, "ok": 0, "two": 0, "false_ok": 0}
+    for g in groups:
+        st = stats[g]
+        if not st["n"]:
+            continue
+        for k in tot:
+            tot[k] += st[k]
+        outs = ", ".join(f"{k} {v}" for k, v in sorted(st["out"].items(), key=lambda kv: -kv[1]))
+        med = f"{median(st['err']):.1f}" if st["err"] else "–"
+        tm = f"{median(st['t']):.1f}" if st["t"] else "–"
+        lines.append(f"| {g} | {st['n']} | {100 * st['ok'] / st['n']:.0f}% ({st['ok']}/{st['n']}) | {med} | {outs} | "
+                     f"{st['two']} | {st['false_ok']} | {tm} |")
+    if tot["n"]:
+        lines.append(f"| **all** | {tot['n']} | **{100 * tot['ok'] / tot['n']:.0f}%** ({tot['ok']}/{tot['n']}) | | | "
+                     f"{tot['two']} | {tot['false_ok']} | |")
     return "\n".join(lines)
 
 

@@ -7,6 +7,7 @@ from statistics import mean
 from typing import Any
 
 from dream2real.benchmark.open.episodes import CATEGORIES
+from dream2real.benchmark.report import execution_details
 from dream2real.benchmark.store import RunRow
 
 
@@ -127,7 +128,9 @@ def open_report(rows: list[RunRow], tasks: list[Any]) -> list[str]:
         as_exec = [RunRow(**{**r.__dict__, "success": r.exec_success}) for r in executed]
         parts += ["**With execution** (the achieved pose after pick and place, the same predicates)", "",
                   _grouped(as_exec, by_name, lambda t: t.category, "method (perception, scorer)", list(CATEGORIES)),
-                  ""]
+                  "", "**Execution of the predicted goals** (episodes whose goal prediction succeeded)", "",
+                  execution_details(rows, lambda r: by_name[r.task].category if r.task in by_name else None,
+                                    list(CATEGORIES), "category"), ""]
     if times:
         parts += [f"Mean time per episode (its share of the scan and perception included): {mean(times):.1f} s.", ""]
     return parts
