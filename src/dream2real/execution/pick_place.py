@@ -306,7 +306,37 @@ class PickPlace:
             pl = self._placement_from(gp, T_place, shift(T_place, self.cfg.preplace_height * back), q_seed)
             if pl is not None:
                 return pl
+        # an imagined goal can float up to a centimetre above its support (execution lowers it until it rests):
+        # under a shelf's next board that centimetre can be all the headroom there is, so try it lowered to rest
+        drop = self._rest_drop(gp.body, G)
+        if drop < 0.002:
+            return None
+        T_low = shift(T_place, np.array([0.0, 0.0, -drop]))
+        for back in self._free_directions(T_low):
+            pl = self._placement_from(gp, T_low, shift(T_low, self.cfg.preplace_height * back), q_seed, -drop)
+            if pl is not None:
+                return pl
         return None
+
+    def _rest_drop(self, body: int, G: np.ndarray) -> float:
+        """How far the object at goal ``G`` goes down before it rests on something under it (at most
+        ``max_lower``), less a millimetre: the object alone, moved there (no arm, no IK)."""
+        cfg = self.cfg
+        T = G @ self._pose0[body]
+        drop = 0.0
+        try:
+            for k in range(1, int(round(cfg.max_lower / 0.002)) + 1):
+                pos, quat = self._pos_quat(shift(T, np.array([0.0, 0.0, -0.002 * k])))
+                self.p.resetBasePositionAndOrientation(body, pos, quat, physicsClientId=self.cid)
+                self.p.performCollisionDetection(physicsClientId=self.cid)
+                # something under it (its normal points up into the object), not a board above it touched now
+                if any(c[8] < -0.001 and c[2] != self.robot.body and c[7][2] > 0.5
+                       for c in self.p.getContactPoints(bodyA=body, physicsClientId=self.cid)):
+                    break
+                drop = 0.002 * k
+        finally:
+            self._reset_body(body)
+        return max(0.0, drop - 0.001)
 
     def _free_directions(self, T_place: np.ndarray) -> list[np.ndarray]:
         """Directions (unit, world) to come in from and leave along at a goal, most natural first: from above;
@@ -326,7 +356,7 @@ class PickPlace:
         return out
 
     def _placement_from(self, gp: _GraspPlan, T_place: np.ndarray, T_preplace: np.ndarray,
-                        q_seed: np.ndarray) -> _Placement | None:
+                        q_seed: np.ndarray, base_dz: float = 0.0) -> _Placement | None:
         cfg = self.cfg
         q_pp = self._ik(T_preplace, q_seed)
         if q_pp is None:
@@ -351,7 +381,7 @@ class PickPlace:
                     way = self.straight(q_pp, T_preplace, T_raised, kept=False)
                     if way is not None and np.abs(way[-1] - q_place).max() <= 0.3 and \
                             all(free.valid(q) for q in way[1:-1]):
-                        return _Placement(T_preplace, T_raised, q_pp, q_place, dz)
+                        return _Placement(T_preplace, T_raised, q_pp, q_place, base_dz + dz)
                 q_prev = q_place  # the next, higher pose starts from this solution
             return None
         finally:
