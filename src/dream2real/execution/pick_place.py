@@ -562,7 +562,7 @@ class PickPlace:
 
     def _record(self) -> None:
         if self._cam is None:
-            self._cam = overview_camera(*self.cfg.gif_size)
+            self._cam = overview_camera(*self.cfg.gif_size, scan=getattr(self.world.scene, "scan", None))
         self.frames.append(render_rgb(self.world, *self._cam, shadows=False))
 
     def step(self, n: int = 1) -> None:

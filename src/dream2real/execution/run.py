@@ -221,7 +221,7 @@ def execute_run(scan_root: Path, run_dir: Path, cfg: ExecutionConfig | None = No
 
         cfg = replace(cfg, gif_every=48)  # about 5 frames a second of simulated time (each costs ~45 ms)
     with SimWorld(scene_from_ground_truth(gt)) as world:
-        intr, cam = overview_camera()
+        intr, cam = overview_camera(scan=world.scene.scan)
         before = world.render(intr, cam)[0]
         pick = PickPlace(world, cfg)
         result = pick.run(points, normals, goals)
