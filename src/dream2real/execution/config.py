@@ -26,6 +26,7 @@ class ExecutionConfig:
     axis_turns: int = 12
     closed_loop: bool = opt(True, "after letting go, look with the wrist camera and, if the object is not at the "
                                   "goal, try once more from where it is", flag="--no-closed-loop")
+    retry_tol_m: float = 0.03  # the closed loop tries again when it sees the object further than this from the goal
     pregrasp_dist: float = 0.08  # approach this far along the normal
     # where the rigid fingertips stop relative to the surface (+ = into it); the compliant cup bridges
     # the gap (attach_dist). Pressing in would push round objects away before they are held.

@@ -257,7 +257,9 @@ def _closed_loop(pick: PickPlace, first: ExecutionResult, scan_root: Path, inp: 
     q_home = np.array(pick.home_joints, float)
     seen = look(pick, points, background_union(model, obj.id), G, cfg.success_tol_m)
     first.sighting = seen.to_dict()
-    if seen.motion is None or seen.error_m is None or seen.error_m <= cfg.success_tol_m:
+    # the registration is good to about a centimetre: only an object clearly off its goal (rolled, tipped over,
+    # pushed) is taken again; retrying a near miss risks more than it can gain
+    if seen.motion is None or seen.error_m is None or seen.error_m <= cfg.retry_tol_m:
         move_to(pick, q_home)
         return first
     move_to(pick, q_home)
@@ -269,6 +271,10 @@ def _closed_loop(pick: PickPlace, first: ExecutionResult, scan_root: Path, inp: 
         again.sighting = look(pick, points, background_union(model, obj.id), goals[again.goal_index],
                               cfg.success_tol_m).to_dict()
         move_to(pick, q_home)
+    if not again.executed:  # the object was not touched again: it is where the first attempt left it
+        first.attempts = [first.summary(), again.summary()]
+        first.message = f"{first.message}; a second attempt ({seen.message}) was not possible: {again.message}"
+        return first
     again.attempts = [first.summary(), again.summary()]
     again.message = f"second attempt ({seen.message} after the first): {again.message}"
     again.frames = pick.frames
