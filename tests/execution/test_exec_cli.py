@@ -101,6 +101,13 @@ def test_unknown_grasp_planner(scan_and_run, capsys):
     scan, run, _ = scan_and_run
     assert main(["execute", str(scan), str(run), "--grasp-planner", "magic"]) == 2
     assert "unknown grasp planner" in capsys.readouterr().err
+    assert main(["execute", str(scan), str(run), "--hand", "claw"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown hand back-end 'claw'" in err and "parallel-jaw, suction" in err
+    assert not (run / "execution.json").exists()  # nothing half-written
+    # a planner for the other hand: one line saying which to pass
+    assert main(["execute", str(scan), str(run), "--hand", "parallel-jaw", "--grasp-planner", "suction"]) == 2
+    assert "--grasp-planner antipodal" in capsys.readouterr().err
 
 
 def test_read_result_imagine_format(tmp_path: Path):

@@ -43,8 +43,11 @@ def run(args: argparse.Namespace) -> int:
     from dream2real.utils.config import from_args
 
     cfg, chosen = from_args(Dream2RealConfig, args, base=args.run / CONFIG_FILE)  # the run's own config first
+    from dream2real.execution.hands import HANDS
+
+    HANDS.get(cfg.execution.hand)  # unknown names fail before any work
     if cfg.execution.grasp_planner:
-        GRASP_PLANNERS.get(cfg.execution.grasp_planner)  # unknown names fail before any work
+        GRASP_PLANNERS.get(cfg.execution.grasp_planner)
     rec = Pipeline(cfg, chosen).execute(args.scan, args.run, gif=not args.no_gif)
     print(add_execution_summary(rec))
     print(f"wrote {args.run / 'execution.json'} and images to {args.run}")
