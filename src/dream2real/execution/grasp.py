@@ -165,7 +165,7 @@ class SuctionGraspPlanner:
 
 @dataclass
 class AntipodalConfig:
-    max_width: float = 0.07  # the Panda opens 8 cm; the rest is clearance for the fingers on the way in
+    max_width: float = 0.075  # the Panda opens 8 cm (what the open fingers may touch is checked on the real scene)
     min_width: float = 0.008
     friction_deg: float = 20.0  # each contact normal within this of the closing line (inside the friction cone)
     max_points: int = 500  # surface points paired (a random subset: all pairs are scored at once)

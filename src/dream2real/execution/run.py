@@ -140,7 +140,28 @@ def load_movable_surface(scan_root: Path, movable_id: int,
     obj = movable_of(load_scene_model(scan_root), scan_root, movable_id, movable_name)
     if len(obj.points) == 0:
         raise UserError(f"object {obj.id} ({obj.name}) has no fused surface points; rebuild the scene model")
-    return np.asarray(obj.points), np.asarray(obj.normals), revolution_axis(obj)
+    points, normals = with_underside(obj)
+    return points, normals, revolution_axis(obj)
+
+
+def with_underside(obj) -> tuple[np.ndarray, np.ndarray]:
+    """The observed surface points and normals plus the solid's unseen underside (its field's zero level set
+    below them, normals from the field's gradient): the two fingers close on the sides of a banana or a can
+    lying on the table where the cameras, looking down, saw little."""
+    from dream2real.perception.model import solid_points
+
+    pts = np.asarray(obj.points, np.float64)
+    nrm = np.asarray(obj.normals, np.float64)
+    if obj.sdf is None:
+        return pts, nrm
+    extra = solid_points(obj)[len(pts):].astype(np.float64)
+    if not len(extra):
+        return pts, nrm
+    h = 0.5 * obj.sdf.voxel_size
+    grad = np.stack([obj.sdf.query(extra + h * e) - obj.sdf.query(extra - h * e) for e in np.eye(3)], 1)
+    norm = np.linalg.norm(grad, axis=1)
+    ok = norm > 1e-9
+    return np.concatenate([pts, extra[ok]]), np.concatenate([nrm, grad[ok] / norm[ok, None]])
 
 
 def load_scene_model(scan_root: Path):
