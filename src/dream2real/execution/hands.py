@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from dream2real.execution.grasp import GraspCandidate
     from dream2real.execution.pick_place import PickPlace
 
-FINGER_LINKS = (9, 10)  # the Panda's left and right finger
+FINGER_LINKS = (9, 10)  # the Panda's left and right finger (closed, their tips are the suction cup)
 MAX_OPENING = 0.04  # each finger's travel (m)
 
 

@@ -29,7 +29,7 @@ from scipy.spatial.transform import Rotation
 from dream2real.errors import UserError
 from dream2real.execution.config import ExecutionConfig
 from dream2real.execution.grasp import GRASP_PLANNERS, GraspCandidate
-from dream2real.execution.hands import HANDS, shift
+from dream2real.execution.hands import FINGER_LINKS, HANDS, shift
 from dream2real.execution.planning import CollisionChecker, Held, interpolate, plan_rrt_connect
 from dream2real.execution.result import (
     ExecutionResult,
@@ -46,8 +46,6 @@ from dream2real.execution.views import overview_camera, render_rgb
 if TYPE_CHECKING:
     from dream2real.sim.world import SimWorld
 
-# the closed fingertips of the Panda form the "cup"; their tips sit at the grasp target
-TIP_LINKS = (9, 10)
 ARM_FORCES = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)  # the Panda's joint torque limits (N m)
 
 
@@ -125,7 +123,7 @@ class PickPlace:
         T = self.robot.tool_pose()
         z, o = T[:3, 2], T[:3, 3]
         hit = self.p.rayTest((o + 0.05 * z).tolist(), o.tolist(), physicsClientId=self.cid)[0]
-        if hit[0] != self.robot.body or hit[1] not in TIP_LINKS:
+        if hit[0] != self.robot.body or hit[1] not in FINGER_LINKS:
             return 0.0
         return float(np.dot(np.array(hit[3]) - o, z))
 
@@ -610,7 +608,7 @@ class PickPlace:
                 break
 
     def _tip_distance(self, body: int) -> float:
-        d = [c[8] for link in TIP_LINKS
+        d = [c[8] for link in FINGER_LINKS
              for c in self.p.getClosestPoints(self.robot.body, body, 0.05, linkIndexA=link, physicsClientId=self.cid)]
         return min(d) if d else np.inf
 
