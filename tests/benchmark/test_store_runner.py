@@ -172,3 +172,16 @@ def test_execution_details_count_only_predicted_goals_and_flag_false_successes()
     assert lines[2].startswith("| a | 3 | 67% (2/3) | 1.2 | success 2, missed_goal 1 | 1 | 1 | 4.0 |"), lines[2]
     assert lines[3].startswith("| b | 1 | 0% (0/1) | – | no_reachable_grasp 1 | 0 | 0 |")
     assert "| c |" not in text and lines[-1].startswith("| **all** | 4 | **50%** (2/4)")
+
+
+def test_bench_takes_execution_settings_per_run(capsys, tmp_path):
+    """`--set execution.hand=parallel-jaw` reaches every run's config; keys of other sections are refused."""
+    from dream2real.benchmark.methods import Variant, run_config
+    from tests.helpers import assert_one_line_error, run_cli
+
+    cfg = run_config(Variant("d2r", "oracle-labels", "relations"), "shopping", 0,
+                     execution_overrides={"hand": "parallel-jaw", "max_goals": 10})
+    assert cfg.execution.hand == "parallel-jaw" and cfg.execution.max_goals == 10
+    code, _, err = run_cli(capsys, "bench", "--tasks", "apple-in-bowl", "--set", "language.parser=llm",
+                           "--out", str(tmp_path / "b"))
+    assert_one_line_error(code, err, "perception.*, imagination.* and execution.*")
