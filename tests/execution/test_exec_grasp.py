@@ -60,11 +60,8 @@ def test_sphere_approach_follows_the_normal():
     for c in cands:
         radial = (c.position - centre) / np.linalg.norm(c.position - centre)
         assert np.dot(-c.approach, radial) > 0.97
-        assert c.approach[2] <= 1e-6  # from above or the side, never from below
+        assert c.approach[2] < -np.cos(np.deg2rad(60)) + 1e-6  # never from below
     assert cands[0].approach[2] < -0.95  # the top is nearest to the centre of mass line
-    assert all(c.approach[2] < -0.5 for c in cands[:20])  # the best 20 from above, then other ways in
-    side = [c for c in cands[20:] if c.approach[2] > -0.5]
-    assert side and all(max(float(c.approach @ k.approach) for k in cands[:20]) < np.cos(np.deg2rad(30)) for c in side)
 
 
 def test_tool_pose_is_rigid_and_points_along_approach():

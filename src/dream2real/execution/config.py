@@ -14,8 +14,7 @@ class ExecutionConfig:
     grasp_planner: str = opt("", "grasp planner back-end (default: the hand's own: suction or antipodal)",
                              flag="--grasp-planner")
     grip_force: float = 35.0  # N per finger for the parallel jaw (the Panda's hand: 70 N continuous in all)
-    max_grasps: int = 30  # best-ranked grasp candidates considered
-    reach_time_s: float = 20.0  # the grasp x goal reachability search stops after this (the best found so far wins)
+    max_grasps: int = 20  # best-ranked grasp candidates considered
     yaws_deg: tuple[float, ...] = (0.0, 90.0, -90.0, 180.0)  # roll of the cup about the approach (free for suction)
     max_goals: int = opt(80, "goal candidates (best first, with their turns about the axis of a round object) "
                              "checked for reachability", flag="--max-goals")

@@ -79,9 +79,7 @@ GRASP_PLANNERS: Registry[GraspPlanner] = Registry("grasp planner")
 @dataclass
 class SuctionConfig:
     cup_radius: float = 0.012  # patch that must be flat for the cup to seal (m)
-    # approach at most this far from straight down: from the side too (a cup on a bottle's side turns it upside
-    # down about the approach); the table blocks the rest
-    max_tilt_deg: float = 90.0
+    max_tilt_deg: float = 60.0  # approach at most this far from straight down (the table blocks the rest)
     flat_tol: float = 0.0015  # RMS distance of the patch from its plane at which flatness scores exp(-1)
     com_sigma: float = 0.025  # lever arm (m) from the centre of mass at which that term scores exp(-1/2)
     clearance_radius: float = 0.02  # the fingertip pads' half-diagonal: this disc must be free above the contact
@@ -90,10 +88,6 @@ class SuctionConfig:
     max_samples: int = 400  # candidate centres examined
     nms_radius: float = 0.01  # keep one candidate per this distance
     top_k: int = 20
-    # then up to this many more whose approach is at least other_deg from every kept one: the flat top of a can
-    # fills the top 20 with grasps from above, none of which can turn it over
-    other_k: int = 10
-    other_deg: float = 30.0
     seed: int = 0
     weights: tuple[float, float, float] = (0.4, 0.4, 0.2)  # flatness, centre of mass, uprightness
 
@@ -166,14 +160,7 @@ class SuctionGraspPlanner:
                 kept.append(c)
             if len(kept) >= cfg.top_k:
                 break
-        cos_other = np.cos(np.deg2rad(cfg.other_deg))
-        extra: list[GraspCandidate] = []
-        for c in cands:  # other ways in, best first
-            if len(extra) >= cfg.other_k:
-                break
-            if all(float(c.approach @ k.approach) < cos_other for k in kept + extra):
-                extra.append(c)
-        return kept + extra
+        return kept
 
 
 @dataclass

@@ -191,12 +191,7 @@ class PickPlace:
         """The grasp that reaches the best-ranked goal; the goals it cannot reach are dropped and counted."""
         best: tuple[int, _GraspPlan] | None = None
         any_grasp = False
-        t0, tried = time.perf_counter(), 0
-        pairs = list(itertools.product(grasps, self.hand.yaws(self)))
-        for g, yaw in pairs:
-            if time.perf_counter() - t0 > self.cfg.reach_time_s:
-                break  # bounded: a search that has found nothing by now rarely does (every grasp x goal is tried)
-            tried += 1
+        for g, yaw in itertools.product(grasps, self.hand.yaws(self)):
             gp = self._grasp_plan(g, float(yaw), q_home)
             if gp is None:
                 continue
@@ -210,11 +205,9 @@ class PickPlace:
                 break
         self.robot.set_joints(q_home)
         if best is None:
-            cut = "" if tried == len(pairs) else \
-                f" ({tried} of {len(pairs)} grasps tried in {self.cfg.reach_time_s:.0f} s)"
             raise StepFailed(Outcome.NO_REACHABLE_GRASP,
-                             ("no grasp candidate is reachable by the arm" if not any_grasp else
-                              f"none of the {len(goals)} goal candidates is reachable with any reachable grasp") + cut)
+                             "no grasp candidate is reachable by the arm" if not any_grasp else
+                             f"none of the {len(goals)} goal candidates is reachable with any reachable grasp")
         k_best, gp = best
         # every goal with the chosen grasp, for the full count of what it cannot reach
         reachable = {k: pl for k, G in enumerate(goals) if (pl := self._placement(gp, G, gp.q_lift)) is not None}
