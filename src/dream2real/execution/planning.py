@@ -23,6 +23,10 @@ if TYPE_CHECKING:
 HAND_LINKS = (7, 8, 9, 10, 11)
 
 
+OMPL_SEED = 1
+_SEEDED = False
+
+
 class PlannerUnavailableError(UserError):
     """OMPL (the `ompl` Python wheel) is not installed."""
 
@@ -37,6 +41,12 @@ def _ompl():
             f"motion planning needs OMPL's Python bindings ({exc}); install them with `pip install ompl` "
             "(or `pip install dream2real[plan]`)") from None
     ou.setLogLevel(ou.LogLevel.LOG_WARN)  # OMPL's Info lines would drown the CLI's progress output
+    global _SEEDED
+    if not _SEEDED:
+        # OMPL takes one seed per process, before its first random number: then `execute` plans the same paths
+        # every time (a benchmark worker's plans also depend on the runs before it in that process)
+        ou.RNG.setSeed(OMPL_SEED)
+        _SEEDED = True
     return ob, og
 
 

@@ -332,6 +332,9 @@ def report_lines(rec: dict[str, Any]) -> list[tuple[str, str]]:
             ("position error", _fmt(rec["position_error_m"], 100, " cm", 2)),
             ("orientation error", _fmt(rec["orientation_error_deg"], 1, " deg", 1)),
             ("arm at the end", rec["final_arm"])]
+    if rec.get("sighting"):
+        rows.append(("closed loop (wrist camera)", rec["sighting"]["message"] +
+                     (f"; {len(rec['attempts'])} attempts" if rec.get("attempts") else "")))
     if rec["success_region"] is not None:
         rows.append(("ground-truth success region (evaluation)",
                      f"{rec['success_region']['region']}: {'inside' if rec['in_success_region'] else 'outside'}"))
