@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from dream2real.execution.planning import CollisionChecker, plan_rrt_connect
+from dream2real.execution.planning import CollisionChecker
 
 if TYPE_CHECKING:
     from dream2real.execution.pick_place import PickPlace
@@ -55,20 +55,6 @@ def _view_pose(centre: np.ndarray, base: np.ndarray) -> list[np.ndarray]:
     return out
 
 
-def move_to(pp: PickPlace, q: np.ndarray) -> bool:
-    """Plan (RRT-Connect, the physics state kept) and track a free path to ``q``; False if none is found."""
-    state = pp.p.saveState(physicsClientId=pp.cid)
-    try:
-        pr = plan_rrt_connect(CollisionChecker(pp.world, margin=0.002), pp.robot.joints(), q, pp.cfg.plan_time_s)
-    finally:
-        pp.p.restoreState(state, physicsClientId=pp.cid)
-        pp.p.removeState(state, physicsClientId=pp.cid)
-    if pr.path is None:
-        return False
-    pp.track(pr.path)
-    return True
-
-
 def look(pp: PickPlace, obj_points: np.ndarray, background: VoxelField | None, goal: np.ndarray,
          tol_m: float) -> Sighting:
     """Move the wrist camera over where ``goal`` (a motion of the object from its scan pose) puts the object,
@@ -92,7 +78,7 @@ def look(pp: PickPlace, obj_points: np.ndarray, background: VoxelField | None, g
     finally:
         pp.p.restoreState(state, physicsClientId=pp.cid)
         pp.p.removeState(state, physicsClientId=pp.cid)
-    if q_view is None or not move_to(pp, q_view):
+    if q_view is None or not pp.move_to(q_view):
         return Sighting(None, None, 0, 0.0, "the wrist camera could not be brought over the goal")
     _, depth, _ = pp.world.render(intr, pp.robot.camera_pose())  # the depth image only: no simulator labels
     pts, _ = backproject(depth, intr, pp.robot.camera_pose(), stride=2)

@@ -76,6 +76,22 @@ class GraspPlanner(Protocol):
 GRASP_PLANNERS: Registry[GraspPlanner] = Registry("grasp planner")
 
 
+def _surface(points: np.ndarray, normals: np.ndarray,
+             min_points: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(points, unit normals, centre of mass) of an observed surface; None when too few or mismatched.
+
+    The centre of mass is the surface's centroid, its height taken from the bounding box because a scan sees
+    the top more densely than the sides."""
+    pts = np.asarray(points, np.float64)
+    nrm = np.asarray(normals, np.float64)
+    if len(pts) < min_points or pts.shape != nrm.shape:
+        return None
+    nrm = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-9)
+    com = pts.mean(0)
+    com[2] = 0.5 * (pts[:, 2].min() + pts[:, 2].max())
+    return pts, nrm, com
+
+
 @dataclass
 class SuctionConfig:
     cup_radius: float = 0.012  # patch that must be flat for the cup to seal (m)
@@ -105,15 +121,10 @@ class SuctionGraspPlanner:
         from scipy.spatial import cKDTree
 
         cfg = self.cfg
-        pts = np.asarray(points, np.float64)
-        nrm = np.asarray(normals, np.float64)
-        if len(pts) < cfg.min_neighbours or pts.shape != nrm.shape:
+        surface = _surface(points, normals, cfg.min_neighbours)
+        if surface is None:
             return []
-        nrm = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-9)
-        # centre of mass: the centroid of the observed surface, its height taken from the bounding
-        # box because a scan sees the top more densely than the sides
-        com = pts.mean(0)
-        com[2] = 0.5 * (pts[:, 2].min() + pts[:, 2].max())
+        pts, nrm, com = surface
         tree = cKDTree(pts)
         rng = np.random.default_rng(cfg.seed)
         cos_tilt = np.cos(np.deg2rad(cfg.max_tilt_deg))
@@ -193,19 +204,16 @@ class AntipodalGraspPlanner:
 
     def candidates(self, points: np.ndarray, normals: np.ndarray) -> list[GraspCandidate]:
         cfg = self.cfg
-        pts = np.asarray(points, np.float64)
-        nrm = np.asarray(normals, np.float64)
-        if len(pts) < 2 or pts.shape != nrm.shape:
+        surface = _surface(points, normals, 2)
+        if surface is None:
             return []
-        nrm = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-9)
+        pts, nrm, com = surface
         rng = np.random.default_rng(cfg.seed)
         if len(pts) > cfg.max_points:
             keep = rng.choice(len(pts), cfg.max_points, replace=False)
             pts_s, nrm_s = pts[keep], nrm[keep]
         else:
             pts_s, nrm_s = pts, nrm
-        com = pts.mean(0)
-        com[2] = 0.5 * (pts[:, 2].min() + pts[:, 2].max())  # as for suction: the top is seen more densely
         # every pair at once: u runs from i to j; the outward normal at i must point along -u, at j along +u
         d = pts_s[None, :, :] - pts_s[:, None, :]
         w = np.linalg.norm(d, axis=2)

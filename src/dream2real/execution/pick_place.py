@@ -327,9 +327,7 @@ class PickPlace:
                 pos, quat = self._pos_quat(shift(T, np.array([0.0, 0.0, -0.002 * k])))
                 self.p.resetBasePositionAndOrientation(body, pos, quat, physicsClientId=self.cid)
                 self.p.performCollisionDetection(physicsClientId=self.cid)
-                # something under it (its normal points up into the object), not a board above it touched now
-                if any(c[8] < -0.001 and c[2] != self.robot.body and c[7][2] > 0.5
-                       for c in self.p.getContactPoints(bodyA=body, physicsClientId=self.cid)):
+                if self._resting(body, depth=0.001):
                     break
                 drop = 0.002 * k
         finally:
@@ -509,10 +507,12 @@ class PickPlace:
             path = [q_now, q_goal]
         return self.track(path, **kw)
 
-    def _resting(self, body: int) -> bool:
+    def _resting(self, body: int, depth: float | None = None) -> bool:
         """``body`` touches something below it that can bear it (a contact whose normal points up into it: its
-        support, or an object it is set on), not just a neighbour at its side."""
+        support, or an object it is set on), not just a neighbour at its side or a board above it; with
+        ``depth``, only contacts that far into it count."""
         return any(c[2] != self.robot.body and c[7][2] > 0.5  # contactNormalOnB, from the other body into this one
+                   and (depth is None or c[8] < -depth)
                    for c in self.p.getContactPoints(bodyA=body, physicsClientId=self.cid))
 
     def _lower_until_contact(self, choice: GraspChoice, held: Held) -> float:
@@ -550,13 +550,27 @@ class PickPlace:
 
     def _go_home(self, q_home: np.ndarray) -> str:
         """Return home if a free path exists; otherwise stay where it is (above the scene)."""
-        pr = plan_rrt_connect(CollisionChecker(self.world, margin=0.002), self.robot.joints(), q_home,
-                              self.cfg.plan_time_s)
+        if self.move_to(q_home, keep_state=False):
+            return "home"
+        self._command(self.robot.joints())
+        return "above_scene"
+
+    def move_to(self, q: np.ndarray, keep_state: bool = True) -> bool:
+        """Plan (RRT-Connect) and track a free path to ``q``; False if none is found. The planner's checks set
+        joints: ``keep_state`` restores the whole physics state after planning (otherwise the planner puts the
+        arm's joints back, at rest)."""
+        state = self.p.saveState(physicsClientId=self.cid) if keep_state else None
+        try:
+            pr = plan_rrt_connect(CollisionChecker(self.world, margin=0.002), self.robot.joints(), q,
+                                  self.cfg.plan_time_s)
+        finally:
+            if state is not None:
+                self.p.restoreState(state, physicsClientId=self.cid)
+                self.p.removeState(state, physicsClientId=self.cid)
         if pr.path is None:
-            self._command(self.robot.joints())
-            return "above_scene"
+            return False
         self.track(pr.path)
-        return "home"
+        return True
 
     def _record(self) -> None:
         if self._cam is None:

@@ -164,14 +164,24 @@ def with_underside(obj) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate([pts, extra[ok]]), np.concatenate([nrm, grad[ok] / norm[ok, None]])
 
 
+_LOADED: dict[tuple[str, float], Any] = {}  # the last scene model read from disk, by folder and file time
+
+
 def load_scene_model(scan_root: Path):
-    """The scene model imagine used (cached in SCAN/scene_model), else perceived now."""
+    """The scene model imagine used (cached in SCAN/scene_model), else perceived now.
+
+    One execution reads it twice (the movable's surface, then the closed loop's background): the second read
+    is the first one's, while model.json is unchanged."""
     from dream2real.perception.model import SceneModel
 
     folder = Path(scan_root) / "scene_model"
     if (folder / "model.json").is_file():
         # the model imagine used, as cached: rebuilding with other settings could renumber the objects
-        model = SceneModel.load(folder, scan_root)
+        key = (str(folder.resolve()), (folder / "model.json").stat().st_mtime)
+        if key not in _LOADED:
+            _LOADED.clear()
+            _LOADED[key] = SceneModel.load(folder, scan_root)
+        model = _LOADED[key]
     else:
         try:
             from dream2real.perception import load_or_build
@@ -268,7 +278,7 @@ def execute_run(scan_root: Path, run_dir: Path, cfg: ExecutionConfig | None = No
 def _closed_loop(pick: PickPlace, first: ExecutionResult, scan_root: Path, inp: RunInput, points: np.ndarray,
                  normals: np.ndarray, goals: list[np.ndarray]) -> ExecutionResult:
     """Look with the wrist camera; if the object is not at the goal, one more attempt from where it is seen."""
-    from dream2real.execution.closed_loop import look, move_to
+    from dream2real.execution.closed_loop import look
     from dream2real.imagination.validity import background_union
 
     cfg = pick.cfg
@@ -281,9 +291,9 @@ def _closed_loop(pick: PickPlace, first: ExecutionResult, scan_root: Path, inp: 
     # the registration is good to about a centimetre: only an object clearly off its goal (rolled, tipped over,
     # pushed) is taken again; retrying a near miss risks more than it can gain
     if seen.motion is None or seen.error_m is None or seen.error_m <= cfg.retry_tol_m:
-        move_to(pick, q_home)
+        pick.move_to(q_home)
         return first
-    move_to(pick, q_home)
+    pick.move_to(q_home)
     M = seen.motion  # where the robot sees the object now, from its scan pose
     # the object's points moved to where it is seen, and each goal as the motion from there
     again = pick.run(points @ M[:3, :3].T + M[:3, 3], normals @ M[:3, :3].T,
@@ -291,7 +301,7 @@ def _closed_loop(pick: PickPlace, first: ExecutionResult, scan_root: Path, inp: 
     if again.executed and again.goal_index is not None:  # a last look, to report (goals[k] = goals2[k] @ M)
         again.sighting = look(pick, points, background_union(model, obj.id), goals[again.goal_index],
                               cfg.success_tol_m).to_dict()
-        move_to(pick, q_home)
+        pick.move_to(q_home)
     if not again.executed:  # the object was not touched again: it is where the first attempt left it
         first.attempts = [first.summary(), again.summary()]
         first.message = f"{first.message}; a second attempt ({seen.message}) was not possible: {again.message}"
