@@ -62,3 +62,30 @@ def test_fusing_from_the_mask_box_gives_the_mesh_of_the_whole_image():
         b = _full_image_fuse([view], [m], intr, 0.004)
         assert len(a.vertices) and len(a.vertices) == len(b.vertices)
         assert np.allclose(np.sort(a.vertices, 0), np.sort(b.vertices, 0), atol=1e-4)
+
+
+def test_percentile_is_numpys_linear_percentile_bit_for_bit():
+    from dream2real.perception.segment import percentile
+
+    rng = np.random.default_rng(5)
+    for i in range(3000):
+        x = rng.random(int(rng.integers(1, 200))) * 0.05
+        if i % 3 == 0:
+            x = np.round(x, 3)  # ties
+        for q in (0, 10, 37.5, 50, 90, 100):
+            assert percentile(x, q) == float(np.percentile(x, q))
+
+
+def test_bounded_surface_distance_is_exact_within_the_band_and_far_beyond_it():
+    from dream2real.perception.fusion import EXACT_BAND_M, surface_distance
+
+    rng = np.random.default_rng(6)
+    pts = rng.normal(size=(3000, 3)).astype(np.float32)
+    pts = 0.05 * pts / np.linalg.norm(pts, axis=1, keepdims=True)  # a sphere's surface, 5 cm radius
+    f = Fused(pts, np.zeros((0, 3), np.int64), np.zeros_like(pts), np.zeros_like(pts))
+    q = (rng.random((5000, 3)) * 0.3 - 0.15).astype(np.float32)
+    full = surface_distance(f, pts, q, 0.004)
+    bounded = surface_distance(f, pts, q, 0.004, EXACT_BAND_M)
+    near = full < EXACT_BAND_M
+    assert near.any() and (~near).any()
+    assert np.array_equal(bounded[near], full[near]) and np.all(bounded[~near] >= EXACT_BAND_M)

@@ -232,16 +232,37 @@ def mesh_distance(vertices: np.ndarray, triangles: np.ndarray, q: np.ndarray) ->
     return scene.compute_distance(o3c.Tensor(np.ascontiguousarray(q, np.float32))).numpy()
 
 
-def surface_distance(f: Fused, pts: np.ndarray, q: np.ndarray, vs: float) -> np.ndarray:
-    """Unsigned distance to the fused surface: nearest vertex far away (cheap), exact near the surface."""
+# Object fields are truncated: exact within this distance of the surface, this value beyond it (as a TSDF).
+# Every consumer compares a field with thresholds of a few voxels (collision depths, contact gaps, the zero
+# level), so nothing downstream changes, and a nearest-neighbour query bounded by it is several times faster:
+# an unbounded query from a voxel far from every vertex descends most of the tree.
+EXACT_BAND_M = 0.03
+
+
+def surface_distance(f: Fused, pts: np.ndarray, q: np.ndarray, vs: float, bound: float = np.inf) -> np.ndarray:
+    """Unsigned distance to the fused surface: nearest vertex far away (cheap), exact near the surface; ``inf``
+    where it is ``bound`` or more (the query prunes there)."""
     from scipy.spatial import cKDTree
 
     if not len(f.triangles):
-        return cKDTree(pts).query(q, k=1, workers=-1)[0].astype(np.float32)
-    dist = cKDTree(f.vertices).query(q, k=1, workers=-1)[0].astype(np.float32)
+        return cKDTree(pts).query(q, k=1, workers=-1, distance_upper_bound=bound)[0].astype(np.float32)
+    dist = cKDTree(f.vertices).query(q, k=1, workers=-1, distance_upper_bound=bound)[0].astype(np.float32)
     band = dist < 3.0 * vs  # vertex spacing is about a voxel: only here does the difference matter
     if band.any():
         dist[band] = mesh_distance(f.vertices, f.triangles, q[band])
+    return dist
+
+
+def _unsigned(f: Fused, pts: np.ndarray, lost: np.ndarray | None, q: np.ndarray, vs: float,
+              bound: float = np.inf) -> np.ndarray:
+    """Distance to the object's surface: its mesh and its ``lost`` thin parts' points (``inf`` from ``bound``)."""
+    dist = surface_distance(f, pts, q, vs, bound)
+    if lost is not None and len(lost):
+        from scipy.spatial import cKDTree
+
+        # a thin part's points are its surface, about half a voxel from its axis
+        near = cKDTree(lost).query(q, k=1, workers=-1, distance_upper_bound=bound)[0]
+        dist = np.minimum(dist, near.astype(np.float32))
     return dist
 
 
@@ -267,12 +288,16 @@ def object_field(f: Fused, pts: np.ndarray, views: list[View], labels: list[np.n
     occ[above] = carve(c[above], views, labels, oid, intr, tol)  # nothing below the support is the object's
     if len(views) == 1:  # one view leaves the inside of a bowl or mug behind its near wall uncarved
         occ &= ~open_interior(c, views[0], labels[0] == oid, support, vs)
-    dist = surface_distance(f, pts, c, vs)
-    if lost is not None and len(lost):
-        from scipy.spatial import cKDTree
-
-        # a thin part's points are its surface, about half a voxel from its axis
-        dist = np.minimum(dist, cKDTree(lost).query(c, k=1, workers=-1)[0].astype(np.float32))
+    dist = _unsigned(f, pts, lost, c, vs, EXACT_BAND_M)
+    # exact also where the sign changes (the carved side of a surface the views did not see, often far from
+    # the mesh): the zero level and every threshold near it then read what the untruncated field gave
+    o3 = occ.reshape(dims)
+    cube = np.ones((3, 3, 3), bool)
+    edge = ((ndimage.binary_dilation(o3, cube) & ~o3) | (ndimage.binary_dilation(~o3, cube) & o3)).reshape(-1)
+    far = edge & (dist >= EXACT_BAND_M)
+    if far.any():
+        dist[far] = _unsigned(f, pts, lost, c[far], vs)
+    dist[~far] = np.minimum(dist[~far], np.float32(EXACT_BAND_M))
     sd = np.where(occ, -dist, dist).astype(np.float32)
     return VoxelField(lo.astype(np.float64), float(vs), sd.reshape(dims))
 
@@ -343,9 +368,16 @@ def support_field(support: Support, bg_points: np.ndarray, lo: np.ndarray, hi: n
     if len(elev):
         idx = np.floor((elev - lo) / vs + 0.5).astype(np.int64)
         ok = np.all((idx >= 0) & (idx < np.array(dims)), axis=1)
-        occ = np.zeros(dims, bool)
-        occ[tuple(idx[ok].T)] = True
-        dist = ndimage.distance_transform_edt(~occ).astype(np.float32) * vs
+        # truncated like the objects' fields: the distance transform only over the points' box grown by the
+        # exact band (beyond it every voxel is at least that far from them), not the whole, mostly empty grid
+        idx = idx[ok]
+        k = int(np.ceil(EXACT_BAND_M / vs))
+        a, b = np.maximum(idx.min(0) - k, 0), np.minimum(idx.max(0) + k + 1, np.array(dims))
+        occ = np.zeros(tuple(b - a), bool)
+        occ[tuple((idx - a).T)] = True
+        dist = np.full(dims, EXACT_BAND_M, np.float32)
+        box = tuple(slice(int(i), int(j)) for i, j in zip(a, b, strict=True))
+        dist[box] = np.minimum(ndimage.distance_transform_edt(~occ).astype(np.float32) * vs, EXACT_BAND_M)
         shell = dist.reshape(-1) - 1.5 * vs  # surfaces get 1.5 voxels of thickness
         sd = np.minimum(sd, shell)
     return VoxelField(lo.astype(np.float64), float(vs), sd.reshape(dims))

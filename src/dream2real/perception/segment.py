@@ -193,6 +193,20 @@ def cluster(view: View, fg: np.ndarray, intr: Intrinsics, colour_split: float,
     return lab, n
 
 
+def percentile(x: np.ndarray, q: float) -> float:
+    """``np.percentile(x, q)`` of a 1-D array, bit for bit (numpy's linear method), without its overhead:
+    merge_parts asks it for hundreds of small arrays per view, where numpy's generic path costs most."""
+    n = len(x)
+    vi = (n - 1) * (q / 100.0)
+    prev = int(np.floor(vi))
+    if prev >= n - 1:
+        return float(np.max(x))
+    part = np.partition(x, (prev, prev + 1))
+    a, b = part[prev], part[prev + 1]
+    g, diff = vi - prev, b - a
+    return float(b - diff * (1.0 - g)) if g >= 0.5 else float(a + diff * g)
+
+
 def merge_parts(view: View, lab: np.ndarray, fx: float, ratio: float = 0.35, gap: float = 0.005,
                 max_size: float = 0.45) -> np.ndarray:
     """Merge small clusters into a much larger one they touch in 3D (a mug's handle, a duck's beak).
@@ -212,14 +226,16 @@ def merge_parts(view: View, lab: np.ndarray, fx: float, ratio: float = 0.35, gap
     boxes: list[tuple[slice, slice] | None] = [None, *sl]
     h, w = lab.shape
     kpx = max(1, int(round(w / 320)))  # pixels per 320-px-wide pixel: "one or two pixels" at any resolution
-    extent: dict[int, float] = {}
+    # each cluster's 3-D bounding box (min, max), merged when one absorbs another rather than recomputed
+    extent: dict[int, tuple[np.ndarray, np.ndarray] | None] = {}
 
     def too_big(t: int) -> bool:  # scene structure (a shelf) takes no parts: a bottle on it is no handle
         if t not in extent:
             bt = boxes[t]
             p = view.points[bt][lab[bt] == t] if bt is not None else np.zeros((0, 3), np.float32)
-            extent[t] = float(np.ptp(p, axis=0).max()) if len(p) else 0.0
-        return extent[t] > max_size
+            extent[t] = (p.min(0), p.max(0)) if len(p) else None
+        e = extent[t]
+        return e is not None and float((e[1] - e[0]).max()) > max_size
 
     for cid in order:
         if cid == 0 or counts[cid] == 0 or sl[cid - 1] is None:
@@ -242,7 +258,7 @@ def merge_parts(view: View, lab: np.ndarray, fx: float, ratio: float = 0.35, gap
         thin = counts[cid] < 2.5 * kpx * max(ys.stop - ys.start, xs.stop - xs.start) and \
             ndimage.binary_erosion(m, np.ones((2 * kpx + 1, 2 * kpx + 1), bool)).sum() < 0.2 * counts[cid]
         if thin:
-            dist = {int(t): float(np.percentile(tree.query(P[ring & (sub == t)], k=1)[0], 10))
+            dist = {int(t): percentile(tree.query(P[ring & (sub == t)], k=1)[0], 10)
                     for t in np.flatnonzero(nb) if counts[t] >= counts[cid]}  # equal or larger: chains collapse
             objs = {t: v for t, v in dist.items() if not too_big(t)}
             # the nearest piece; an object's own side (within 2.5 cm) before scene structure (a shelf
@@ -250,7 +266,7 @@ def merge_parts(view: View, lab: np.ndarray, fx: float, ratio: float = 0.35, gap
             best = min(objs, key=objs.get) if objs and min(objs.values()) < 0.025 else \
                 (min(dist, key=dist.get) if dist else 0)
             if best and dist[best] < 0.05:
-                _absorb(lab, counts, extent, boxes, cid, best)
+                _absorb(lab, counts, extent, boxes, cid, best, view.points)
             continue
         t = int(np.argmax(nb * (counts[: len(nb)] * ratio > counts[cid])))
         if t == 0 or nb[t] == 0 or counts[t] * ratio <= counts[cid] or too_big(t):
@@ -269,21 +285,27 @@ def merge_parts(view: View, lab: np.ndarray, fx: float, ratio: float = 0.35, gap
             part = float(np.partition(d, min(2, len(d) - 1))[min(2, len(d) - 1)]) < gap_px
             if not part and nb[t] >= 0.7 * around.sum():
                 dp, _ = cKDTree(P[sub == t]).query(P[m], k=1)
-                part = float(np.median(dp)) < 0.015 and float(np.percentile(dp, 90)) < 0.03
+                part = float(np.median(dp)) < 0.015 and percentile(dp, 90) < 0.03
         if joined or part:
-            _absorb(lab, counts, extent, boxes, cid, t)
+            _absorb(lab, counts, extent, boxes, cid, t, view.points)
     return lab
 
 
-def _absorb(lab: np.ndarray, counts: np.ndarray, extent: dict[int, float],
-            boxes: list[tuple[slice, slice] | None], cid: int, t: int) -> None:
+def _absorb(lab: np.ndarray, counts: np.ndarray, extent: dict[int, tuple[np.ndarray, np.ndarray] | None],
+            boxes: list[tuple[slice, slice] | None], cid: int, t: int, points: np.ndarray) -> None:
     bc, bt = boxes[cid], boxes[t]
     sub = lab[bc]
-    sub[sub == cid] = t
+    own = sub == cid
+    if cid not in extent and t in extent:  # the absorbed part's box, to extend the absorber's
+        p = points[bc][own]
+        extent[cid] = (p.min(0), p.max(0)) if len(p) else None
+    sub[own] = t
     boxes[t] = bc if bt is None else tuple(slice(min(a.start, b.start), max(a.stop, b.stop))
                                            for a, b in zip(bc, bt, strict=True))
     boxes[cid] = None
-    extent.pop(t, None)
+    known, a, b = t in extent and cid in extent, extent.pop(t, None), extent.pop(cid, None)
+    if known:  # the union's box; otherwise measured when next asked
+        extent[t] = b if a is None else a if b is None else (np.minimum(a[0], b[0]), np.maximum(a[1], b[1]))
     counts[t] += counts[cid]
     counts[cid] = 0
 
