@@ -159,18 +159,20 @@ def test_execution_details_count_only_predicted_goals_and_flag_false_successes()
     from dream2real.benchmark.report import execution_details
     from dream2real.benchmark.store import RunRow
 
-    def row(task, pred, ex, outcome, err, attempts=1):
+    def row(task, pred, ex, outcome, err, attempts=1, regrasp=False):
         return RunRow(task, "d2r", "oracle-labels", "relations", 0, 0, "s", success=pred, exec_success=ex,
-                      detail={"execution": {"outcome": outcome, "position_error_m": err, "attempts": attempts}},
+                      detail={"execution": {"outcome": outcome, "position_error_m": err, "attempts": attempts,
+                                            "regrasp": regrasp}},
                       timings={"execute": 4.0})
 
     rows = [row("a", True, True, "success", 0.004), row("a", True, False, "success", 0.012),
             row("a", True, True, "missed_goal", 0.03, attempts=2), row("a", False, False, "missed_goal", 0.2),
-            row("b", True, False, "no_reachable_grasp", None)]
+            row("b", True, False, "no_reachable_grasp", None, attempts=2, regrasp=True)]
     text = execution_details(rows, lambda r: r.task, ["a", "b", "c"])
     lines = text.splitlines()
-    assert lines[2].startswith("| a | 3 | 67% (2/3) | 1.2 | success 2, missed_goal 1 | 1 | 1 | 4.0 |"), lines[2]
-    assert lines[3].startswith("| b | 1 | 0% (0/1) | – | no_reachable_grasp 1 | 0 | 0 |")
+    # columns: ... outcomes | second attempts | regrasps (their steps are no second attempt) | false successes
+    assert lines[2].startswith("| a | 3 | 67% (2/3) | 1.2 | success 2, missed_goal 1 | 1 | 0 | 1 | 4.0 |"), lines[2]
+    assert lines[3].startswith("| b | 1 | 0% (0/1) | – | no_reachable_grasp 1 | 0 | 1 | 0 |"), lines[3]
     assert "| c |" not in text and lines[-1].startswith("| **all** | 4 | **50%** (2/4)")
 
 

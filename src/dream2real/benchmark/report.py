@@ -155,7 +155,7 @@ def execution_details(rows: list[RunRow], group_of: Callable[[RunRow], str | Non
     the achieved pose's median distance from the goal, the outcomes, the second attempts, the median time, and
     any "success" outcome outside the region (the executor's own tolerance said placed, the region did not)."""
     stats: dict[str, dict[str, Any]] = {g: {"n": 0, "ok": 0, "err": [], "out": defaultdict(int), "t": [], "two": 0,
-                                            "false_ok": 0} for g in groups}
+                                            "regrasp": 0, "false_ok": 0} for g in groups}
     for r in rows:
         g = group_of(r)
         if r.exec_success is None or not r.success or g not in stats:
@@ -164,15 +164,16 @@ def execution_details(rows: list[RunRow], group_of: Callable[[RunRow], str | Non
         st["n"] += 1
         st["ok"] += int(bool(r.exec_success))
         st["out"][ex.get("outcome", "unknown")] += 1
-        st["two"] += int(ex.get("attempts", 1) > 1)
+        st["two"] += int(ex.get("attempts", 1) > 1 and not ex.get("regrasp"))
+        st["regrasp"] += int(bool(ex.get("regrasp")))
         st["false_ok"] += int(ex.get("outcome") == "success" and not r.exec_success)
         if ex.get("position_error_m") is not None:
             st["err"].append(100 * float(ex["position_error_m"]))
         if r.timings.get("execute") is not None:
             st["t"].append(float(r.timings["execute"]))
     lines = [f"| {title} | goals predicted | executed in the region | median error (cm) | outcomes | second "
-             "attempts | \"success\" outside the region | median time (s) |", "|" + "---|" * 8]
-    tot = {"n": 0, "ok": 0, "two": 0, "false_ok": 0}
+             "attempts | regrasps | \"success\" outside the region | median time (s) |", "|" + "---|" * 9]
+    tot = {"n": 0, "ok": 0, "two": 0, "regrasp": 0, "false_ok": 0}
     for g in groups:
         st = stats[g]
         if not st["n"]:
@@ -183,10 +184,10 @@ def execution_details(rows: list[RunRow], group_of: Callable[[RunRow], str | Non
         med = f"{median(st['err']):.1f}" if st["err"] else "–"
         tm = f"{median(st['t']):.1f}" if st["t"] else "–"
         lines.append(f"| {g} | {st['n']} | {100 * st['ok'] / st['n']:.0f}% ({st['ok']}/{st['n']}) | {med} | {outs} | "
-                     f"{st['two']} | {st['false_ok']} | {tm} |")
+                     f"{st['two']} | {st['regrasp']} | {st['false_ok']} | {tm} |")
     if tot["n"]:
         lines.append(f"| **all** | {tot['n']} | **{100 * tot['ok'] / tot['n']:.0f}%** ({tot['ok']}/{tot['n']}) | | | "
-                     f"{tot['two']} | {tot['false_ok']} | |")
+                     f"{tot['two']} | {tot['regrasp']} | {tot['false_ok']} | |")
     return "\n".join(lines)
 
 

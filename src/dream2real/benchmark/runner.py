@@ -511,7 +511,8 @@ def _execute(pipe: Any, scan_root: Path, run_dir: Path, task: TaskDef,
     rec = rec if isinstance(rec, dict) else getattr(rec, "to_dict", lambda: {})()
     achieved = rec.get("achieved_pose")
     info = {"outcome": rec.get("outcome", "unknown"), "message": rec.get("message", ""),
-            "position_error_m": rec.get("position_error_m"), "attempts": max(1, len(rec.get("attempts") or []))}
+            "position_error_m": rec.get("position_error_m"), "attempts": max(1, len(rec.get("attempts") or [])),
+            "regrasp": rec.get("regrasp") is not None}
     if not achieved:
         return False, info
     # the simulated bodies are the true meshes, so the achieved body pose is the true pose

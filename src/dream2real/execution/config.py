@@ -26,6 +26,10 @@ class ExecutionConfig:
     axis_turns: int = 12
     closed_loop: bool = opt(True, "after letting go, look with the wrist camera and, if the object is not at the "
                                   "goal, try once more from where it is", flag="--no-closed-loop")
+    regrasp: bool = opt(True, "when no single grasp reaches the goal, put the object down in between in another "
+                              "resting pose and take it again", flag="--no-regrasp")
+    regrasp_tries: int = 6  # intermediate poses checked (both steps reachable) before giving up
+    regrasp_budget_s: float = 60.0  # seconds of reachability checks for them
     retry_tol_m: float = 0.03  # the closed loop tries again when it sees the object further than this from the goal
     pregrasp_dist: float = 0.08  # approach this far along the normal
     # where the rigid fingertips stop relative to the surface (+ = into it); the compliant cup bridges

@@ -167,6 +167,7 @@ class ExecutionResult:
     # the closed loop: what the wrist camera saw after each attempt, and the attempts (when there were two)
     sighting: dict[str, Any] | None = None
     attempts: list[dict[str, Any]] = field(default_factory=list)
+    regrasp: dict[str, Any] | None = None  # the intermediate pose and its step, when the goal needed a regrasp
 
     @property
     def executed(self) -> bool:

@@ -14,7 +14,7 @@ import numpy as np
 from dream2real.errors import UserError
 from dream2real.execution.config import ExecutionConfig
 from dream2real.execution.pick_place import PickPlace
-from dream2real.execution.result import ExecutionResult
+from dream2real.execution.result import ExecutionResult, Outcome
 from dream2real.execution.symmetry import turned_goals
 from dream2real.execution.views import overview_camera
 from dream2real.utils.io import read_json, replace_file, require_dir
@@ -256,6 +256,8 @@ def execute_run(scan_root: Path, run_dir: Path, cfg: ExecutionConfig | None = No
         before = world.render(intr, cam)[0]
         pick = PickPlace(world, cfg)
         result = pick.run(points, normals, goals)
+        if cfg.regrasp and result.outcome == Outcome.NO_REACHABLE_GRASP:
+            result = _regrasp(pick, result, scan_root, inp, points, normals, goals)
         if cfg.closed_loop and result.executed and result.goal_index is not None:
             result = _closed_loop(pick, result, scan_root, inp, points, normals, goals)
         after = world.render(intr, cam)[0]
@@ -273,6 +275,24 @@ def execute_run(scan_root: Path, run_dir: Path, cfg: ExecutionConfig | None = No
     replace_file(run_dir / "execution.json", (json.dumps(record, indent=2) + "\n").encode())
     write_report_section(run_dir, record)
     return record
+
+
+def _regrasp(pick: PickPlace, direct: ExecutionResult, scan_root: Path, inp: RunInput, points: np.ndarray,
+             normals: np.ndarray, goals: list[np.ndarray]) -> ExecutionResult:
+    """The goal through an intermediate resting pose; the direct attempt's result when none helps."""
+    from dream2real.execution.closed_loop import look
+    from dream2real.execution.regrasp import regrasp
+    from dream2real.imagination.validity import background_union
+
+    cfg = pick.cfg
+    model = load_scene_model(scan_root)
+    bg = background_union(model, movable_of(model, scan_root, inp.movable_id, inp.movable_name).id)
+    res = regrasp(pick, points, normals, goals, lambda M: look(pick, points, bg, M, cfg.retry_tol_m),
+                  cfg.regrasp_tries, cfg.regrasp_budget_s)
+    if res is None:
+        direct.message += "; no intermediate resting pose makes it reachable either"
+        return direct
+    return res
 
 
 def _closed_loop(pick: PickPlace, first: ExecutionResult, scan_root: Path, inp: RunInput, points: np.ndarray,
@@ -306,7 +326,8 @@ def _closed_loop(pick: PickPlace, first: ExecutionResult, scan_root: Path, inp: 
         first.attempts = [first.summary(), again.summary()]
         first.message = f"{first.message}; a second attempt ({seen.message}) was not possible: {again.message}"
         return first
-    again.attempts = [first.summary(), again.summary()]
+    again.attempts = [*(first.attempts or [first.summary()]), again.summary()]
+    again.regrasp = first.regrasp
     again.message = f"second attempt ({seen.message} after the first): {again.message}"
     again.frames = pick.frames
     again.tool_path = pick.tool_path

@@ -1,0 +1,77 @@
+"""Regrasping through an intermediate resting pose (issue 22, part 2)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from dream2real.execution import ExecutionConfig, Outcome, PickPlace
+from dream2real.execution.closed_loop import Sighting
+from dream2real.execution.regrasp import intermediates, regrasp, resting_rotations
+from dream2real.sim.world import SimWorld
+from tests.execution._exec_helpers import observed_surface, small_scene
+
+
+def _box_points(extents=(0.10, 0.05, 0.03), centre=(0.3, -0.2, 0.015)) -> np.ndarray:
+    g = np.stack(np.meshgrid(*[np.linspace(-0.5, 0.5, 9)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    g = g[np.abs(g).max(1) > 0.49]  # the surface
+    return (g * extents + centre).astype(np.float64)
+
+
+def _flip(points: np.ndarray, axis: str = "x") -> np.ndarray:
+    """The motion turning the object over about its centroid."""
+    c = points.mean(0)
+    R = Rotation.from_euler(axis, 180, degrees=True).as_matrix()
+    G = np.eye(4)
+    G[:3, :3], G[:3, 3] = R, c - R @ c
+    return G
+
+
+def test_a_box_rests_on_its_six_faces_the_large_ones_likelier():
+    rot = resting_rotations(_box_points())
+    assert len(rot) == 6
+    probs = [p for _, p in rot]
+    assert probs == sorted(probs, reverse=True) and probs[0] > probs[-1]
+    for R, _ in rot:
+        assert np.allclose(R @ R.T, np.eye(3), atol=1e-6) and np.isclose(np.linalg.det(R), 1.0)
+
+
+def test_intermediate_poses_rest_on_the_objects_own_spot_and_lead_towards_the_goal():
+    pts = _box_points()
+    goal = _flip(pts)
+    out = intermediates(pts, goal, lift=0.003)
+    assert out
+    c0, z0 = pts.mean(0), pts[:, 2].min()
+    for i in out:
+        q = pts @ i.motion[:3, :3].T + i.motion[:3, 3]
+        assert np.isclose(q[:, 2].min(), z0 + 0.003, atol=1e-6)  # on what it stands on
+        assert np.allclose(q.mean(0)[:2], c0[:2], atol=1e-6)  # on its own spot, which it leaves free
+        assert np.degrees(Rotation.from_matrix(i.motion[:3, :3]).magnitude()) >= 15  # a change of pose
+    turns = [i.turn_deg for i in out]
+    assert turns == sorted(turns, key=lambda t: round(t / 15.0))
+    assert turns[0] < 1.0  # upside down is itself a resting pose of a box: nothing left to turn after it
+
+
+def test_a_box_turned_over_goes_through_an_intermediate_pose():
+    pytest.importorskip("ompl")
+    with SimWorld(small_scene()) as world:
+        pts, nrm = observed_surface(world, "box")
+        goal = _flip(pts)
+        pick = PickPlace(world, ExecutionConfig())
+        direct = pick.run(pts, nrm, [goal])
+        assert direct.outcome is Outcome.NO_REACHABLE_GRASP  # from above, the cup would end under the box
+        body = world.objects["box"].body
+        pose_scan = pick.body_pose(body)
+        # a perfect wrist camera: where the box really is after the first step, as a motion from its scan pose
+        res = regrasp(pick, pts, nrm, [goal], lambda M: Sighting(pick.body_pose(body) @ np.linalg.inv(pose_scan),
+                                                                  None, 100, 1.0, "test"))
+        assert res is not None and res.regrasp is not None and res.executed, res.message
+        (step,) = res.regrasp["steps"]  # one intermediate pose: two pick-and-places
+        assert step["sighted"] and step["outcome"] in ("success", "missed_goal")
+        assert len(res.attempts) == 2 and 45 < step["turn_left_deg"] < 135  # through a pose on its side
+        # turned over; the two releases with the cup sideways (the hand's palm over the table) leave it a few
+        # centimetres off, which the closed loop's second attempt (a plain move, from above) takes back
+        assert res.orientation_error_deg < 10 and res.position_error_m < 0.04
+        _, quat = world.object_pose("box")
+        assert Rotation.from_quat(quat).as_matrix()[2, 2] < -0.95
