@@ -75,3 +75,14 @@ def test_a_box_turned_over_goes_through_an_intermediate_pose():
         assert res.orientation_error_deg < 10 and res.position_error_m < 0.04
         _, quat = world.object_pose("box")
         assert Rotation.from_quat(quat).as_matrix()[2, 2] < -0.95
+
+
+def test_the_report_says_how_the_goal_was_reached():
+    from dream2real.execution.run import report_lines
+
+    rec = {"outcome": "success", "message": "regrasp through 1 intermediate pose (90 deg left to turn): placed at "
+           "the goal", "goals_considered": 1, "goals_unreachable": 0, "goal_index": 0, "grasp": None, "planning": [],
+           "position_error_m": 0.004, "orientation_error_deg": 2.0, "final_arm": "home", "success_region": None,
+           "regrasp": {"steps": [{"turn_left_deg": 90.0, "outcome": "missed_goal"}], "seconds": 20.1}}
+    rows = dict(report_lines(rec))
+    assert rows["regrasp"] == "1 intermediate resting pose (90 deg left to turn, put down: missed_goal), 20.1 s"

@@ -363,6 +363,12 @@ def report_lines(rec: dict[str, Any]) -> list[tuple[str, str]]:
             ("position error", _fmt(rec["position_error_m"], 100, " cm", 2)),
             ("orientation error", _fmt(rec["orientation_error_deg"], 1, " deg", 1)),
             ("arm at the end", rec["final_arm"])]
+    if rec.get("regrasp"):
+        steps = rec["regrasp"]["steps"]
+        rows.append(("regrasp", f"{len(steps)} intermediate resting pose{'s' if len(steps) > 1 else ''} ("
+                     + "; ".join(f"{st['turn_left_deg']:.0f} deg left to turn, put down: {st['outcome']}"
+                                 for st in steps)
+                     + f"), {rec['regrasp']['seconds']:.1f} s"))
     if rec.get("sighting"):
         rows.append(("closed loop (wrist camera)", rec["sighting"]["message"] +
                      (f"; {len(rec['attempts'])} attempts" if rec.get("attempts") else "")))
