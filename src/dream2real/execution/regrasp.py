@@ -159,10 +159,16 @@ def regrasp(pick: PickPlace, points: np.ndarray, normals: np.ndarray, goals: lis
         first.sighting = seen.to_dict()
         attempts.append(first.summary())
         pick.move_to(q_home)
+        put = inter.motion @ M
         # where the wrist camera sees it; if it could not, where it was put (lowered onto its own spot)
-        M = seen.motion if seen.motion is not None else inter.motion @ M
+        M = seen.motion if seen.motion is not None else put
         step["sighted"] = seen.motion is not None
         result = pick.run(*_moved(points, normals, M), [G @ np.linalg.inv(M) for G in goals])
+        if result.outcome is Outcome.NO_REACHABLE_GRASP and seen.motion is not None:
+            # a registration off by a centimetre puts every grasp beside the object: from where it was put
+            alt = pick.run(*_moved(points, normals, put), [G @ np.linalg.inv(put) for G in goals])
+            if alt.outcome is not Outcome.NO_REACHABLE_GRASP:
+                result, M, step["sighted"] = alt, put, False
         attempts.append(result.summary())
         if not result.executed:
             result.object_body = first.object_body  # it lies at the intermediate pose
