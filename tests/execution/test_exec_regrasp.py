@@ -86,3 +86,15 @@ def test_the_report_says_how_the_goal_was_reached():
            "regrasp": {"steps": [{"turn_left_deg": 90.0, "outcome": "missed_goal"}], "seconds": 20.1}}
     rows = dict(report_lines(rec))
     assert rows["regrasp"] == "1 intermediate resting pose (90 deg left to turn, put down: missed_goal), 20.1 s"
+
+
+def test_a_cans_round_side_is_one_way_of_resting():
+    import trimesh
+
+    can = trimesh.creation.cylinder(radius=0.033, height=0.12, sections=64)
+    pts = trimesh.sample.sample_surface_even(can, 3000, seed=0)[0] + [0.3, 0.0, 0.06]
+    rot = resting_rotations(pts)
+    assert len(rot) == 3  # on its side (the dozens of facets of its side joined), on either end
+    (R_side, p_side), *ends = rot
+    assert p_side > 0.5 and all(p < p_side for _, p in ends)
+    assert abs((R_side @ np.array([0.0, 0.0, 1.0]))[2]) < 0.2  # its axis lies flat

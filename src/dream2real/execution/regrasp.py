@@ -34,17 +34,34 @@ class Intermediate:
     probability: float  # trimesh's quasi-static probability of this resting face
 
 
-def resting_rotations(points: np.ndarray, min_probability: float = 0.02) -> list[tuple[np.ndarray, float]]:
-    """The rotations (3x3, world frame, about the points' centroid) that stand the object's convex hull on each
-    of its stable faces, most probable first."""
+def resting_rotations(points: np.ndarray, min_probability: float = 0.02,
+                      join_deg: float = 15.0) -> list[tuple[np.ndarray, float]]:
+    """The rotations (3x3, world frame) that stand the object's convex hull on each of its stable faces, most
+    probable first, with the probability of resting so.
+
+    The faces of a rounded side (a can or a bottle lying: dozens of hull facets, a percent or two each) are one
+    way of resting: faces whose downward directions, in the object's frame, chain within ``join_deg`` of each
+    other are joined, their probabilities summed, the likeliest face standing for them."""
     import trimesh
+    from scipy.sparse.csgraph import connected_components
 
     hull = trimesh.Trimesh(np.asarray(points, float)).convex_hull
     if hull.volume <= 1e-9:
         return []
     transforms, probs = hull.compute_stable_poses()
-    return [(np.asarray(T[:3, :3]), float(p)) for T, p in zip(transforms, probs, strict=True)
-            if p >= min_probability]
+    if not len(transforms):
+        return []
+    rots = np.asarray(transforms)[:, :3, :3]
+    down = np.einsum("nji,j->ni", rots, np.array([0.0, 0.0, -1.0]))  # R^T (0, 0, -1): the face, object frame
+    near = down @ down.T > np.cos(np.radians(join_deg))
+    _, group = connected_components(near, directed=False)
+    out = []
+    for g in np.unique(group):
+        members = np.flatnonzero(group == g)
+        best = members[np.argmax(probs[members])]
+        out.append((rots[best], float(probs[members].sum())))
+    out.sort(key=lambda rp: -rp[1])
+    return [(R, p) for R, p in out if p >= min_probability]
 
 
 def intermediates(points: np.ndarray, goal: np.ndarray, yaw_steps: int = 12, lift: float = 0.003,
