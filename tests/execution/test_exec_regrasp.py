@@ -98,3 +98,16 @@ def test_a_cans_round_side_is_one_way_of_resting():
     (R_side, p_side), *ends = rot
     assert p_side > 0.5 and all(p < p_side for _, p in ends)
     assert abs((R_side @ np.array([0.0, 0.0, 1.0]))[2]) < 0.2  # its axis lies flat
+
+
+def test_a_goal_that_turns_the_object_over_is_met_only_the_right_way_up():
+    from dream2real.execution.result import Measurement
+
+    def verdict(tilt_err, goal_tilt):
+        m = Measurement(np.eye(4), np.eye(4), 0.005, tilt_err, 0.0, False, tilt_error_deg=tilt_err,
+                        goal_tilt_deg=goal_tilt)
+        return m.verdict(0.015, 25.0)[0]
+
+    assert verdict(180.0, 180.0) is Outcome.MISSED_GOAL  # to be upside down, left upright
+    assert verdict(5.0, 180.0) is Outcome.SUCCESS
+    assert verdict(90.0, 0.0) is Outcome.SUCCESS  # a ball that rolled on its spot: its tilt is never asked about

@@ -60,6 +60,8 @@ class ExecutionConfig:
     # achieved-vs-goal position error counted as placed where asked: as tight as the tightest success regions
     # (1.5 cm for a ball in a pattern), so that "placed at the goal" is never said of a pose outside them
     success_tol_m: float = 0.015
+    # and, for a goal that tilts the object over or onto its side, resting within this of the goal's way up
+    success_tilt_deg: float = 25.0
     gif_every: int = 0  # record a frame every N physics steps (0: no GIF)
     gif_size: tuple[int, int] = (160, 120)
     time_step: float = 1.0 / 240.0

@@ -39,7 +39,9 @@ from dream2real.execution.result import (
     MotionPlan,
     Outcome,
     StepFailed,
+    pose_dict,
     pose_error,
+    up_angle,
 )
 from dream2real.execution.views import overview_camera, render_rgb
 
@@ -117,6 +119,8 @@ class PickPlace:
         self.finger_target, self.finger_force = 0.0, 20.0
         self._q_cmd: np.ndarray | None = None  # the arm's last commanded joints
         self.cup_offset = self._measure_cup_offset()
+        # where every body was when the executor started (the scan's poses): goals are motions from there
+        self.scan_poses = {b: self.body_pose(b) for b in self.bodies}
 
     def _measure_cup_offset(self) -> float:
         """How far the closed fingertips reach beyond the tool point, along the tool's z (m)."""
@@ -154,7 +158,7 @@ class PickPlace:
                 trace = self.execute(choice, plan, q_home)
             timings["sim_steps"] = float(trace.sim_steps)
             measurement = self.measure(choice, trace)
-            outcome, message = measurement.verdict(cfg.success_tol_m)
+            outcome, message = measurement.verdict(cfg.success_tol_m, cfg.success_tilt_deg)
         except StepFailed as failed:
             outcome, message = failed.outcome, failed.message
             if isinstance(failed.partial, MotionPlan):
@@ -675,4 +679,22 @@ class PickPlace:
         assert trace.body is not None
         T_ach = self.body_pose(trace.body)
         dp, dr = pose_error(T_ach, choice.goal_pose)
-        return Measurement(T_ach, choice.goal_pose, dp, dr, choice.place_raise_m, other_body=trace.body != choice.body)
+        return Measurement(T_ach, choice.goal_pose, dp, dr, choice.place_raise_m, other_body=trace.body != choice.body,
+                           tilt_error_deg=up_angle(T_ach, choice.goal_pose),
+                           goal_tilt_deg=up_angle(self._pose0[trace.body], choice.goal_pose))
+
+    def measure_from_scan(self, result: ExecutionResult, G: np.ndarray) -> None:
+        """Measure an executed run that started elsewhere (after a first attempt or an intermediate pose) against
+        the goal as a motion ``G`` from where the object was at the start (its scan pose). That run's own goal
+        came from where the wrist camera saw the object, which a symmetric object can fool (a can seen end for
+        end), so only this says whether the object is where it was asked to be."""
+        body = result.object_body
+        if body is None or body not in self.scan_poses or result.outcome not in (Outcome.SUCCESS, Outcome.MISSED_GOAL):
+            return
+        T_goal, T_ach = G @ self.scan_poses[body], self.body_pose(body)
+        dp, dr = pose_error(T_ach, T_goal)
+        m = Measurement(T_ach, T_goal, dp, dr, result.place_raise_m, other_body=False,
+                        tilt_error_deg=up_angle(T_ach, T_goal), goal_tilt_deg=up_angle(self.scan_poses[body], T_goal))
+        result.outcome, result.message = m.verdict(self.cfg.success_tol_m, self.cfg.success_tilt_deg)
+        result.goal_pose, result.achieved_pose = pose_dict(T_goal), pose_dict(T_ach)
+        result.position_error_m, result.orientation_error_deg = dp, dr

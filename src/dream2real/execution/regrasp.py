@@ -186,6 +186,8 @@ def regrasp(pick: PickPlace, points: np.ndarray, normals: np.ndarray, goals: lis
             alt = pick.run(*_moved(points, normals, put), [G @ np.linalg.inv(put) for G in goals])
             if alt.outcome is not Outcome.NO_REACHABLE_GRASP:
                 result, M, step["sighted"] = alt, put, False
+        if result.executed and result.goal_index is not None:
+            pick.measure_from_scan(result, goals[result.goal_index])
         attempts.append(result.summary())
         if not result.executed:
             result.object_body = first.object_body  # it lies at the intermediate pose

@@ -40,6 +40,12 @@ def pose_dict(T: np.ndarray) -> dict[str, Any]:
             "quaternion": np.round(Rotation.from_matrix(T[:3, :3]).as_quat(), 6).tolist()}
 
 
+def up_angle(a: np.ndarray, b: np.ndarray) -> float:
+    """Degrees between the object's directions that point up in two poses (4x4): 0 the same way up, 180 over."""
+    ua, ub = a[:3, :3].T @ np.array([0.0, 0.0, 1.0]), b[:3, :3].T @ np.array([0.0, 0.0, 1.0])
+    return float(np.degrees(np.arccos(np.clip(ua @ ub, -1.0, 1.0))))
+
+
 def pose_error(achieved: np.ndarray, goal: np.ndarray) -> tuple[float, float]:
     """Position (m) and orientation (deg) error between two 4x4 poses."""
     dp = float(np.linalg.norm(achieved[:3, 3] - goal[:3, 3]))
@@ -124,11 +130,20 @@ class Measurement:
     orientation_error_deg: float
     place_raise_m: float  # released this far above the goal (the error is still against the goal itself)
     other_body: bool  # the cup attached to a different body than the planned one
+    # which way up: the angle between the object's directions that point up at rest and at the goal, and how far
+    # the goal tilts the object from how it stood at the start (0 for a goal that only moves or turns it)
+    tilt_error_deg: float = 0.0
+    goal_tilt_deg: float = 0.0
 
-    def verdict(self, success_tol_m: float) -> tuple[Outcome, str]:
+    def verdict(self, success_tol_m: float, tilt_tol_deg: float = 25.0) -> tuple[Outcome, str]:
         if self.position_error_m > success_tol_m:
             return Outcome.MISSED_GOAL, (f"placed {self.position_error_m * 100:.1f} cm from the goal (tolerance "
                                          f"{success_tol_m * 100:.1f} cm)")
+        # a goal that turns the object over or onto its side is met only the right way up (where it is does not
+        # say: a can upright and upside down stand on the same spot); a ball's tilt is never asked about
+        if self.goal_tilt_deg > 30.0 and self.tilt_error_deg > tilt_tol_deg:
+            return Outcome.MISSED_GOAL, (f"placed at the goal but resting {self.tilt_error_deg:.0f} deg from the "
+                                         f"goal's way up (tolerance {tilt_tol_deg:.0f} deg)")
         note = "note: the cup attached to a different body than the planned one" if self.other_body else ""
         return Outcome.SUCCESS, note or "placed at the goal"
 
