@@ -678,10 +678,8 @@ class PickPlace:
         """The pose of the body the cup held, at rest, against the goal pose."""
         assert trace.body is not None
         T_ach = self.body_pose(trace.body)
-        dp, dr = pose_error(T_ach, choice.goal_pose)
-        return Measurement(T_ach, choice.goal_pose, dp, dr, choice.place_raise_m, other_body=trace.body != choice.body,
-                           tilt_error_deg=up_angle(T_ach, choice.goal_pose),
-                           goal_tilt_deg=up_angle(self._pose0[trace.body], choice.goal_pose))
+        return _measurement(T_ach, choice.goal_pose, self._pose0[trace.body], choice.place_raise_m,
+                            other_body=trace.body != choice.body)
 
     def measure_from_scan(self, result: ExecutionResult, G: np.ndarray) -> None:
         """Measure an executed run that started elsewhere (after a first attempt or an intermediate pose) against
@@ -692,9 +690,15 @@ class PickPlace:
         if body is None or body not in self.scan_poses or result.outcome not in (Outcome.SUCCESS, Outcome.MISSED_GOAL):
             return
         T_goal, T_ach = G @ self.scan_poses[body], self.body_pose(body)
-        dp, dr = pose_error(T_ach, T_goal)
-        m = Measurement(T_ach, T_goal, dp, dr, result.place_raise_m, other_body=False,
-                        tilt_error_deg=up_angle(T_ach, T_goal), goal_tilt_deg=up_angle(self.scan_poses[body], T_goal))
+        m = _measurement(T_ach, T_goal, self.scan_poses[body], result.place_raise_m, other_body=False)
         result.outcome, result.message = m.verdict(self.cfg.success_tol_m, self.cfg.success_tilt_deg)
         result.goal_pose, result.achieved_pose = pose_dict(T_goal), pose_dict(T_ach)
-        result.position_error_m, result.orientation_error_deg = dp, dr
+        result.position_error_m, result.orientation_error_deg = m.position_error_m, m.orientation_error_deg
+
+
+def _measurement(T_ach: np.ndarray, T_goal: np.ndarray, T_start: np.ndarray, place_raise_m: float,
+                 other_body: bool) -> Measurement:
+    """The achieved pose against the goal, and how far the goal tilts the object from ``T_start``."""
+    dp, dr = pose_error(T_ach, T_goal)
+    return Measurement(T_ach, T_goal, dp, dr, place_raise_m, other_body=other_body,
+                       tilt_error_deg=up_angle(T_ach, T_goal), goal_tilt_deg=up_angle(T_start, T_goal))

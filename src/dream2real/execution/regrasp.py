@@ -97,6 +97,12 @@ def _moved(points: np.ndarray, normals: np.ndarray, M: np.ndarray) -> tuple[np.n
     return points @ M[:3, :3].T + M[:3, 3], normals @ M[:3, :3].T
 
 
+def _from(goals: list[np.ndarray], M: np.ndarray) -> list[np.ndarray]:
+    """The goals (motions from the scan pose) as motions from where ``M`` put the object."""
+    inv = np.linalg.inv(M)
+    return [G @ inv for G in goals]
+
+
 def _second_step_reachable(pick: PickPlace, body: int, M: np.ndarray, points: np.ndarray, normals: np.ndarray,
                            goals: list[np.ndarray], q_home: np.ndarray) -> bool:
     """Whether, with the object put at the intermediate pose ``M`` for the check, a grasp there reaches a goal."""
@@ -106,7 +112,7 @@ def _second_step_reachable(pick: PickPlace, body: int, M: np.ndarray, points: np
     pick.p.resetBasePositionAndOrientation(body, *pick._pos_quat(T), physicsClientId=pick.cid)
     try:
         grasps = pick.grasp_candidates(*_moved(points, normals, M))
-        pick.choose_grasp(grasps, [G @ np.linalg.inv(M) for G in goals], q_home)
+        pick.choose_grasp(grasps, _from(goals, M), q_home)
         return True
     except StepFailed:
         return False
@@ -158,12 +164,12 @@ def regrasp(pick: PickPlace, points: np.ndarray, normals: np.ndarray, goals: lis
     result: ExecutionResult | None = None
     for _ in range(max_intermediates):
         here_p, here_n = _moved(points, normals, M)
-        from_here = [G @ np.linalg.inv(M) for G in goals]
-        inter = plan_intermediate(pick, here_p, here_n, from_here, tries, budget_s - (time.perf_counter() - t0))
+        inter = plan_intermediate(pick, here_p, here_n, _from(goals, M), tries, budget_s - (time.perf_counter() - t0))
         if inter is None:
             break
         first = pick.run(here_p, here_n, [inter.motion])
-        step = {"intermediate_motion": np.round(inter.motion @ M, 6).tolist(),
+        put = inter.motion @ M  # where it was put, from its scan pose
+        step = {"intermediate_motion": np.round(put, 6).tolist(),
                 "turn_left_deg": round(inter.turn_deg, 1), "resting_probability": round(inter.probability, 3),
                 "outcome": Outcome(first.outcome).value}
         steps.append(step)
@@ -172,18 +178,17 @@ def regrasp(pick: PickPlace, points: np.ndarray, normals: np.ndarray, goals: lis
             first.message = f"regrasp: the step to an intermediate pose failed: {first.message}"
             result = first
             break
-        seen = look(inter.motion @ M)
+        seen = look(put)
         first.sighting = seen.to_dict()
         attempts.append(first.summary())
         pick.move_to(q_home)
-        put = inter.motion @ M
         # where the wrist camera sees it; if it could not, where it was put (lowered onto its own spot)
         M = seen.motion if seen.motion is not None else put
         step["sighted"] = seen.motion is not None
-        result = pick.run(*_moved(points, normals, M), [G @ np.linalg.inv(M) for G in goals])
+        result = pick.run(*_moved(points, normals, M), _from(goals, M))
         if result.outcome is Outcome.NO_REACHABLE_GRASP and seen.motion is not None:
             # a registration off by a centimetre puts every grasp beside the object: from where it was put
-            alt = pick.run(*_moved(points, normals, put), [G @ np.linalg.inv(put) for G in goals])
+            alt = pick.run(*_moved(points, normals, put), _from(goals, put))
             if alt.outcome is not Outcome.NO_REACHABLE_GRASP:
                 result, M, step["sighted"] = alt, put, False
         if result.executed and result.goal_index is not None:

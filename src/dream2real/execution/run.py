@@ -318,9 +318,8 @@ def _closed_loop(pick: PickPlace, first: ExecutionResult, scan_root: Path, inp: 
     # the object's points moved to where it is seen, and each goal as the motion from there
     again = pick.run(points @ M[:3, :3].T + M[:3, 3], normals @ M[:3, :3].T,
                      [Gk @ np.linalg.inv(M) for Gk in goals])
-    if again.executed and again.goal_index is not None:
-        pick.measure_from_scan(again, goals[again.goal_index])
     if again.executed and again.goal_index is not None:  # a last look, to report (goals[k] = goals2[k] @ M)
+        pick.measure_from_scan(again, goals[again.goal_index])
         again.sighting = look(pick, points, background_union(model, obj.id), goals[again.goal_index],
                               cfg.success_tol_m).to_dict()
         pick.move_to(q_home)

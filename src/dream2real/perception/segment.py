@@ -296,16 +296,18 @@ def _absorb(lab: np.ndarray, counts: np.ndarray, extent: dict[int, tuple[np.ndar
     bc, bt = boxes[cid], boxes[t]
     sub = lab[bc]
     own = sub == cid
-    if cid not in extent and t in extent:  # the absorbed part's box, to extend the absorber's
-        p = points[bc][own]
-        extent[cid] = (p.min(0), p.max(0)) if len(p) else None
+    part = extent.pop(cid, None)
+    if t in extent:  # the absorber's box grows by the part's (otherwise it is measured when next asked)
+        if part is None:
+            p = points[bc][own]
+            part = (p.min(0), p.max(0)) if len(p) else None
+        whole = extent[t]
+        extent[t] = part if whole is None else whole if part is None else \
+            (np.minimum(whole[0], part[0]), np.maximum(whole[1], part[1]))
     sub[own] = t
     boxes[t] = bc if bt is None else tuple(slice(min(a.start, b.start), max(a.stop, b.stop))
                                            for a, b in zip(bc, bt, strict=True))
     boxes[cid] = None
-    known, a, b = t in extent and cid in extent, extent.pop(t, None), extent.pop(cid, None)
-    if known:  # the union's box; otherwise measured when next asked
-        extent[t] = b if a is None else a if b is None else (np.minimum(a[0], b[0]), np.maximum(a[1], b[1]))
     counts[t] += counts[cid]
     counts[cid] = 0
 
