@@ -159,3 +159,85 @@ def test_between_names_the_part_it_cannot_ground():
              _obj(4, "grey long object", "long", ("grey",), 0.2, 0.6)]
     with pytest.raises(UserError, match='"book" is ambiguous'):
         parse_instruction("put the knife between the book and the cup", scene, parser="rules")
+
+
+def _dims_obj(i: int, name: str, shape: str, colours: tuple[str, ...], dims: tuple[float, float, float],
+              x: float = 0.0) -> ObjectInfo:
+    return ObjectInfo(i, name, f"a {name} on the table", (x, 0.3, 0.04), dims, shape=shape, colours=colours,
+                      extent=dims[0], label_source="basic", dims=dims)
+
+
+def test_proportions_tell_apart_what_shape_and_colour_cannot():
+    # two blue boxes of one length: the thin one is the book, the deep one the tissue box
+    boxes = [_dims_obj(1, "blue box 1", "box", ("blue",), (0.19, 0.14, 0.045)),
+             _dims_obj(2, "blue box 2", "box", ("blue",), (0.2, 0.11, 0.095), 0.3)]
+    assert _ground("the book", boxes) == [1]
+    assert _ground("the tissue box", boxes) == [2]
+    # a long red thing of a few millimetres with a wide end is the spoon, a narrow one the knife, a round
+    # handle 3 cm thick the screwdriver
+    long = [_dims_obj(1, "red long object 1", "long", ("red",), (0.175, 0.035, 0.008)),
+            _dims_obj(2, "red long object 2", "long", ("red",), (0.225, 0.021, 0.012), 0.2),
+            _dims_obj(3, "red long object 3", "long", ("red",), (0.21, 0.032, 0.03), 0.4)]
+    assert [_ground(p, long) for p in ("the spoon", "the knife", "the screwdriver")] == [[1], [2], [3]]
+    # a pear is longer than wide, an apple is not; a lemon is smaller than a rubber duck
+    fruit = [_dims_obj(1, "yellow round object 1", "round", ("yellow",), (0.094, 0.064, 0.06)),
+             _dims_obj(2, "yellow round object 2", "round", ("yellow",), (0.085, 0.08, 0.078), 0.2)]
+    assert _ground("the pear", fruit) == [1] and _ground("the apple", fruit) == [2]
+    duck = [_dims_obj(1, "yellow round object 1", "round", ("yellow",), (0.074, 0.06, 0.059)),
+            _dims_obj(2, "yellow round object 2", "round", ("yellow",), (0.094, 0.084, 0.081), 0.2)]
+    assert _ground("the lemon", duck) == [1]
+
+
+def test_proportions_do_not_decide_what_they_cannot_tell():
+    # a can and a jar of the same size: nothing measured tells them apart, so the user is asked
+    cyl = [_dims_obj(1, "red cylinder", "cylinder", ("red",), (0.11, 0.065, 0.06)),
+           _dims_obj(2, "purple cylinder", "cylinder", ("purple",), (0.118, 0.077, 0.071), 0.2)]
+    with pytest.raises(UserError, match='"the can" is ambiguous'):
+        _ground("the can", cyl)
+    # the size factor never drops below its floor: a badly measured object still fits, weakly
+    assert fit("book", "box", ("blue",), (0.3, 0.3, 0.3)) == pytest.approx(0.9 * 0.3)
+    assert fit("book", "box", ("blue",), (0.2, 0.15, 0.03)) == pytest.approx(0.9)
+    # one extent (an older objects.json): only the largest is judged
+    assert fit("book", "box", ("blue",), 0.2) == pytest.approx(0.9)
+
+
+def test_a_neutral_colour_said_is_half_met_by_its_measured_neighbour():
+    # a white box in shadow is measured grey: "the white tissue box" is the grey one, saying so
+    boxes = [_dims_obj(1, "yellow box", "box", ("yellow",), (0.2, 0.086, 0.085)),
+             _dims_obj(2, "blue box", "box", ("blue",), (0.17, 0.13, 0.09), 0.2),
+             _dims_obj(3, "grey box", "box", ("grey",), (0.2, 0.094, 0.087), 0.4)]
+    g = Grounder(boxes)
+    words = content_words(tokenize("the white tissue box"), GROUND_STOP)
+    assert g.one("the white tissue box", words).ids == [3]
+    assert any("measured on grey box" in w for w in g.one("the white tissue box", words).warnings)
+    # a colour that is no neighbour is not met at all
+    with pytest.raises(UserError, match="ambiguous"):
+        _ground("the green tissue box", boxes)
+    # a named object's colour is its name's, not a measurement: "white" does not half match "grey cup"
+    named = [ObjectInfo(1, "grey cup", "a grey cup", colours=("grey",), shape="cup", label_source="oracle"),
+             ObjectInfo(2, "blue cup", "a blue cup", colours=("blue",), shape="cup", label_source="oracle")]
+    ranked = Grounder(named).rank(content_words(tokenize("the white cup"), GROUND_STOP))
+    assert ranked[0].score == pytest.approx(ranked[1].score)
+
+
+def test_objects_json_keeps_the_principal_extents():
+    row = _dims_obj(1, "blue box", "box", ("blue",), (0.19, 0.14, 0.045)).to_dict()
+    assert objects_from_data([row])[0].dims == (0.19, 0.14, 0.045)
+    with pytest.raises(UserError, match="dims"):
+        objects_from_data([{**row, "dims": [0.1, "x", 0.2]}])
+
+
+def test_a_plural_noun_takes_every_object_that_is_one():
+    # four lemons measured a little differently (one rounder than the rest) and a rubber duck
+    lemons = [_dims_obj(i, f"yellow round object {i}", "round", ("yellow",), d, 0.1 * i)
+              for i, d in enumerate([(0.074, 0.058, 0.057), (0.07, 0.068, 0.061), (0.07, 0.061, 0.06),
+                                     (0.072, 0.057, 0.056)], start=1)]
+    duck = _dims_obj(5, "yellow round object 5", "round", ("yellow",), (0.094, 0.084, 0.081), 0.5)
+    g = Grounder([*lemons, duck])
+    assert g.group("the lemons", content_words(tokenize("the lemons"), GROUND_STOP)).ids == [1, 2, 3, 4]
+
+
+def test_a_round_cross_section_is_as_wide_both_ways():
+    # a cylinder seen from one side is measured thinner one way than the other: its diameter is the larger
+    assert fit("jar", "cylinder", ("yellow",), (0.105, 0.07, 0.035)) == pytest.approx(1.0)
+    assert fit("jar", "box", ("yellow",), (0.105, 0.07, 0.035)) < 0.2  # a box that thin is no jar

@@ -41,6 +41,12 @@ from dream2real.language.text import (
     typo_budget,
 )
 
+# Neutral colours a measurement confuses with their neighbour in brightness: a white object in shadow reads
+# grey, a grey one in bright light white, a dark grey black. A colour said whose neighbour was measured is a
+# half match for an object named by its looks (its measured colours), never for a named one.
+NEAR_NEUTRALS: dict[str, frozenset[str]] = {"white": frozenset({"grey", "silver"}),
+                                            "grey": frozenset({"white", "black", "silver"}),
+                                            "silver": frozenset({"grey", "white"}), "black": frozenset({"grey"})}
 PLACEHOLDER = re.compile(r"^@(\d+)$")  # a referring expression resolved to one object (language.referring)
 
 # Words never used to tell objects apart. Relation words go too ("the bowl on the
@@ -254,7 +260,7 @@ class Grounder:
             out = [Match(o, 1.0 if o.info.id in resolved else 0.0, 1.0, 1.0) for o in self.objects]
             return sorted(out, key=lambda m: -m.score)
         lex = lookup(words)  # an everyday noun said ("apple"), for objects named only by how they look
-        fits = [fit(lex[0], o.info.shape, o.info.colours, o.info.extent or 0.0)
+        fits = [fit(lex[0], o.info.shape, o.info.colours, o.info.dims or o.info.extent or 0.0)
                 if lex is not None and o.info.described else 0.0 for o in self.objects]
         # for an object named by its looks, a lexicon noun said decides what it is: "the metal box" is not the red
         # box because both are measured as boxes
@@ -269,14 +275,21 @@ class Grounder:
                 s, how, via = self._word_match(p, obj)
                 if lex is not None and p in lex[1] and obj.info.described:
                     s, how, via = lex_fit, "lexicon", obj.info.description
+                colour_off = p in COLOURS and bool(obj.colours) and canon_colour(p) not in obj.colours and s < 0.8
+                near = colour_off and obj.info.described and bool(NEAR_NEUTRALS.get(canon_colour(p), set())
+                                                                   & obj.colours)
+                if near:
+                    s = max(s, 0.5)  # "the white box" measured grey: half the colour, and half the penalty
                 total += s
                 if how == "lexicon" and p == lex[1][-1]:
                     notes.append(f'read "{lex[0]}" as {obj.info.name} ({via}: its shape, colour and size)')
                 elif how in ("spelling", "meaning", "compound", "synonym") and s > 0:
                     notes.append(f'read "{p}" as "{via}"' if how == "spelling"
                                  else f'matched "{p}" to "{via}" ({how})')
-                if p in COLOURS and obj.colours and canon_colour(p) not in obj.colours and s < 0.8:
-                    penalty += 0.15  # "the red ball" is not the black ball
+                elif near:
+                    notes.append(f'read "{p}" as the {"/".join(sorted(obj.colours))} measured on {obj.info.name}')
+                if colour_off:
+                    penalty += 0.075 if near else 0.15  # "the red ball" is not the black ball
                 if p.isdigit() and obj.digits and p not in obj.digits:
                     penalty += 0.3
                 if p in UPRIGHT_WORDS and obj.displaced:
@@ -301,10 +314,15 @@ class Grounder:
             hint = f" (closest: {matches[0].name})"
         return GroundingError(f'no object in the scene matches "{_clip(phrase)}"{hint}; {self.scene()}')
 
-    def ambiguous(self, phrase: str, ties: list[Match]) -> AmbiguityError:
+    def ambiguous(self, phrase: str, ties: list[Match], matches: list[Match] = ()) -> AmbiguityError:
+        """The error for a phrase that fits several objects equally; ``matches``: every match, so that those
+        nearly as good are listed too (an object measured from one side can fit its noun a little less)."""
         names = ", ".join(self.label(m.obj) for m in ties)
+        near = [m for m in matches if m not in ties and m.score >= self.min_score
+                and ties[0].score - m.score < self.close_margin]
+        also = f" (and {', '.join(self.label(m.obj) for m in near)} nearly as well)" if near else ""
         hint = " (or name the objects: dream2real name SCAN ID=NAME)" if any(m.obj.info.described for m in ties) else ""
-        return AmbiguityError(f'"{_clip(phrase)}" is ambiguous: it fits {names} equally well; '
+        return AmbiguityError(f'"{_clip(phrase)}" is ambiguous: it fits {names} equally well{also}; '
                               f"say which one{hint}; {self.scene()}")
 
     def describe(self, phrase: str, match: Match, matches: list[Match]) -> list[str]:
@@ -348,7 +366,7 @@ class Grounder:
         if len(ties) > 1:
             displaced = [m for m in ties if m.obj.displaced]
             if not (prefer_displaced and len(displaced) == 1):
-                raise self.ambiguous(phrase, ties)
+                raise self.ambiguous(phrase, ties, matches)
             choice = displaced[0]
             warnings.append(f'"{phrase}" fits {", ".join(m.name for m in ties)}; chose {choice.name} '
                             "because its description says it is out of place")
@@ -371,7 +389,13 @@ class Grounder:
         matches = [m for m in self.rank(words) if m.id not in exclude]
         if not matches or matches[0].score < self.min_score:
             raise self.not_found(phrase, matches)
-        members = [m for m in self.ties(matches) if m.score >= self.min_score]
+        if matches[0].obj.info.described and lookup(words) is not None:
+            # "the lemons" through the lexicon: every object that is one, though each is measured a little
+            # differently (one lemon rounder than the next), not only those that fit exactly as well as the best
+            members = [m for m in matches if matches[0].score - m.score < self.close_margin
+                       and m.score >= self.min_score]
+        else:
+            members = [m for m in self.ties(matches) if m.score >= self.min_score]
         warnings = []
         if members[0].score < self.weak_score:
             warnings.append(f'weak match: "{phrase}" -> {", ".join(m.name for m in members)} '

@@ -35,6 +35,8 @@ class ObjectInfo:
     # the levels of the whole piece of furniture those levels belong to, where it has more (a piece of a
     # shelf named as "the shelf"); same form
     furniture_levels: tuple[tuple[float, bool, tuple[float, float, float, float]], ...] = ()
+    # extents along its principal axes, largest first (metres): its size whichever way it lies
+    dims: tuple[float, float, float] | None = None
 
     @property
     def described(self) -> bool:
@@ -57,6 +59,7 @@ class ObjectInfo:
                                          for z, c, b in self.furniture_levels]} if self.furniture_levels else {}),
                 **({"shape": self.shape, "colours": list(self.colours), "extent": self.extent}
                    if self.shape is not None else {}),
+                **({"dims": list(self.dims)} if self.dims is not None else {}),
                 **({"label_source": self.label_source} if self.label_source else {})}
 
 
@@ -133,7 +136,7 @@ def objects_from_data(data: Any, where: str = "objects") -> list[ObjectInfo]:
                               _vec3(entry.get("size"), f"{at} size"), _levels(entry.get("levels"), at),
                               _float(entry.get("base"), f"{at} base"), shape, tuple(colours),
                               _float(entry.get("extent"), f"{at} extent"), str(source),
-                              _levels(entry.get("furniture_levels"), at)))
+                              _levels(entry.get("furniture_levels"), at), _vec3(entry.get("dims"), f"{at} dims")))
     names = [o.name.lower() for o in out]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:

@@ -200,6 +200,8 @@ class ObjectModel:
         if desc:  # what perception measured (perception/describe.py): what the lexicon grounds nouns against
             out.update({"shape": desc["shape"], "colours": list(desc["colours"]), "extent": max(desc["size"]),
                         "place": desc.get("place", "")})
+            if len(desc["size"]) == 3:  # principal extents, largest first: the lexicon reads proportions
+                out["dims"] = [round(float(v), 4) for v in desc["size"]]
         return out
 
     # ------------------------------------------------------------- persistence
