@@ -241,3 +241,33 @@ def test_a_round_cross_section_is_as_wide_both_ways():
     # a cylinder seen from one side is measured thinner one way than the other: its diameter is the larger
     assert fit("jar", "cylinder", ("yellow",), (0.105, 0.07, 0.035)) == pytest.approx(1.0)
     assert fit("jar", "box", ("yellow",), (0.105, 0.07, 0.035)) < 0.2  # a box that thin is no jar
+
+
+def test_two_nouns_name_two_objects_even_where_one_fits_both():
+    # the lying bottle, measured only as an "object", fits "plant" better than the plant measured round; but
+    # "the bottle" and "the plant" are two things, so the plant is grounded among the others
+    scene = [_dims_obj(1, "green and white object", "object", ("green", "white"), (0.151, 0.062, 0.06)),
+             _dims_obj(2, "brown and green round object", "round", ("brown", "green"), (0.135, 0.104, 0.086), 0.3),
+             _dims_obj(3, "red object", "object", ("red",), (0.184, 0.149, 0.062), 0.5)]
+    scene[0] = ObjectInfo(1, scene[0].name, "a medium-sized green and white object lying on its side on the table",
+                          scene[0].centroid, scene[0].size, shape="object", colours=("green", "white"),
+                          extent=0.151, label_source="basic", dims=(0.151, 0.062, 0.06))
+    task = parse_instruction("stand the bottle upright near the plant", scene, parser="rules")
+    assert task.movable == 1 and task.relation.references == [2]
+    assert any("that is the bottle to move" in w for w in task.warnings)
+    # one phrase naming one object twice is still refused
+    with pytest.raises(UserError, match="both the object to move and where it should go"):
+        parse_instruction("put the green and white object near the green and white object", scene, parser="rules")
+
+
+def test_a_lying_object_said_is_not_a_standing_one():
+    # three standing bottles fit "bottle" better than the lying one measured only as an object, but "the
+    # lying bottle" is the lying one
+    scene = [_dims_obj(i, f"green necked cylinder {i}", "necked", ("green",), (0.153, 0.057, 0.05), 0.1 * i)
+             for i in (1, 2, 3)]
+    scene.append(ObjectInfo(4, "green and white object", "a medium-sized green and white object lying on its side",
+                            (0.5, 0.3, 0.03), (0.16, 0.075, 0.06), shape="object", colours=("green", "white"),
+                            extent=0.16, label_source="basic", dims=(0.16, 0.075, 0.06)))
+    assert _ground("the lying bottle", scene) == [4]
+    with pytest.raises(UserError, match="ambiguous"):
+        _ground("the standing bottle", scene)  # three stand: which one

@@ -27,6 +27,7 @@ from dream2real.language.text import (
     COLOURS,
     DISPLACED_WORDS,
     GROUP_MARKERS,
+    LYING_WORDS,
     NUMBER_WORDS,
     RELATION_WORDS,
     STOPWORDS,
@@ -294,6 +295,8 @@ class Grounder:
                     penalty += 0.3
                 if p in UPRIGHT_WORDS and obj.displaced:
                     penalty += 0.2
+                if p in LYING_WORDS and not obj.displaced:
+                    penalty += 0.2  # "the lying bottle" is not a standing one
             coverage = total / len(words)
             score = coverage if headless else 0.5 * head + 0.5 * coverage
             out.append(Match(obj, max(0.0, min(1.0, score - penalty)), head, coverage, notes))
@@ -383,13 +386,15 @@ class Grounder:
         name = [w for w in obj.name_words if not w.isdigit()]
         return bool(name) and all(any(self._sim(p, w)[0] >= 0.8 for p in words) for w in name)
 
-    def group(self, phrase: str, words: list[str], exclude: set[int] = frozenset()) -> Grounded:
-        """Ground a plural phrase ("the bottles", "the red balls") to every object that fits it."""
+    def group(self, phrase: str, words: list[str], exclude: set[int] = frozenset(), wide: bool = True) -> Grounded:
+        """Ground a plural phrase ("the bottles", "the red balls") to every object that fits it; ``wide=False``:
+        only those that fit it equally (the check whether a plural said for the object to move names several:
+        "the cookies" is one packet, though a second object fits "cookie" a little less)."""
         words = [w for w in words if not w.isdigit()]  # "the 11 balls": a count, not an id
         matches = [m for m in self.rank(words) if m.id not in exclude]
         if not matches or matches[0].score < self.min_score:
             raise self.not_found(phrase, matches)
-        if matches[0].obj.info.described and lookup(words) is not None:
+        if wide and matches[0].obj.info.described and lookup(words) is not None:
             # "the lemons" through the lexicon: every object that is one, though each is measured a little
             # differently (one lemon rounder than the next), not only those that fit exactly as well as the best
             members = [m for m in matches if matches[0].score - m.score < self.close_margin

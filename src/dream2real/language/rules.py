@@ -29,6 +29,7 @@ from dream2real.language.embed import get_embedder
 from dream2real.language.errors import AmbiguityError, GroundingError, InstructionError
 from dream2real.language.goal import goal_constraints, with_names
 from dream2real.language.grounding import GROUND_STOP, Grounded, Grounder
+from dream2real.language.lexicon import lookup
 from dream2real.language.objects import ObjectInfo
 from dream2real.language.patterns import _KIND_TEXT, pattern_members
 from dream2real.language.referring import Resolver
@@ -272,8 +273,10 @@ class RulesParser:
     def _evaluate(self, sp: _Span, x: list[str], y: list[str], g: Grounder) -> _Parsed:
         movable = self._ground_movable(x, g, sp.prior)
         y, more = self._split_places(y) if sp.type not in ("between", "centre_of") else (y, [])
-        refs = self._ground_refs(y, sp, movable.ids[0], g)
-        extra = [(msp.type, self._ground_refs(my, msp, movable.ids[0], g)) for msp, my in more]
+        noun = lookup(content_words(x, GROUND_STOP | RESULTATIVE))
+        kind = noun[0] if noun is not None else None
+        refs = self._ground_refs(y, sp, movable.ids[0], g, kind)
+        extra = [(msp.type, self._ground_refs(my, msp, movable.ids[0], g, kind)) for msp, my in more]
         ref_ids: list[int] = []
         for r in refs:
             ref_ids += [i for i in r.ids if i not in ref_ids]
@@ -334,7 +337,7 @@ class RulesParser:
                         f"{g.scene()}"))
         if _is_group(x, stop):
             try:
-                grp = g.group(phrase, words)
+                grp = g.group(phrase, words, wide=False)
             except GroundingError as e:
                 raise _Failure(0, prior, e) from None
             if len(grp.ids) > 1:
@@ -346,7 +349,10 @@ class RulesParser:
         except GroundingError as e:
             raise _Failure(0, prior, e) from None
 
-    def _ground_refs(self, y: list[str], sp: _Span, movable: int, g: Grounder) -> list[Grounded]:
+    def _ground_refs(self, y: list[str], sp: _Span, movable: int, g: Grounder,
+                     movable_kind: str | None = None) -> list[Grounded]:
+        """The reference objects ``y`` names (never the movable); ``movable_kind``: the lexicon noun the movable
+        was named by, if any."""
         words = content_words(y, GROUND_STOP)
         rel_text = sp.type.replace("_", " ")
         if not words:
@@ -372,9 +378,17 @@ class RulesParser:
                 if sp.type in ("between", "centre_of") or whole < min(gr.score for gr in grounded) - 0.05:
                     return grounded
         ranked = g.rank(words)
+        other_kind = ""
         if ranked and ranked[0].id == movable and ranked[0].score >= g.weak_score:
-            raise _Failure(1, sp.prior, InstructionError(
-                f"{ranked[0].name} is both the object to move and where it should go; {g.scene()}"))
+            # an object named only by its looks may fit two nouns, but one thing is not both: "stand the bottle
+            # upright near the plant" names two things even where the lying bottle fits "plant" best
+            ref_noun = lookup(words)
+            if not (g.by_id[movable].info.described and ref_noun is not None and movable_kind is not None
+                    and ref_noun[0] != movable_kind):
+                raise _Failure(1, sp.prior, InstructionError(
+                    f"{ranked[0].name} is both the object to move and where it should go; {g.scene()}"))
+            other_kind = (f'"{_clip(phrase)}" fits {ranked[0].name} best, but that is the {movable_kind} to move: '
+                          f"grounded it among the other objects")
         inner = relation_spans(y)
         if inner and inner[0].start > 0 and not content_words(y[inner[0].start:], GROUND_STOP):
             # "the bowl on the left": no spatial disambiguation here, and say so
@@ -388,8 +402,7 @@ class RulesParser:
                 got = [g.one(phrase, words, exclude={movable})]
             if sp.type == "between" and part_error is not None and len(got[0].ids) < 2:
                 raise _Failure(1, sp.prior, part_error)  # "between A and B" where B fits nothing or several: say so
-            if note:
-                got[0].warnings.append(note)
+            got[0].warnings += [w for w in (other_kind, note) if w]
             return got
         except AmbiguityError as e:
             if sp.type == "between":  # "between the bowls": both of them

@@ -143,6 +143,10 @@ DISPLACED_WORDS = {"lying", "laying", "fallen", "fell", "toppled", "tipped", "kn
                    "horizontal", "side", "flat", "upside", "overturned", "misplaced", "stray",
                    "odd", "loose", "tumbled", "collapsed", "dropped", "prone"}
 UPRIGHT_WORDS = {"standing", "upright", "vertical", "erect", "stood"}
+# Of those, the words that say plainly how an object lies (not "side", "flat" or "odd", which also describe
+# places and shapes): said of a standing object, they contradict it.
+LYING_WORDS = {"lying", "laying", "fallen", "toppled", "tipped", "knocked", "overturned", "sideways", "horizontal",
+               "prone"}
 
 # Generic head nouns that refer back to a described object ("the red one").
 ANAPHORIC = {"one", "ones", "thing", "things", "object", "objects", "item", "items", "stuff"}
