@@ -89,3 +89,17 @@ def test_bounded_surface_distance_is_exact_within_the_band_and_far_beyond_it():
     near = full < EXACT_BAND_M
     assert near.any() and (~near).any()
     assert np.array_equal(bounded[near], full[near]) and np.all(bounded[~near] >= EXACT_BAND_M)
+
+
+def test_the_near_geometry_box_holds_every_voxel_within_the_band():
+    from scipy.spatial import cKDTree
+
+    from dream2real.perception.fusion import _centres, _near_geometry
+
+    rng = np.random.default_rng(3)
+    geo = rng.uniform([0.02, 0.03, 0.01], [0.09, 0.08, 0.05], (300, 3))
+    lo, vs, dims = np.array([-0.02, -0.01, -0.03]), 0.004, (40, 36, 30)
+    near = _near_geometry(geo, lo, vs, dims, 0.03)
+    d = cKDTree(geo).query(_centres(lo, vs, dims), k=1)[0]
+    assert near[d < 0.03].all()  # nothing within the band is left out (so the bounded queries are unchanged)
+    assert not near.all() and near.mean() < 0.9  # and it does leave out the far voxels

@@ -266,6 +266,19 @@ def _unsigned(f: Fused, pts: np.ndarray, lost: np.ndarray | None, q: np.ndarray,
     return dist
 
 
+def _near_geometry(geo: np.ndarray, lo: np.ndarray, vs: float, dims: tuple, band: float) -> np.ndarray:
+    """(X*Y*Z,) bool: voxels (centres ``lo + vs * index``) within ``band`` of some point of ``geo`` may be; the
+    others are not. Each point's nearest centre, grown by ceil(band / vs) voxels each way (a box, which holds
+    the ball): a centre outside it is at least (r + 1/2) voxels from every point along some axis."""
+    r = int(np.ceil(band / vs))
+    occ = np.zeros(dims, np.uint8)
+    if len(geo):
+        ijk = np.clip(np.rint((geo - lo) / vs).astype(np.int64), 0, np.asarray(dims) - 1)
+        occ[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = 1
+    # a box filter is separable: three 1-D maximum passes instead of one 3-D dilation
+    return ndimage.maximum_filter(occ, size=2 * r + 1, mode="constant").reshape(-1).astype(bool)
+
+
 def object_field(f: Fused, pts: np.ndarray, views: list[View], labels: list[np.ndarray], oid: int,
                  intr: Intrinsics, support: Support, cfg: PerceptionConfig,
                  lost: np.ndarray | None = None) -> VoxelField:
@@ -288,7 +301,10 @@ def object_field(f: Fused, pts: np.ndarray, views: list[View], labels: list[np.n
     occ[above] = carve(c[above], views, labels, oid, intr, tol)  # nothing below the support is the object's
     if len(views) == 1:  # one view leaves the inside of a bowl or mug behind its near wall uncarved
         occ &= ~open_interior(c, views[0], labels[0] == oid, support, vs)
-    dist = _unsigned(f, pts, lost, c, vs, EXACT_BAND_M)
+    # the bounded queries only where some geometry is within the band (the rest reads "beyond" either way)
+    near = _near_geometry(geo, lo, vs, dims, EXACT_BAND_M)
+    dist = np.full(len(c), np.inf, np.float32)
+    dist[near] = _unsigned(f, pts, lost, c[near], vs, EXACT_BAND_M)
     # exact also where the sign changes (the carved side of a surface the views did not see, often far from
     # the mesh): the zero level and every threshold near it then read what the untruncated field gave
     o3 = occ.reshape(dims)
