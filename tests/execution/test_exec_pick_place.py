@@ -182,3 +182,48 @@ def test_a_planner_for_another_hand_is_refused():
         with pytest.raises(UserError, match="--grasp-planner antipodal"):
             PickPlace(world, ExecutionConfig(hand="parallel-jaw", grasp_planner="suction")).run(
                 pts, nrm, [translation([0, 0.3, 0])])
+
+
+def _bar_after_planning(world: SimWorld, pp: PickPlace, half: list[float], centre: list[float]) -> None:
+    """A fixed bar put across the carry once it is planned: something the plan could not foresee."""
+    plan_motion = pp.plan_motion
+
+    def plan_then_bar(choice, q_home):
+        plan = plan_motion(choice, q_home)
+        p = world.p
+        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=world.client)
+        p.createMultiBody(0, shape, basePosition=centre, physicsClientId=world.client)
+        return plan
+
+    pp.plan_motion = plan_then_bar
+
+
+def test_a_carry_stopped_by_the_scene_backs_off_and_is_planned_again():
+    with SimWorld(small_scene()) as world:
+        pp = PickPlace(world, ExecutionConfig())
+        _bar_after_planning(world, pp, [0.06, 0.02, 0.02], [-0.05, -0.05, 0.16])
+        pts, nrm = observed_surface(world, "box")
+        res = pp.run(pts, nrm, [translation([-0.1, 0.3, 0.0])])
+        assert res.outcome is Outcome.SUCCESS, res.message
+        again = [p for p in res.planning if p["segment"] == "carry_again"]
+        assert again and again[0]["waypoints"] >= 2 and "stopped" in again[0]["why"]
+        assert res.position_error_m < 0.02 and at_home(world)
+
+
+def test_a_carry_that_cannot_get_past_is_reported_blocked():
+    # with no second plan allowed (no time), the object stopped on its way is released and said to be
+    with SimWorld(small_scene()) as world:
+        pp = PickPlace(world, ExecutionConfig())
+        _bar_after_planning(world, pp, [0.06, 0.02, 0.02], [-0.05, -0.05, 0.16])
+        plan = pp.plan_motion
+
+        def no_second_plan(choice, q_home):
+            out = plan(choice, q_home)
+            pp.cfg.plan_time_s = 1e-5
+            return out
+
+        pp.plan_motion = no_second_plan
+        pts, nrm = observed_surface(world, "box")
+        res = pp.run(pts, nrm, [translation([-0.1, 0.3, 0.0])])
+        assert res.outcome is Outcome.BLOCKED and "stopped by the scene" in res.message, res.message
+        assert res.executed  # it was moved and let go: where it lies is measured

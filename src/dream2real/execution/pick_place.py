@@ -436,9 +436,12 @@ class PickPlace:
         self._track_straight(choice.q_lift, choice.T_lift)
         if self._drift(held) > cfg.slip_tol:
             self._drop(held, choice, trace, q_home, "while lifting")
-        self.track(plan.lift_to_preplace.path)
+        carried = self._carry(plan.lift_to_preplace.path, held, choice, trace)
         if self._drift(held) > cfg.slip_tol:
             self._drop(held, choice, trace, q_home, "while carrying")
+        if not carried:
+            self._drop(held, choice, trace, q_home, "on its way to the goal: stopped by the scene twice",
+                       Outcome.BLOCKED)
         self._track_straight(q_place, self._place_pose_as_held(choice, held), hold_steps=120, speed=cfg.contact_speed)
         trace.lowered_m = self._lower_until_contact(choice, held)
         self.settle(held.body, seconds=1.0, every=8)  # still in the hand before it lets go
@@ -540,9 +543,46 @@ class PickPlace:
             lowered = k * cfg.lower_step
         return lowered
 
+    def _carry(self, path: list[np.ndarray], held: Held, choice: GraspChoice, trace: ExecutionTrace) -> bool:
+        """Track the planned carry. Where the arm stops short of its end, the held object met something the plan
+        did not foresee (it is held a few millimetres from where the plan assumed, the arm lags round a corner
+        under load): back along the way it came, which was free a moment ago, and plan once more with the object
+        as it is held, kept ``carry_clearance`` from the scene. False when that does not get there either."""
+        cfg = self.cfg
+        if self.track(path) <= cfg.blocked_tol:
+            return True
+        q_now = self.robot.joints()
+        # the segment it was on (nearest to where it stopped), then every waypoint back to the start
+        d = [_segment_distance(q_now, np.asarray(a, float), np.asarray(b, float)) for a, b in itertools.pairwise(path)]
+        i = int(np.argmin(d)) if d else 0
+        self.track([q_now, *[np.asarray(q, float) for q in path[i::-1]]])
+        if self._drift(held) > cfg.slip_tol:
+            return True  # knocked in the cup: the caller reports the slip
+        fingers = self.hand.opening(choice.grasp, True)
+        state = self.p.saveState(physicsClientId=self.cid)  # the planner's checks set joints and the held pose
+        t0 = time.perf_counter()
+        try:
+            pr = None
+            for margin in (-cfg.carry_clearance, 0.0):
+                pr = plan_rrt_connect(CollisionChecker(self.world, held=held, margin=margin, fingers=fingers),
+                                      self.robot.joints(), choice.q_preplace, cfg.plan_time_s)
+                if pr.path is not None:
+                    break
+        finally:
+            self.p.restoreState(state, physicsClientId=self.cid)
+            self.p.removeState(state, physicsClientId=self.cid)
+        trace.carry_again = {"segment": "carry_again", "status": pr.status if pr is not None else "failed",
+                             "time_s": round(time.perf_counter() - t0, 4),
+                             "waypoints": len(pr.path) if pr is not None and pr.path is not None else 0,
+                             "why": "the held object was stopped on the planned way; the arm backed off along it"}
+        if pr is None or pr.path is None:
+            return False
+        return self.track(pr.path, speed=0.5 * cfg.max_joint_speed) <= cfg.blocked_tol
+
     def _drop(self, held: Held, choice: GraspChoice, trace: ExecutionTrace, q_home: np.ndarray,
-              when: str) -> NoReturn:
-        """The object slipped: release it, go home, and fail with where it came to rest."""
+              when: str, outcome: Outcome = Outcome.SLIPPED) -> NoReturn:
+        """The object slipped (or could not be carried on): release it, go home, and fail with where it came to
+        rest."""
         self.hand.release(self, choice.grasp)
         trace.released = True
         self.hand.restore(self, held.body)
@@ -550,7 +590,8 @@ class PickPlace:
         self.settle(held.body)
         trace.rest_pose = self.body_pose(held.body)
         trace.sim_steps = self._steps
-        raise StepFailed(Outcome.SLIPPED, f"the object slipped in the {self.hand.what} {when}; released it", trace)
+        what = "slipped in the" if outcome == Outcome.SLIPPED else "was held by the"
+        raise StepFailed(outcome, f"the object {what} {self.hand.what} {when}; released it", trace)
 
     def _go_home(self, q_home: np.ndarray) -> str:
         """Return home if a free path exists; otherwise stay where it is (above the scene)."""
@@ -702,3 +743,10 @@ def _measurement(T_ach: np.ndarray, T_goal: np.ndarray, T_start: np.ndarray, pla
     dp, dr = pose_error(T_ach, T_goal)
     return Measurement(T_ach, T_goal, dp, dr, place_raise_m, other_body=other_body,
                        tilt_error_deg=up_angle(T_ach, T_goal), goal_tilt_deg=up_angle(T_start, T_goal))
+
+
+def _segment_distance(q: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """Largest-joint distance from ``q`` to the joint-space segment a-b."""
+    ab = b - a
+    t = float(np.clip((q - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0))
+    return float(np.abs(q - (a + t * ab)).max())

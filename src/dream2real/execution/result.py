@@ -30,6 +30,7 @@ class Outcome(str, Enum):
     NO_PLAN = "no_plan"
     NO_CONTACT = "no_contact"
     SLIPPED = "slipped"
+    BLOCKED = "blocked"  # the held object was stopped on its way, and a second way was not found
 
     def __str__(self) -> str:  # f-strings and print show "success", not "Outcome.SUCCESS", on every Python
         return self.value
@@ -118,6 +119,8 @@ class ExecutionTrace:
     final_arm: str = "home"  # "home", or "above_scene" when no free path home was found
     sim_steps: int = 0
     rest_pose: np.ndarray | None = None  # where a slipped object came to rest
+    # the carry was stopped by the scene and planned again from where the arm backed off: that plan's record
+    carry_again: dict[str, Any] | None = None
 
 
 @dataclass
@@ -187,7 +190,7 @@ class ExecutionResult:
     @property
     def executed(self) -> bool:
         """The arm moved the object and let it go (it may lie anywhere now)."""
-        return self.outcome in (Outcome.SUCCESS, Outcome.MISSED_GOAL, Outcome.SLIPPED)
+        return self.outcome in (Outcome.SUCCESS, Outcome.MISSED_GOAL, Outcome.SLIPPED, Outcome.BLOCKED)
 
     def summary(self) -> dict[str, Any]:
         return {"outcome": Outcome(self.outcome).value, "message": self.message, "goal_index": self.goal_index,
@@ -220,6 +223,8 @@ class ExecutionResult:
             res.object_body = trace.body
             res.final_arm = trace.final_arm
             res.lowered_m = round(float(trace.lowered_m), 4)
+            if trace.carry_again is not None:
+                res.planning.append(trace.carry_again)
             if trace.rest_pose is not None:
                 res.achieved_pose = pose_dict(trace.rest_pose)
         if measurement is not None:
