@@ -54,8 +54,9 @@ class ExecutionConfig:
     attach_dist: float = 0.005  # suction engages when the tip is this close to a surface
     suction_force: float = 60.0  # N; a heavier or badly held object sags / slips off
     slip_tol: float = 0.02  # held object drifting this far from the cup counts as slipped
-    # the arm stopped this far (rad, any joint) short of a carry path's end: the held object met something
-    blocked_tol: float = 0.05
+    # the arm stopped this far (rad, any joint) short of a carry path's end with the held object touching the
+    # scene: it met something (short of it with nothing touching, it only lags under the load)
+    blocked_tol: float = 0.1
     carry_clearance: float = 0.005  # m kept from the scene by the held object on a carry planned again
     max_joint_speed: float = 2.0  # rad/s while tracking a path (the Panda's limits are 2.2-2.6)
     contact_speed: float = 0.3  # rad/s for the last centimetres to a contact (grasp, place)

@@ -549,8 +549,8 @@ class PickPlace:
         under load): back along the way it came, which was free a moment ago, and plan once more with the object
         as it is held, kept ``carry_clearance`` from the scene. False when that does not get there either."""
         cfg = self.cfg
-        if self.track(path) <= cfg.blocked_tol:
-            return True
+        if self.track(path) <= cfg.blocked_tol or not self._touching(held.body):
+            return True  # there, or only lagging under the load (nothing holds the object back)
         q_now = self.robot.joints()
         # the segment it was on (nearest to where it stopped), then every waypoint back to the start
         d = [_segment_distance(q_now, np.asarray(a, float), np.asarray(b, float)) for a, b in itertools.pairwise(path)]
@@ -577,7 +577,13 @@ class PickPlace:
                              "why": "the held object was stopped on the planned way; the arm backed off along it"}
         if pr is None or pr.path is None:
             return False
-        return self.track(pr.path, speed=0.5 * cfg.max_joint_speed) <= cfg.blocked_tol
+        return self.track(pr.path, speed=0.5 * cfg.max_joint_speed) <= cfg.blocked_tol or not self._touching(held.body)
+
+    def _touching(self, body: int) -> bool:
+        """Is ``body`` in contact with anything but the robot (the held object pressed against the scene)?"""
+        self.p.performCollisionDetection(physicsClientId=self.cid)
+        return any(c[2] != self.robot.body and c[8] < 0.001
+                   for c in self.p.getContactPoints(bodyA=body, physicsClientId=self.cid))
 
     def _drop(self, held: Held, choice: GraspChoice, trace: ExecutionTrace, q_home: np.ndarray,
               when: str, outcome: Outcome = Outcome.SLIPPED) -> NoReturn:
