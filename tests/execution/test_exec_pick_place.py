@@ -112,7 +112,7 @@ def test_no_grasp_candidates():
 
 def test_outcome_is_a_str_enum_and_records_hold_the_plain_string():
     assert [o.value for o in Outcome] == ["success", "missed_goal", "no_grasp_candidates", "no_reachable_grasp",
-                                          "no_plan", "no_contact", "slipped"]
+                                          "no_plan", "no_contact", "slipped", "blocked"]
     res = ExecutionResult("no_plan", "m")  # a plain string is accepted and checked
     assert res.outcome is Outcome.NO_PLAN and res.outcome == "no_plan" and f"{res.outcome}" == "no_plan"
     d = res.to_dict()
