@@ -544,10 +544,11 @@ class PickPlace:
         return lowered
 
     def _carry(self, path: list[np.ndarray], held: Held, choice: GraspChoice, trace: ExecutionTrace) -> bool:
-        """Track the planned carry. Where the arm stops short of its end, the held object met something the plan
-        did not foresee (it is held a few millimetres from where the plan assumed, the arm lags round a corner
-        under load): back along the way it came, which was free a moment ago, and plan once more with the object
-        as it is held, kept ``carry_clearance`` from the scene. False when that does not get there either."""
+        """Track the planned carry. Where the arm stops short of its end (``blocked_tol``) with the held object
+        touching the scene, the object met something the plan did not foresee (it is held a few millimetres from
+        where the plan assumed, the arm lags round a corner under load): back along the way it came, which was
+        free a moment ago, and plan once more with the object as it is held, kept ``carry_clearance`` from the
+        scene. False when that does not get there either."""
         cfg = self.cfg
         if self.track(path) <= cfg.blocked_tol or not self._touching(held.body):
             return True  # there, or only lagging under the load (nothing holds the object back)
