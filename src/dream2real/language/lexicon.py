@@ -277,7 +277,11 @@ def size_fit(noun: str, size: float | Sequence[float], shape: str = "") -> float
     """How well measured extents fit the noun's typical size: ``size`` is the largest extent or the extents
     along the object's principal axes, largest first (metres); ``shape``: its measured shape class."""
     entry = NOUNS[noun]
-    ext = sorted((float(v) for v in size), reverse=True) if isinstance(size, Sequence) else [float(size)]
+    try:  # the extents (a tuple, a list or an array), or the largest alone
+        ext = sorted((float(v) for v in size), reverse=True)  # type: ignore[union-attr]
+    except TypeError:
+        ext = [float(size)]  # type: ignore[arg-type]
+    ext = ext or [0.0]  # nothing measured: any size
     if len(ext) >= 3 and shape in ROUND_SECTION:
         ext[2] = ext[1]  # its cross-section is round: a smaller second diameter is a side no view saw
     z = _band(ext[0], entry.extent)

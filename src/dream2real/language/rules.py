@@ -273,7 +273,7 @@ class RulesParser:
     def _evaluate(self, sp: _Span, x: list[str], y: list[str], g: Grounder) -> _Parsed:
         movable = self._ground_movable(x, g, sp.prior)
         y, more = self._split_places(y) if sp.type not in ("between", "centre_of") else (y, [])
-        noun = lookup(content_words(x, GROUND_STOP | RESULTATIVE))
+        noun = lookup(content_words(self._movable_tokens(x), GROUND_STOP | RESULTATIVE))
         kind = noun[0] if noun is not None else None
         refs = self._ground_refs(y, sp, movable.ids[0], g, kind)
         extra = [(msp.type, self._ground_refs(my, msp, movable.ids[0], g, kind)) for msp, my in more]
@@ -309,11 +309,17 @@ class RulesParser:
             places.append((kind, ids))
         return _Parsed(movable.ids[0], ref_ids, rel, score, warnings, fit, more_places=places)
 
+    @staticmethod
+    def _movable_tokens(x: list[str]) -> list[str]:
+        """The tokens naming the object to move: "move the apple from the basket": the source is not needed."""
+        for src in ("from", "out"):
+            if src in x and content_words(x[:x.index(src)], GROUND_STOP | RESULTATIVE):
+                x = x[:x.index(src)]
+        return x
+
     def _ground_movable(self, x: list[str], g: Grounder, prior: float) -> Grounded:
         stop = GROUND_STOP | RESULTATIVE
-        for src in ("from", "out"):  # "move the apple from the basket to the bowl": the source is not needed
-            if src in x and content_words(x[:x.index(src)], stop):
-                x = x[:x.index(src)]
+        x = self._movable_tokens(x)
         words = content_words(x, stop)
         if not words:
             raise _Failure(0, prior, GroundingError(f"no object to move is named; {g.scene()}"))
