@@ -42,6 +42,9 @@ from dream2real.language.text import (
     typo_budget,
 )
 
+# A colour said of an object named by its looks that was measured with other colours besides: part of it is
+# that colour, so an object measured in the said colour alone fits the phrase better.
+PART_COLOUR = 0.8
 # Neutral colours a measurement confuses with their neighbour in brightness: a white object in shadow reads
 # grey, a grey one in bright light white, a dark grey black. A colour said whose neighbour was measured is a
 # half match for an object named by its looks (its measured colours), never for a named one.
@@ -269,6 +272,7 @@ class Grounder:
                  for o, f in zip(self.objects, fits, strict=True)]
         # A phrase naming no kind of object ("the red one") is judged on its modifiers alone.
         headless = max(heads, default=0.0) < 0.5
+        said_colours = {canon_colour(w) for w in words if w in COLOURS}
         out = []
         for obj, head, lex_fit in zip(self.objects, heads, fits, strict=True):
             notes, total, penalty = [], 0.0, 0.0
@@ -281,6 +285,8 @@ class Grounder:
                                                                    & obj.colours)
                 if near:
                     s = max(s, 0.5)  # "the white box" measured grey: half the colour, and half the penalty
+                elif p in COLOURS and s >= 0.8 and obj.info.described and set(obj.info.colours) - said_colours:
+                    s = min(s, PART_COLOUR)  # "the brown bottle": not the brown and green one, if one is all brown
                 total += s
                 if how == "lexicon" and p == lex[1][-1]:
                     notes.append(f'read "{lex[0]}" as {obj.info.name} ({via}: its shape, colour and size)')

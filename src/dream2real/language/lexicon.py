@@ -227,6 +227,9 @@ NOUNS: dict[str, Noun] = {
 }
 SIZE_WIDTH = 0.35  # log-scale tolerance around a noun's size ranges
 ROUND_SECTION = frozenset({"cylinder", "necked"})  # shape classes whose cross-section is a circle
+# a single view sees about half a cylinder's depth; a section flatter than this is no circle, whatever the
+# shape class says (a book measured as a cylinder), and keeps its measured thickness
+ROUND_SECTION_MIN = 0.4
 SIZE_FLOOR = 0.3  # least size factor: a measured size can be far off (a part missed, two objects joined)
 UNKNOWN_SHAPE = 0.6  # fit of any noun to an object whose shape class is "object"
 OFF_COLOUR = 0.6  # factor for a colour the noun is not typically seen in
@@ -282,7 +285,7 @@ def size_fit(noun: str, size: float | Sequence[float], shape: str = "") -> float
     except TypeError:
         ext = [float(size)]  # type: ignore[arg-type]
     ext = ext or [0.0]  # nothing measured: any size
-    if len(ext) >= 3 and shape in ROUND_SECTION:
+    if len(ext) >= 3 and shape in ROUND_SECTION and ext[2] >= ROUND_SECTION_MIN * ext[1]:
         ext[2] = ext[1]  # its cross-section is round: a smaller second diameter is a side no view saw
     z = _band(ext[0], entry.extent)
     if len(ext) >= 3 and ext[2] > 0:
