@@ -227,3 +227,44 @@ def test_a_carry_that_cannot_get_past_is_reported_blocked():
         res = pp.run(pts, nrm, [translation([-0.1, 0.3, 0.0])])
         assert res.outcome is Outcome.BLOCKED and "stopped by the scene" in res.message, res.message
         assert res.executed  # it was moved and let go: where it lies is measured
+
+
+def test_a_grasp_without_a_motion_in_time_gives_way_to_the_next():
+    """The first grasp's motion is not found in time: the next best grasp is planned and the box still placed."""
+    from dream2real.execution.result import StepFailed
+
+    with SimWorld(small_scene()) as world:
+        pts, nrm = observed_surface(world, "box")
+        pp = PickPlace(world, ExecutionConfig())
+        plan_motion, chosen = pp.plan_motion, []
+
+        def fail_first(choice, q_home):
+            chosen.append((id(choice.grasp), choice.yaw))
+            if len(chosen) == 1:
+                raise StepFailed(Outcome.NO_PLAN, "no collision-free motion lift -> pre-place within 3.0 s (timeout)")
+            return plan_motion(choice, q_home)
+
+        pp.plan_motion = fail_first
+        res = pp.run(pts, nrm, [translation([-0.1, 0.3, 0.0])])
+        assert res.outcome is Outcome.SUCCESS, res.message
+        assert len(chosen) == 2 and chosen[0] != chosen[1]  # another grasp, not the same one again
+        assert "grasp 2, after grasp 1: no collision-free motion" in res.message
+
+
+def test_grasp_retries_are_bounded_and_say_what_each_met():
+    from dream2real.execution.result import StepFailed
+
+    with SimWorld(small_scene()) as world:
+        pts, nrm = observed_surface(world, "box")
+        pp = PickPlace(world, ExecutionConfig(grasp_retries=1))
+        calls = []
+
+        def never(choice, q_home):
+            calls.append(choice)
+            raise StepFailed(Outcome.NO_PLAN, f"no motion {len(calls)}")
+
+        pp.plan_motion = never
+        res = pp.run(pts, nrm, [translation([-0.1, 0.3, 0.0])])
+        assert res.outcome is Outcome.NO_PLAN and len(calls) == 2
+        assert res.message == "grasp 1: no motion 1; grasp 2: no motion 2"
+        assert at_home(world)

@@ -241,6 +241,19 @@ def test_a_round_cross_section_is_as_wide_both_ways():
     # a cylinder seen from one side is measured thinner one way than the other: its diameter is the larger
     assert fit("jar", "cylinder", ("yellow",), (0.105, 0.07, 0.035)) == pytest.approx(1.0)
     assert fit("jar", "box", ("yellow",), (0.105, 0.07, 0.035)) < 0.2  # a box that thin is no jar
+    # ... but a "cylinder" four times wider than thick (a book measured so) is not round, and keeps its thickness
+    assert fit("jar", "cylinder", ("yellow",), (0.197, 0.146, 0.04)) < 0.75
+
+
+def test_a_colour_said_fits_best_the_object_all_in_it():
+    bottles = [_dims_obj(1, "brown and green necked cylinder", "necked", ("brown", "green"), (0.158, 0.062, 0.06)),
+               _dims_obj(2, "brown necked cylinder", "necked", ("brown",), (0.146, 0.067, 0.056), 0.2),
+               _dims_obj(3, "brown and blue necked cylinder", "necked", ("brown", "blue"), (0.174, 0.062, 0.062), 0.4)]
+    g = Grounder(bottles)
+    got = g.one("the brown bottle", content_words(tokenize("the brown bottle"), GROUND_STOP))
+    assert got.ids == [2] and any("also fits" in w for w in got.warnings)  # chosen, the others named as rivals
+    # every colour measured said: a full match
+    assert _ground("the brown and blue bottle", bottles) == [3]
 
 
 def test_two_nouns_name_two_objects_even_where_one_fits_both():

@@ -107,6 +107,20 @@ def _f(**kw) -> dict[str, float]:
     (_f(e1=0.2, e2=0.04, e3=0.03), "long"),
     (_f(e1=0.2, e2=0.04, e3=0.03, curvature=0.15), "curved"),
     (_f(footprint_fill=0.6, prism_fill=0.5, outline=0.12), "object"),
+    # a lemon lying on its side: an elliptic outline, bulging, as thick and as tall as wide
+    (_f(e1=0.08, e2=0.059, e3=0.058, height=0.05, outline=0.09, footprint_fill=0.73, prism_fill=0.7, sloped=0.6),
+     "round"),
+    # ... but not a toy car (twice as long as wide, filling its rectangle) nor a duck (much thinner than wide)
+    (_f(e1=0.097, e2=0.047, e3=0.044, height=0.04, outline=0.19, footprint_fill=0.81, prism_fill=0.7, sloped=0.41),
+     "object"),
+    (_f(e1=0.094, e2=0.086, e3=0.06, height=0.077, outline=0.12, footprint_fill=0.7, prism_fill=0.7, sloped=0.5),
+     "object"),
+    # a book standing on its edge that the axis analysis found round: its section is no circle
+    (_f(round_axis=1.0, e1=0.197, e2=0.146, e3=0.04, height=0.197, axis_length=0.197, neck=0.94, outline=0.27,
+        footprint_fill=0.83, prism_fill=0.9), "box"),
+    # a squat can (its axis its smallest extent): the two diameters are the other two
+    (_f(round_axis=1.0, e1=0.085, e2=0.084, e3=0.04, height=0.04, axis_length=0.04, outline=0.02,
+        footprint_fill=0.78, prism_fill=0.95), "cylinder"),
     ({}, "object"),
 ])
 def test_shape_classes_from_measurements(features, shape):

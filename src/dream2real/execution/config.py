@@ -50,6 +50,9 @@ class ExecutionConfig:
     # that much; the place pose is raised in place_raise_step steps, up to this, until the held object is clear
     max_place_raise: float = 0.025
     place_raise_step: float = 0.003
+    # after a grasp whose motion was not found in time or whose cup sealed on nothing (the arm back home, the
+    # object where it was), the next best grasp is tried, at most this many times
+    grasp_retries: int = 2
     plan_time_s: float = opt(3.0, "RRT-Connect time limit per query, seconds", flag="--plan-time")
     attach_dist: float = 0.005  # suction engages when the tip is this close to a surface
     suction_force: float = 60.0  # N; a heavier or badly held object sags / slips off
@@ -73,5 +76,6 @@ class ExecutionConfig:
     def __post_init__(self) -> None:
         from dream2real.errors import UserError
 
-        if self.plan_time_s <= 0 or self.max_goals < 1 or self.max_grasps < 1:
-            raise UserError("execution plan time must be > 0 s, and max goals and max grasps >= 1")
+        if self.plan_time_s <= 0 or self.max_goals < 1 or self.max_grasps < 1 or self.grasp_retries < 0:
+            raise UserError("execution plan time must be > 0 s, max goals and max grasps >= 1, and grasp retries "
+                            ">= 0")

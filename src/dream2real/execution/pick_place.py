@@ -147,18 +147,45 @@ class PickPlace:
         plan: MotionPlan | None = None
         trace: ExecutionTrace | None = None
         measurement: Measurement | None = None
+        tried: set[tuple[int, float]] = set()  # (grasp index, yaw) of the choices given up
+        retries: list[str] = []  # why each was given up
+        last: StepFailed | None = None  # how the last grasp given up ended
         try:
             with _timed(timings, "grasp_candidates_s"):
                 grasps = self.grasp_candidates(points, normals)
-            with _timed(timings, "reachability_s"):
-                choice = self.choose_grasp(grasps, goals, q_home)
-            with _timed(timings, "planning_s"):
-                plan = self.plan_motion(choice, q_home)
-            with _timed(timings, "execution_s"):
-                trace = self.execute(choice, plan, q_home)
+            while True:
+                try:
+                    with _timed(timings, "reachability_s"):
+                        choice = self.choose_grasp(grasps, goals, q_home, exclude=frozenset(tried))
+                except StepFailed as failed:
+                    if last is None:
+                        raise
+                    # no other grasp reaches a goal: the run ends as the last grasp tried ended
+                    raise StepFailed(last.outcome, f"{'; '.join(retries)}; no other grasp reaches a goal",
+                                     last.partial) from failed
+                plan = trace = None
+                try:
+                    with _timed(timings, "planning_s"):
+                        plan = self.plan_motion(choice, q_home)
+                    with _timed(timings, "execution_s"):
+                        trace = self.execute(choice, plan, q_home)
+                    break
+                except StepFailed as failed:
+                    # no motion found in time, or a cup that sealed on nothing: the arm is home and the object
+                    # where it was, so the next best grasp is worth a try (a bounded number of times)
+                    if failed.outcome not in (Outcome.NO_PLAN, Outcome.NO_CONTACT) or len(tried) >= cfg.grasp_retries:
+                        if retries:
+                            failed.message = f"{'; '.join(retries)}; grasp {len(tried) + 1}: {failed.message}"
+                        raise
+                    last = failed
+                    tried.add((grasps.index(choice.grasp), choice.yaw))
+                    retries.append(f"grasp {len(tried)}: {failed.message}")
+                    self.robot.set_joints(q_home)
             timings["sim_steps"] = float(trace.sim_steps)
             measurement = self.measure(choice, trace)
             outcome, message = measurement.verdict(cfg.success_tol_m, cfg.success_tilt_deg)
+            if retries:
+                message = f"{message} (grasp {len(tried) + 1}, after {'; '.join(retries)})"
         except StepFailed as failed:
             outcome, message = failed.outcome, failed.message
             if isinstance(failed.partial, MotionPlan):
@@ -190,12 +217,15 @@ class PickPlace:
                                                           f"surface ({why})")
         return grasps
 
-    def choose_grasp(self, grasps: list[GraspCandidate], goals: list[np.ndarray],
-                     q_home: np.ndarray) -> GraspChoice:
-        """The grasp that reaches the best-ranked goal; the goals it cannot reach are dropped and counted."""
+    def choose_grasp(self, grasps: list[GraspCandidate], goals: list[np.ndarray], q_home: np.ndarray,
+                     exclude: frozenset[tuple[int, float]] = frozenset()) -> GraspChoice:
+        """The grasp that reaches the best-ranked goal; the goals it cannot reach are dropped and counted.
+        ``exclude``: (index in ``grasps``, yaw) of grasps already given up."""
         best: tuple[int, _GraspPlan] | None = None
         any_grasp = False
-        for g, yaw in itertools.product(grasps, self.hand.yaws(self)):
+        for (i, g), yaw in itertools.product(enumerate(grasps), self.hand.yaws(self)):
+            if (i, float(yaw)) in exclude:
+                continue
             gp = self._grasp_plan(g, float(yaw), q_home)
             if gp is None:
                 continue

@@ -43,8 +43,9 @@ from dream2real.language.text import (
 )
 
 # A colour said of an object named by its looks that was measured with other colours besides: part of it is
-# that colour, so an object measured in the said colour alone fits the phrase better.
-PART_COLOUR = 0.8
+# that colour, so an object measured in the said colour alone fits the phrase better, by this much of its score
+# (a little more than the ambiguity margin: the one all in the colour is chosen, the other named as a rival).
+PART_COLOUR = 0.05
 # Neutral colours a measurement confuses with their neighbour in brightness: a white object in shadow reads
 # grey, a grey one in bright light white, a dark grey black. A colour said whose neighbour was measured is a
 # half match for an object named by its looks (its measured colours), never for a named one.
@@ -285,8 +286,6 @@ class Grounder:
                                                                    & obj.colours)
                 if near:
                     s = max(s, 0.5)  # "the white box" measured grey: half the colour, and half the penalty
-                elif p in COLOURS and s >= 0.8 and obj.info.described and set(obj.info.colours) - said_colours:
-                    s = min(s, PART_COLOUR)  # "the brown bottle": not the brown and green one, if one is all brown
                 total += s
                 if how == "lexicon" and p == lex[1][-1]:
                     notes.append(f'read "{lex[0]}" as {obj.info.name} ({via}: its shape, colour and size)')
@@ -297,6 +296,8 @@ class Grounder:
                     notes.append(f'read "{p}" as the {"/".join(sorted(obj.colours))} measured on {obj.info.name}')
                 if colour_off:
                     penalty += 0.075 if near else 0.15  # "the red ball" is not the black ball
+                elif p in COLOURS and s >= 0.8 and obj.info.described and set(obj.info.colours) - said_colours:
+                    penalty += PART_COLOUR  # "the brown bottle": rather the one all brown than a brown and green one
                 if p.isdigit() and obj.digits and p not in obj.digits:
                     penalty += 0.3
                 if p in UPRIGHT_WORDS and obj.displaced:

@@ -40,6 +40,8 @@ SHAPE_WORDS: dict[str, str] = {
 OPEN_SHAPES = frozenset({"bowl", "cup", "mug", "open box"})
 
 FLAT_MAX = 0.035  # metres: thinner than this (and much thinner than wide) is flat
+ROUND_SECTION_MIN = 0.4  # least ratio of a cylinder's two diameters as measured (one view sees half its depth)
+OVOID_MAX = 1.6  # most elongation of an egg-shaped solid (a lemon's is about 1.3-1.5)
 
 
 def size_word(extent: float) -> str:
@@ -275,6 +277,16 @@ def shape_features(obj: ObjectModel, base: float) -> dict[str, float]:
     return f
 
 
+def _round_section(f: dict[str, float]) -> bool:
+    """Whether the cross-section across the round axis can be a circle: of the two extents other than the one
+    along the axis, the smaller is at least ``ROUND_SECTION_MIN`` of the larger (a single view sees about half
+    a cylinder's depth; a book standing on its edge is no cylinder, whatever its axis analysis found)."""
+    ext = sorted((f["e1"], f["e2"], f["e3"]), reverse=True)
+    along = f.get("axis_length", ext[0])
+    ext.pop(min(range(3), key=lambda i: abs(ext[i] - along)))
+    return ext[1] >= ROUND_SECTION_MIN * ext[0]
+
+
 def classify(f: dict[str, float]) -> str:
     """The shape class of the measurements ``f`` (see the module's docstring)."""
     if not f:
@@ -298,8 +310,14 @@ def classify(f: dict[str, float]) -> str:
         return "curved" if f["curvature"] > 0.08 else "long"
     # a ball: round seen from above, as tall as wide, its solid bulging (it fills 2/3 of its prism, not all) and
     # its surface facing every way (a can's faces up or sideways)
-    ball = round_outline and f["prism_fill"] < 0.8 and f["height"] > 0.6 * e1 and f["sloped"] > 0.3
-    if f["round_axis"] > 0.5 and not ball and f["prism_fill"] >= 0.75:
+    bulging = f["prism_fill"] < 0.8 and f["sloped"] > 0.3
+    ball = round_outline and bulging and f["height"] > 0.6 * e1
+    # lying on its long side, an egg-shaped solid (a lemon, an egg, a potato) has an elliptic outline, filling
+    # its rectangle as a disc does, and a round cross-section: as tall and as thick as it is wide
+    ovoid = (bulging and f["footprint_fill"] < 0.8 and e1 <= OVOID_MAX * e2 and f["height"] > 0.6 * e2
+             and e3 > 0.85 * e2)
+    ball = ball or ovoid
+    if f["round_axis"] > 0.5 and not ball and f["prism_fill"] >= 0.75 and _round_section(f):
         return "cylinder"
     if ball:
         return "round"
