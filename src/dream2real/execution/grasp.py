@@ -30,6 +30,8 @@ class GraspCandidate:
     scores: dict[str, float] = field(default_factory=dict)  # the terms of the quality score
     closing: np.ndarray | None = None  # (3,) unit axis the fingers close along (jaw grasps only)
     width: float | None = None  # distance between the two contacts (m; jaw grasps only)
+    # each finger's opening beyond half the width on the way in (m; jaw grasps only; None: the hand's default)
+    spread: float | None = None
 
     def tool_pose(self, yaw: float = 0.0) -> np.ndarray:
         """Tool (``panda_grasptarget``) pose at contact: z along the approach, roll ``yaw`` about it.
@@ -62,6 +64,8 @@ class GraspCandidate:
              "scores": {k: round(float(v), 4) for k, v in self.scores.items()}}
         if self.closing is not None and self.width is not None:
             d.update(closing=np.round(self.closing, 5).tolist(), width_m=round(float(self.width), 5))
+        if self.spread is not None:
+            d["spread_m"] = round(float(self.spread), 5)
         return d
 
 
@@ -190,6 +194,12 @@ class AntipodalConfig:
     top_k: int = 40
     seed: int = 0
     weights: tuple[float, float, float] = (0.3, 0.4, 0.3)  # antipodality, centre of mass, from above
+    # what the open fingers sweep about the grasp centre (the Panda's): as wide as a finger (lateral half-width),
+    # from their tips (1 cm beyond the centre) back along the approach over the finger's length, plus the hand's
+    # back-off from a support (the tool point may be set back up to 14 mm)
+    finger_half_width: float = 0.017
+    finger_reach: tuple[float, float] = (-0.05, 0.01)
+    open_margin: float = 0.012  # each finger opens this much beyond the furthest it must pass
 
 
 @GRASP_PLANNERS.register("antipodal")
@@ -201,6 +211,17 @@ class AntipodalGraspPlanner:
 
     def __init__(self, cfg: AntipodalConfig | None = None) -> None:
         self.cfg = cfg or AntipodalConfig()
+
+    def _reach(self, pts: np.ndarray, centre: np.ndarray, axis: np.ndarray, approach: np.ndarray) -> float:
+        """How far the object reaches from the grasp centre along the closing axis within the slab the open
+        fingers sweep on their way in (m). A pair of contacts near the foot of a banana is narrower than the
+        banana is higher up, where the open fingers also pass: opened only past the pair they would run into it."""
+        cfg = self.cfg
+        q = pts - centre
+        t = q @ approach
+        lateral = q @ np.cross(axis, approach)
+        band = (t >= cfg.finger_reach[0]) & (t <= cfg.finger_reach[1]) & (np.abs(lateral) <= cfg.finger_half_width)
+        return float(np.abs(q[band] @ axis).max()) if band.any() else 0.0
 
     def candidates(self, points: np.ndarray, normals: np.ndarray) -> list[GraspCandidate]:
         cfg = self.cfg
@@ -260,10 +281,15 @@ class AntipodalGraspPlanner:
             if any(np.linalg.norm(c - g.position) < cfg.nms_radius and float(ap @ g.approach) > cos_nms
                    for g in kept):
                 continue
+            width = float(w[ii[k], jj[k]])
+            reach = max(self._reach(pts, c, axis[k], ap), 0.5 * width)
+            if 2.0 * reach > cfg.max_width:
+                continue  # the object is wider than the hand opens where the fingers pass: they cannot straddle it
             kept.append(GraspCandidate(c.copy(), ap.copy(), float(q[k, a]),
                                        {"antipodal": float(anti[k]), "centre_of_mass": float(com_score[k]),
                                         "from_above": float(max(down[k, a], 0.0))},
-                                       closing=axis[k].copy(), width=float(w[ii[k], jj[k]])))
+                                       closing=axis[k].copy(), width=width,
+                                       spread=reach - 0.5 * width + cfg.open_margin))
             if len(kept) >= cfg.top_k:
                 break
         return kept

@@ -12,6 +12,7 @@ and how it lets go; :class:`~dream2real.execution.pick_place.PickPlace` does the
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
@@ -25,6 +26,7 @@ if TYPE_CHECKING:
 
 FINGER_LINKS = (9, 10)  # the Panda's left and right finger (closed, their tips are the suction cup)
 MAX_OPENING = 0.04  # each finger's travel (m)
+SPREAD = 0.012  # each finger's opening beyond half the grasp's width on the way in, unless the grasp sets one
 
 
 def shift(T: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -41,6 +43,10 @@ class Hand(Protocol):
 
     def opening(self, g: GraspCandidate, holding: bool) -> float:
         """Each finger's opening (m) on the way in (``holding`` False) or while holding."""
+        ...
+
+    def variants(self, g: GraspCandidate) -> list[GraspCandidate]:
+        """Ways to open for grasp ``g``, best first (the same grasp, the hand set differently)."""
         ...
 
     def tool_poses(self, pp: PickPlace, g: GraspCandidate, yaw: float) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -75,6 +81,9 @@ class SuctionHand:
 
     def opening(self, g: GraspCandidate, holding: bool) -> float:
         return 0.0
+
+    def variants(self, g: GraspCandidate) -> list[GraspCandidate]:
+        return [g]
 
     def tool_poses(self, pp: PickPlace, g: GraspCandidate, yaw: float) -> list[tuple[np.ndarray, np.ndarray]]:
         a = g.approach / np.linalg.norm(g.approach)
@@ -114,7 +123,15 @@ class ParallelJawHand:
 
     def opening(self, g: GraspCandidate, holding: bool) -> float:
         half = 0.5 * float(g.width or 0.0)
-        return max(0.0, half - 0.002) if holding else min(MAX_OPENING, half + 0.012)
+        spread = SPREAD if g.spread is None else g.spread
+        return max(0.0, half - 0.002) if holding else min(MAX_OPENING, half + spread)
+
+    def variants(self, g: GraspCandidate) -> list[GraspCandidate]:
+        # wide open first: an object's side that no view saw is often wider than perceived (a banana's far side
+        # measured 1.5 cm short), and fingers opened just past the perceived width run into it; opened only
+        # that far where the wide-open fingers would touch a neighbour
+        wide = MAX_OPENING - 0.5 * float(g.width or 0.0)
+        return [replace(g, spread=wide), g] if wide > (SPREAD if g.spread is None else g.spread) + 0.003 else [g]
 
     def tool_poses(self, pp: PickPlace, g: GraspCandidate, yaw: float) -> list[tuple[np.ndarray, np.ndarray]]:
         # the tool point (between the finger pads, 1 cm short of their tips) at the grasp centre, or backed off

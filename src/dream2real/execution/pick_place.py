@@ -178,7 +178,9 @@ class PickPlace:
                             failed.message = f"{'; '.join(retries)}; grasp {len(tried) + 1}: {failed.message}"
                         raise
                     last = failed
-                    tried.add((grasps.index(choice.grasp), choice.yaw))
+                    # (the choice's grasp may be a variant of a candidate, sharing its arrays)
+                    tried.add((next(i for i, c in enumerate(grasps) if c.position is choice.grasp.position),
+                               choice.yaw))
                     retries.append(f"grasp {len(tried)}: {failed.message}")
                     self.robot.set_joints(q_home)
             timings["sim_steps"] = float(trace.sim_steps)
@@ -292,10 +294,13 @@ class PickPlace:
         body = found[0]
         if body in (self.world._table, self.world._floor):
             return None
-        for T_grasp, T_press in self.hand.tool_poses(self, g, yaw):  # the hand's alternatives, best first
-            gp = self._grasp_plan_at(g, yaw, body, T_grasp, T_press, q_home)
-            if gp is not None:
-                return gp
+        # the hand's alternatives, best first: where it holds (its tool poses), then how it opens for that
+        for k in range(len(self.hand.tool_poses(self, g, yaw))):
+            for gv in self.hand.variants(g):
+                T_grasp, T_press = self.hand.tool_poses(self, gv, yaw)[k]
+                gp = self._grasp_plan_at(gv, yaw, body, T_grasp, T_press, q_home)
+                if gp is not None:
+                    return gp
         return None
 
     def _grasp_plan_at(self, g: GraspCandidate, yaw: float, body: int, T_grasp: np.ndarray, T_press: np.ndarray,
