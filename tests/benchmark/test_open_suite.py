@@ -37,6 +37,7 @@ def episodes(scenes) -> dict[int, list]:
 
 def test_splits_are_disjoint_and_validated() -> None:
     assert not set(SPLITS["dev"]) & set(SPLITS["test"])
+    assert not (set(SPLITS["dev"]) | set(SPLITS["test"])) & set(SPLITS["dev2"])  # every split disjoint
     assert scene_seeds("dev", 3) == [0, 1, 2]
     with pytest.raises(UserError, match="unknown split"):
         scene_seeds("train")

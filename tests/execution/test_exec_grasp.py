@@ -157,3 +157,31 @@ def test_antipodal_grasps_keep_the_palm_off_a_tall_object():
 def test_no_antipodal_grasp_on_an_object_wider_than_the_hand_opens():
     pts, nrm = box_surface(extents=(0.12, 0.12, 0.04))  # sides 12 cm apart; the top has no opposite face
     assert GRASP_PLANNERS.create("antipodal").candidates(pts, nrm) == []
+
+
+def test_the_jaw_opens_past_what_its_fingers_sweep_not_only_the_contacts():
+    """A solid standing on its narrow end (a frustum, 2.4 cm across at its foot, 5 cm at its top): contacts
+    near the foot are close together, but fingers coming from above pass the wide top on their way down."""
+    rng = np.random.default_rng(0)
+    n, h, r0, r1 = 4000, 0.04, 0.012, 0.025
+    z = rng.uniform(0, h, n)
+    ang = rng.uniform(0, 2 * np.pi, n)
+    r = r0 + (r1 - r0) * z / h
+    pts = np.stack([r * np.cos(ang), r * np.sin(ang), z], 1)
+    slope = (r1 - r0) / h
+    nrm = np.stack([np.cos(ang), np.sin(ang), np.full(n, -slope)], 1)
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    cands = GRASP_PLANNERS.create("antipodal").candidates(pts, nrm)
+    low = [g for g in cands if g.position[2] < 0.02 and g.approach[2] < -0.9]
+    assert low, "expected grasps on the narrow lower part, from above"
+    for g in low:
+        assert g.width < 2 * r1 - 0.005  # the contacts are on the narrow part ...
+        # ... but the open fingers clear the wide top they pass (its radius, and a margin)
+        assert 0.5 * g.width + g.spread >= r1 + 0.01
+    # the hand opens that far (capped at its travel), and first tries wide open
+    from dream2real.execution.hands import HANDS, MAX_OPENING
+
+    jaw = HANDS.create("parallel-jaw")
+    g = low[0]
+    assert jaw.opening(g, False) == pytest.approx(min(MAX_OPENING, 0.5 * g.width + g.spread))
+    assert jaw.variants(g)[0].spread == pytest.approx(MAX_OPENING - 0.5 * g.width) and jaw.variants(g)[-1] is g

@@ -6,7 +6,8 @@ generator's ``meta``), and returns the tasks. It is deterministic: the same spli
 files, so a built suite is reused when its files are there and were written by this version.
 
 Splits are disjoint ranges of scene seeds. Look at ``dev`` while working; run ``test`` only to
-report (docs/BENCHMARK.md).
+report (docs/BENCHMARK.md). ``dev2`` is a second working split, added in the fifteenth session: rules tuned
+on ``dev`` are first measured on it, before it is looked at, as a check that they hold for scenes not seen.
 """
 
 from __future__ import annotations
@@ -21,11 +22,11 @@ import yaml
 from dream2real.errors import UserError
 
 VERSION = 3  # bump when the generators change what they write for a seed
-SPLITS: dict[str, range] = {"dev": range(0, 35), "test": range(1000, 1035)}
+SPLITS: dict[str, range] = {"dev": range(0, 35), "test": range(1000, 1035), "dev2": range(2000, 2035)}
 
 
 def scene_seeds(split: str, limit: int | None = None) -> list[int]:
-    """The split's scene seeds; ``all`` is the full suite (dev then test), for timing it as a whole."""
+    """The split's scene seeds; ``all`` is every split (dev, test, dev2), for timing the suite as a whole."""
     if split not in SPLITS and split != "all":
         raise UserError(f"unknown split {split!r}; choose one of: {', '.join(SPLITS)}, all")
     seeds = [s for part in SPLITS.values() for s in part] if split == "all" else list(SPLITS[split])

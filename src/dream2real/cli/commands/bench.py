@@ -33,7 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="open: generated scenes and instructions across the spatial vocabulary (the default); "
                              "paper: the paper's 10 tasks (the default when --tasks names paper tasks or files)")
     parser.add_argument("--split", default="dev",
-                        help="open suite: dev (look at it while working, default), test (run only to report) or all")
+                        help="open suite: dev (look at it while working, default), dev2 (a second working split), "
+                             "test (run only to report) or all")
     parser.add_argument("--scenes", type=int, default=None, metavar="N",
                         help="open suite: only the split's first N scenes (a quick slice)")
     parser.add_argument("--sensor", default="ideal",
