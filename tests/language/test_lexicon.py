@@ -254,6 +254,11 @@ def test_a_colour_said_fits_best_the_object_all_in_it():
     assert got.ids == [2] and any("also fits" in w for w in got.warnings)  # chosen, the others named as rivals
     # every colour measured said: a full match
     assert _ground("the brown and blue bottle", bottles) == [3]
+    # a said neutral accounts for its measured neighbour: "the grey fork" is the fork measured white, not the
+    # one measured white and red
+    forks = [_dims_obj(1, "white and red long object", "long", ("white", "red"), (0.195, 0.024, 0.003)),
+             _dims_obj(2, "white long object", "long", ("white",), (0.197, 0.023, 0.003), 0.2)]
+    assert _ground("the grey fork", forks) == [2]
 
 
 def test_two_nouns_name_two_objects_even_where_one_fits_both():

@@ -274,9 +274,12 @@ class Grounder:
         # A phrase naming no kind of object ("the red one") is judged on its modifiers alone.
         headless = max(heads, default=0.0) < 0.5
         said_colours = {canon_colour(w) for w in words if w in COLOURS}
+        # the measured colours a phrase's colours account for: those said, and a said neutral's neighbours
+        accounted = said_colours.union(*(NEAR_NEUTRALS.get(c, set()) for c in said_colours))
         out = []
         for obj, head, lex_fit in zip(self.objects, heads, fits, strict=True):
             notes, total, penalty = [], 0.0, 0.0
+            met_colour = False  # a colour said that the object's measured colours meet (or nearly)
             for p in words:
                 s, how, via = self._word_match(p, obj)
                 if lex is not None and p in lex[1] and obj.info.described:
@@ -296,14 +299,16 @@ class Grounder:
                     notes.append(f'read "{p}" as the {"/".join(sorted(obj.colours))} measured on {obj.info.name}')
                 if colour_off:
                     penalty += 0.075 if near else 0.15  # "the red ball" is not the black ball
-                elif p in COLOURS and s >= 0.8 and obj.info.described and set(obj.info.colours) - said_colours:
-                    penalty += PART_COLOUR  # "the brown bottle": rather the one all brown than a brown and green one
+                if p in COLOURS and (near or not colour_off):
+                    met_colour = True
                 if p.isdigit() and obj.digits and p not in obj.digits:
                     penalty += 0.3
                 if p in UPRIGHT_WORDS and obj.displaced:
                     penalty += 0.2
                 if p in LYING_WORDS and not obj.displaced:
                     penalty += 0.2  # "the lying bottle" is not a standing one
+            if met_colour and obj.info.described and set(obj.info.colours) - accounted:
+                penalty += PART_COLOUR  # "the brown bottle": rather the one all brown than a brown and green one
             coverage = total / len(words)
             score = coverage if headless else 0.5 * head + 0.5 * coverage
             out.append(Match(obj, max(0.0, min(1.0, score - penalty)), head, coverage, notes))
