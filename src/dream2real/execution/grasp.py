@@ -200,6 +200,7 @@ class AntipodalConfig:
     finger_half_width: float = 0.017
     finger_reach: tuple[float, float] = (-0.05, 0.01)
     open_margin: float = 0.012  # each finger opens this much beyond the furthest it must pass
+    max_reach: float = 0.039  # the furthest the object may reach from the centre there (a finger travels 4 cm)
 
 
 @GRASP_PLANNERS.register("antipodal")
@@ -283,7 +284,7 @@ class AntipodalGraspPlanner:
                 continue
             width = float(w[ii[k], jj[k]])
             reach = max(self._reach(pts, c, axis[k], ap), 0.5 * width)
-            if 2.0 * reach > cfg.max_width:
+            if reach > cfg.max_reach:
                 continue  # the object is wider than the hand opens where the fingers pass: they cannot straddle it
             kept.append(GraspCandidate(c.copy(), ap.copy(), float(q[k, a]),
                                        {"antipodal": float(anti[k]), "centre_of_mass": float(com_score[k]),
