@@ -49,17 +49,26 @@ def colour_words(rgb: np.ndarray, white: float = 0.75) -> np.ndarray:
     return names.astype(str)
 
 
-def white_balance(colours: np.ndarray) -> np.ndarray:
+def white_balance(colours: np.ndarray, surfaces: list[np.ndarray] | None = None) -> np.ndarray:
     """(3,) per-channel gains that make the scene's brightest near-neutral surfaces neutral.
 
     A white-patch estimate over pixels that are close to grey (a bright red object is no measure of the light),
     refined: each round corrects by the light found and looks again, with a tighter idea of "close to grey",
     so a strongly tinted light is found too. Gains are bounded; a scene with nothing neutral keeps its colours.
+
+    ``surfaces``: the same colours by surface (the support, each object). A surface whose own near-neutral
+    pixels are clearly tinted is then left out: a pale pink box's faces pass for near grey and are the
+    brightest in the scene, and taken for the light they turn a white cup and yellow balls green. A coloured
+    light tints every surface, so it is still found on the others.
     """
     c = np.asarray(colours, np.float64).reshape(-1, 3)
     gains = np.ones(3)
     if len(c) < 100:
         return gains
+    if surfaces is not None:
+        kept = [s for s in surfaces if _surface_tint(s) < SURFACE_TINT_MAX]
+        if kept and sum(len(s) for s in kept) >= 100:
+            c = np.concatenate([np.asarray(s, np.float64).reshape(-1, 3) for s in kept])
     for limit in (0.35, 0.2, 0.12):
         cc = np.clip(c * gains, 0.0, 1.0)
         mx = cc.max(1)
@@ -70,6 +79,20 @@ def white_balance(colours: np.ndarray) -> np.ndarray:
         light = np.median(c[bright], axis=0)
         gains = np.clip(light.mean() / np.maximum(light, 1e-6), 0.7, 1.4)
     return gains
+
+
+SURFACE_TINT_MAX = 0.25  # a surface whose brightest near-grey pixels are tinted more is coloured, not lit
+
+
+def _surface_tint(colours: np.ndarray, limit: float = 0.35, min_pixels: int = 30) -> float:
+    """Saturation of a surface's brightest near-neutral pixels (their median; 0: none to judge by)."""
+    c = np.asarray(colours, np.float64).reshape(-1, 3)
+    mx = c.max(1)
+    near = (mx - c.min(1)) / np.maximum(mx, 1e-6) < limit
+    if near.sum() < min_pixels:
+        return 0.0
+    light = np.median(c[near & (mx >= np.quantile(mx[near], 0.9))], axis=0)
+    return float((light.max() - light.min()) / max(float(light.max()), 1e-6))
 
 
 def white_level(colours: np.ndarray, gains: np.ndarray) -> float:

@@ -399,7 +399,7 @@ def describe_objects(model: SceneModel) -> dict[int, Description]:
     table = support_height(model)
     every = [o.colors for o in [model.support, *model.objects] if len(o.colors)]
     allc = np.concatenate(every) if every else np.zeros((0, 3))
-    gains = white_balance(allc)
+    gains = white_balance(allc, every)
     white = white_level(allc, gains)
     out: dict[int, Description] = {}
     bases = {o.id: object_base(model, o) for o in model.objects}
