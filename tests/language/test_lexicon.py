@@ -289,3 +289,10 @@ def test_a_lying_object_said_is_not_a_standing_one():
     assert _ground("the lying bottle", scene) == [4]
     with pytest.raises(UserError, match="ambiguous"):
         _ground("the standing bottle", scene)  # three stand: which one
+
+
+def test_a_screwdriver_may_be_measured_necked():
+    # lying, its handle is a round body and its shaft a narrower end
+    tools = [_dims_obj(1, "blue necked cylinder", "necked", ("blue",), (0.233, 0.027, 0.025)),
+             _dims_obj(2, "blue cylinder", "cylinder", ("blue",), (0.121, 0.07, 0.069), 0.3)]
+    assert _ground("the blue screwdriver", tools) == [1]

@@ -39,6 +39,8 @@ _GLASS = {"cup": 1.0, "cylinder": 0.8, "mug": 0.5, "necked": 0.4}
 _OPEN_BOX = {"open box": 1.0, "bowl": 0.5, "box": 0.5, "flat": 0.4}
 _TRAY = {"flat": 1.0, "open box": 1.0, "disc": 0.6, "box": 0.5}
 _LONG = {"long": 1.0, "curved": 0.7, "flat": 0.45, "object": 0.35}
+# a handle thicker than the shaft or bristles it holds: measured lying, a round body with a narrower end
+_LONG_TOOL = {**_LONG, "necked": 0.85}
 _IRREGULAR = {"object": 1.0, "round": 0.5, "box": 0.45, "cylinder": 0.35, "long": 0.3, "curved": 0.3}
 _ANY = {s: 1.0 for s in ("round", "cylinder", "necked", "box", "flat", "disc", "long", "curved", "bowl", "cup",
                           "mug", "open box", "object")}
@@ -187,14 +189,14 @@ NOUNS: dict[str, Noun] = {
     # lying, its head widens it
     "hammer": _n({**_LONG, "object": 0.6, "flat": 0.7}, ANY_COLOUR, 0.2, 0.4,
                  w=(0.07, 0.16), t=(0.02, 0.045)),
-    "screwdriver": _n(_LONG, ANY_COLOUR, 0.12, 0.3, w=(0.018, 0.045), t=(0.018, 0.045)),  # its handle
+    "screwdriver": _n(_LONG_TOOL, ANY_COLOUR, 0.12, 0.3, w=(0.018, 0.045), t=(0.018, 0.045)),  # its handle
     "wrench": _n({**_LONG, "flat": 0.7}, ("grey", "black", "red", "blue"), 0.12, 0.35,
                  w=(0.015, 0.06), t=(0.004, 0.02)),
     "spanner": _n({**_LONG, "flat": 0.7}, ("grey", "black", "red", "blue"), 0.12, 0.35,
                   w=(0.015, 0.06), t=(0.004, 0.02)),
     "pliers": _n({**_LONG, "object": 0.6}, ANY_COLOUR, 0.12, 0.25),
     "drill": _n(_IRREGULAR, ANY_COLOUR, 0.15, 0.35),
-    "brush": _n(_LONG, ANY_COLOUR, 0.1, 0.35),
+    "brush": _n(_LONG_TOOL, ANY_COLOUR, 0.1, 0.35),
     "tool": _n({**_LONG, "object": 0.7}, ANY_COLOUR, 0.08, 0.45),
     # toys
     "ball": _n(_ROUND, ANY_COLOUR, 0.03, 0.3),
