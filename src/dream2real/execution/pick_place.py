@@ -178,9 +178,9 @@ class PickPlace:
                             failed.message = f"{'; '.join(retries)}; grasp {len(tried) + 1}: {failed.message}"
                         raise
                     last = failed
-                    # (the choice's grasp may be a variant of a candidate, sharing its arrays)
-                    tried.add((next(i for i, c in enumerate(grasps) if c.position is choice.grasp.position),
-                               choice.yaw))
+                    # (the choice's grasp may be a variant of a candidate: the same contact and approach)
+                    tried.add((next(i for i, c in enumerate(grasps) if np.array_equal(c.position, choice.grasp.position)
+                                    and np.array_equal(c.approach, choice.grasp.approach)), choice.yaw))
                     retries.append(f"grasp {len(tried)}: {failed.message}")
                     self.robot.set_joints(q_home)
             timings["sim_steps"] = float(trace.sim_steps)
