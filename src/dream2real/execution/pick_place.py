@@ -53,12 +53,13 @@ ARM_FORCES = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)  # the Panda's joint tor
 
 @contextmanager
 def _timed(timings: dict[str, float], key: str) -> Iterator[None]:
-    """Record the wall time of a step under ``key``, also when it fails (the report shows where time went)."""
+    """Add the wall time of a step to ``key``, also when it fails (the report shows where time went; a step done
+    again for another grasp counts twice)."""
     t0 = time.perf_counter()
     try:
         yield
     finally:
-        timings[key] = time.perf_counter() - t0
+        timings[key] = timings.get(key, 0.0) + time.perf_counter() - t0
 
 
 @dataclass
