@@ -249,6 +249,8 @@ def test_a_grasp_without_a_motion_in_time_gives_way_to_the_next():
         assert res.outcome is Outcome.SUCCESS, res.message
         assert len(chosen) == 2 and chosen[0] != chosen[1]  # another grasp, not the same one again
         assert "grasp 2, after grasp 1: no collision-free motion" in res.message
+        assert res.grasps_given_up == ["grasp 1: no collision-free motion lift -> pre-place within 3.0 s (timeout)"]
+        assert json.loads(json.dumps(res.to_dict()))["grasps_given_up"] == res.grasps_given_up
 
 
 def test_grasp_retries_are_bounded_and_say_what_each_met():

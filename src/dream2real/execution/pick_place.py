@@ -198,10 +198,12 @@ class PickPlace:
         timings["total_s"] = time.perf_counter() - t_all
         if cfg.gif_every:
             self._record()
-        return ExecutionResult.from_steps(
+        result = ExecutionResult.from_steps(
             outcome, message, goals_considered=len(goals), grasps_considered=len(grasps), choice=choice, plan=plan,
             trace=trace, measurement=measurement, timings={k: round(v, 4) for k, v in timings.items()},
             frames=self.frames, tool_path=self.tool_path)
+        result.grasps_given_up = retries
+        return result
 
     # ------------------------------------------------------------------ step 1: grasp choice
     def grasp_candidates(self, points: np.ndarray, normals: np.ndarray) -> list[GraspCandidate]:

@@ -186,6 +186,7 @@ class ExecutionResult:
     sighting: dict[str, Any] | None = None
     attempts: list[dict[str, Any]] = field(default_factory=list)
     regrasp: dict[str, Any] | None = None  # the intermediate pose and its step, when the goal needed a regrasp
+    grasps_given_up: list[str] = field(default_factory=list)  # each grasp tried before the last, and why it failed
 
     @property
     def executed(self) -> bool:
