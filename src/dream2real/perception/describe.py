@@ -6,8 +6,9 @@ What the fused geometry and colours show, without any learned model:
   signed-distance field: an enclosed cavity below the rim makes it an open container (a bowl when wider than
   tall, a cup, a cup with a handle when something sticks out of its round body, an open box when its
   cross-section is not round); otherwise it is flat, long (curved or straight), a cylinder (one with a neck
-  when its top end is clearly narrower), a box (its solid fills the prism over its rectangular footprint), a
-  round object (as tall as wide, bulging, its surface facing every way) or just an object;
+  when its top end is clearly narrower; its cross-section must be able to be a circle), a box (its solid fills
+  the prism over its rectangular footprint), a round object (as tall as wide, bulging, its surface facing
+  every way, or egg-shaped and lying on its long side) or just an object;
 - *colour words* (perception/colour.py): the named colours covering a fair share of its points, after a
   white balance estimated from the scene's brightest neutral surfaces (so a scene lit warm does not turn a
   white mug orange);
