@@ -121,17 +121,20 @@ class ParallelJawHand:
     def yaws(self, pp: PickPlace) -> list[float]:
         return [0.0, float(np.pi)]  # the closing axis is fixed by the grasp; the hand may be turned over
 
+    @staticmethod
+    def _spread(g: GraspCandidate) -> float:
+        return SPREAD if g.spread is None else g.spread
+
     def opening(self, g: GraspCandidate, holding: bool) -> float:
         half = 0.5 * float(g.width or 0.0)
-        spread = SPREAD if g.spread is None else g.spread
-        return max(0.0, half - 0.002) if holding else min(MAX_OPENING, half + spread)
+        return max(0.0, half - 0.002) if holding else min(MAX_OPENING, half + self._spread(g))
 
     def variants(self, g: GraspCandidate) -> list[GraspCandidate]:
         # wide open first: an object's side that no view saw is often wider than perceived (a banana's far side
         # measured 1.5 cm short), and fingers opened just past the perceived width run into it; opened only
         # that far where the wide-open fingers would touch a neighbour
         wide = MAX_OPENING - 0.5 * float(g.width or 0.0)
-        return [replace(g, spread=wide), g] if wide > (SPREAD if g.spread is None else g.spread) + 0.003 else [g]
+        return [replace(g, spread=wide), g] if wide > self._spread(g) + 0.003 else [g]
 
     def tool_poses(self, pp: PickPlace, g: GraspCandidate, yaw: float) -> list[tuple[np.ndarray, np.ndarray]]:
         # the tool point (between the finger pads, 1 cm short of their tips) at the grasp centre, or backed off

@@ -298,9 +298,8 @@ class PickPlace:
         if body in (self.world._table, self.world._floor):
             return None
         # the hand's alternatives, best first: where it holds (its tool poses), then how it opens for that
-        for k in range(len(self.hand.tool_poses(self, g, yaw))):
+        for T_grasp, T_press in self.hand.tool_poses(self, g, yaw):
             for gv in self.hand.variants(g):
-                T_grasp, T_press = self.hand.tool_poses(self, gv, yaw)[k]
                 gp = self._grasp_plan_at(gv, yaw, body, T_grasp, T_press, q_home)
                 if gp is not None:
                     return gp

@@ -230,7 +230,8 @@ NOUNS: dict[str, Noun] = {
 SIZE_WIDTH = 0.35  # log-scale tolerance around a noun's size ranges
 ROUND_SECTION = frozenset({"cylinder", "necked"})  # shape classes whose cross-section is a circle
 # a single view sees about half a cylinder's depth; a section flatter than this is no circle, whatever the
-# shape class says (a book measured as a cylinder), and keeps its measured thickness
+# shape class says (a book measured as a cylinder), and keeps its measured thickness (perception's classifier
+# holds a cylinder to the same ratio, perception/describe.py; not imported, so that grounding loads no scipy)
 ROUND_SECTION_MIN = 0.4
 SIZE_FLOOR = 0.3  # least size factor: a measured size can be far off (a part missed, two objects joined)
 UNKNOWN_SHAPE = 0.6  # fit of any noun to an object whose shape class is "object"
