@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from dream2real.perception.colour import colour_words, white_balance, white_level
-from dream2real.perception.describe import SHAPE_WORDS, Description, classify
+from dream2real.perception.describe import SHAPE_WORDS, Description, _min_rect, classify
 
 # the shopping scene's objects, by their simulator names (evaluation only: matched by position), and what their
 # fused geometry and colours must show
@@ -100,7 +100,11 @@ def _f(**kw) -> dict[str, float]:
     (_f(round_axis=1.0, e1=0.25, e2=0.07, e3=0.07, height=0.25, neck=0.5, axis_length=0.25), "necked"),
     (_f(hollow=0.7, hollow_depth=0.9, outline=0.02, footprint_fill=0.78, e1=0.16, e2=0.16, height=0.06), "bowl"),
     (_f(hollow=0.7, hollow_depth=0.9, outline=0.02, footprint_fill=0.78, e2=0.08, height=0.1), "cup"),
-    (_f(hollow=0.7, hollow_depth=0.9, outline=0.05, handle=1.0, e2=0.08, height=0.1), "mug"),
+    (_f(hollow=0.7, hollow_depth=0.9, outline=0.05, handle=1.0, e2=0.08, height=0.1, footprint_fill=0.6), "mug"),
+    # a near-square box-shaped container: its corners reach out like a handle, but its footprint fills its
+    # rectangle
+    (_f(hollow=0.68, hollow_depth=0.9, outline=0.081, handle=1.0, e1=0.14, e2=0.13, height=0.065,
+        footprint_fill=0.94, prism_fill=0.24), "open box"),
     (_f(hollow=0.7, hollow_depth=0.9, e1=0.25, e2=0.15, height=0.08), "open box"),
     (_f(e1=0.2, e2=0.15, e3=0.02, height=0.02), "flat"),
     (_f(e1=0.2, e2=0.19, e3=0.02, height=0.02, outline=0.02, footprint_fill=0.78), "disc"),
@@ -121,10 +125,22 @@ def _f(**kw) -> dict[str, float]:
     # a squat can (its axis its smallest extent): the two diameters are the other two
     (_f(round_axis=1.0, e1=0.085, e2=0.084, e3=0.04, height=0.04, axis_length=0.04, outline=0.02,
         footprint_fill=0.78, prism_fill=0.95), "cylinder"),
+    # a near-square box whose outline's circle fit is loose: it fills its prism and shows no round axis
+    (_f(e1=0.19, e2=0.17, e3=0.09, height=0.084, outline=0.047, footprint_fill=0.84, prism_fill=1.0), "box"),
     ({}, "object"),
 ])
 def test_shape_classes_from_measurements(features, shape):
     assert classify(features) == shape
+
+
+def test_smallest_rectangle_gives_a_turned_squares_sides():
+    # a 14 x 12 cm rectangle turned by 40 degrees: its principal axes would see up to its diagonal
+    t = np.deg2rad(40)
+    R = np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]])
+    g = np.stack(np.meshgrid(np.linspace(-0.07, 0.07, 30), np.linspace(-0.06, 0.06, 26)), -1).reshape(-1, 2)
+    area, long_side, short_side = _min_rect(g @ R.T)
+    assert long_side == pytest.approx(0.14, abs=1e-6) and short_side == pytest.approx(0.12, abs=1e-6)
+    assert area == pytest.approx(0.14 * 0.12, abs=1e-6)
 
 
 def test_description_round_trips_and_reads_well():

@@ -43,6 +43,7 @@ OPEN_SHAPES = frozenset({"bowl", "cup", "mug", "open box"})
 FLAT_MAX = 0.035  # metres: thinner than this (and much thinner than wide) is flat
 ROUND_SECTION_MIN = 0.4  # least ratio of a cylinder's two diameters as measured (one view sees half its depth)
 OVOID_MAX = 1.6  # most elongation of an egg-shaped solid (a lemon's is about 1.3-1.5)
+ROUND_FILL_MAX = 0.88  # a footprint filling more of its smallest rectangle than this is no disc (pi/4 ~ 0.79)
 
 
 def size_word(extent: float) -> str:
@@ -206,20 +207,23 @@ def _solid_above(obj: ObjectModel, base: float) -> np.ndarray:
     return solid
 
 
-def _min_rect(xy: np.ndarray) -> float:
-    """Area of the smallest rectangle (any rotation) around 2-D points: rotating calipers over the hull's edges."""
+def _min_rect(xy: np.ndarray) -> tuple[float, float, float]:
+    """(area, longer side, shorter side) of the smallest rectangle (any rotation) around 2-D points: rotating
+    calipers over the hull's edges."""
     from scipy.spatial import ConvexHull, QhullError
 
     try:
         hull = xy[ConvexHull(xy).vertices]
     except (QhullError, ValueError):
-        return 0.0
+        return 0.0, 0.0, 0.0
     e = np.roll(hull, -1, axis=0) - hull
     ang = np.arctan2(e[:, 1], e[:, 0])
     c, s = np.cos(ang), np.sin(ang)
     u = hull @ np.stack([c, s])  # (hull points, edges): coordinates along each edge
     v = hull @ np.stack([-s, c])
-    return float(np.min((u.max(0) - u.min(0)) * (v.max(0) - v.min(0))))
+    du, dv = u.max(0) - u.min(0), v.max(0) - v.min(0)
+    k = int(np.argmin(du * dv))
+    return float(du[k] * dv[k]), float(max(du[k], dv[k])), float(min(du[k], dv[k]))
 
 
 def _solid_fills(obj: ObjectModel, base: float) -> tuple[float, float]:
@@ -240,7 +244,7 @@ def _solid_fills(obj: ObjectModel, base: float) -> tuple[float, float]:
         return 0.0, 0.0
     ij = np.argwhere(cols).astype(np.float64)
     corners = np.concatenate([ij + d for d in ((0, 0), (0, 1), (1, 0), (1, 1))]) * vs
-    rect = _min_rect(corners)
+    rect = _min_rect(corners)[0]
     has = solid.any(2)
     top = z[solid.shape[2] - 1 - np.argmax(solid[:, :, ::-1], axis=2)][has]
     height = float(top.max() - base)
@@ -294,7 +298,7 @@ def classify(f: dict[str, float]) -> str:
         return "object"
     e1, e2, e3 = f["e1"], f["e2"], f["e3"]
     # seen from above, a disc fills pi/4 of its smallest rectangle and a box all of it
-    round_outline = f["outline"] < 0.08 and f["footprint_fill"] < 0.88
+    round_outline = f["outline"] < 0.08 and f["footprint_fill"] < ROUND_FILL_MAX
     if f["round_axis"] > 0.5 and f.get("neck", 1.0) < 0.75 and f.get("axis_length", 0.0) >= 2.0 * e3:
         return "necked"  # a bottle, standing or lying: a round body and a narrower top end
     if e1 > 3 * e2:
@@ -302,7 +306,8 @@ def classify(f: dict[str, float]) -> str:
     if e3 < FLAT_MAX and e3 < 0.3 * e2:
         return "disc" if round_outline and e2 > 0.8 * e1 else "flat"
     if f["hollow"] >= 0.15 and f["hollow_depth"] >= 0.35:
-        if round_outline or f["handle"] > 0.5:
+        # something sticking out of a footprint that fills its rectangle is a corner, not a handle
+        if round_outline or (f["handle"] > 0.5 and f["footprint_fill"] < ROUND_FILL_MAX):
             if e2 >= 1.6 * f["height"]:
                 return "bowl"
             return "mug" if f["handle"] > 0.5 else "cup"
@@ -324,6 +329,10 @@ def classify(f: dict[str, float]) -> str:
         return "round"
     # a box: its footprint fills its rectangle and its solid the prism over it (voxels round a small one's corners)
     if not round_outline and f["footprint_fill"] >= 0.78 and f["prism_fill"] >= 0.78:
+        return "box"
+    # a solid filling the prism over its footprint whose sides show no round axis is a box whose outline's
+    # circle fit came out loose (a near-square one's corners are close to a circle)
+    if f["round_axis"] < 0.5 and f["footprint_fill"] >= 0.78 and f["prism_fill"] >= 0.9:
         return "box"
     return "object"
 
