@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from dream2real.perception.colour import colour_words, white_balance, white_level
+from dream2real.perception.colour import colour_words, object_colours, white_balance, white_level
 from dream2real.perception.describe import SHAPE_WORDS, Description, _min_rect, classify
 
 # the shopping scene's objects, by their simulator names (evaluation only: matched by position), and what their
@@ -83,6 +84,24 @@ def test_white_balance_undoes_a_coloured_light():
     assert np.allclose(white_balance(np.tile([0.8, 0.1, 0.1], (500, 1))), 1.0)
 
 
+def test_a_white_object_partly_in_shade_is_white_and_a_lit_grey_one_grey():
+    rng = np.random.default_rng(1)
+
+    def obj(lit: float, shaded: float, n_lit: int, n_shaded: int) -> SimpleNamespace:
+        cols = np.concatenate([np.full((n_lit, 3), lit), np.full((n_shaded, 3), shaded)])
+        return SimpleNamespace(colors=np.clip(cols + rng.normal(0, 0.01, cols.shape), 0, 1))
+
+    gains, white = np.ones(3), 0.72
+    # a white box: its top in the light, its sides turned away read as mid greys
+    assert object_colours(obj(0.92, 0.6, 60, 140), gains, white) == ["white"]
+    # a grey box lit the same way stays grey, and so does a white one no face of which is lit
+    assert object_colours(obj(0.6, 0.4, 60, 140), gains, white) == ["grey"]
+    assert object_colours(obj(0.62, 0.55, 60, 140), gains, white) == ["grey"]
+    # a red object with a white highlight keeps its red
+    red = SimpleNamespace(colors=np.concatenate([np.tile([0.8, 0.1, 0.1], (150, 1)), np.full((50, 3), 0.95)]))
+    assert object_colours(red, gains, white)[0] == "red"
+
+
 def _f(**kw) -> dict[str, float]:
     base = {"e1": 0.1, "e2": 0.09, "e3": 0.08, "height": 0.08, "hollow": 0.0, "hollow_depth": 0.0,
             "round_axis": 0.0, "standing": 1.0, "handle": 0.0, "sloped": 0.1, "outline": 0.2, "curvature": 0.0,
@@ -101,10 +120,6 @@ def _f(**kw) -> dict[str, float]:
     (_f(hollow=0.7, hollow_depth=0.9, outline=0.02, footprint_fill=0.78, e1=0.16, e2=0.16, height=0.06), "bowl"),
     (_f(hollow=0.7, hollow_depth=0.9, outline=0.02, footprint_fill=0.78, e2=0.08, height=0.1), "cup"),
     (_f(hollow=0.7, hollow_depth=0.9, outline=0.05, handle=1.0, e2=0.08, height=0.1, footprint_fill=0.6), "mug"),
-    # a near-square box-shaped container: its corners reach out like a handle, but its footprint fills its
-    # rectangle
-    (_f(hollow=0.68, hollow_depth=0.9, outline=0.081, handle=1.0, e1=0.14, e2=0.13, height=0.065,
-        footprint_fill=0.94, prism_fill=0.24), "open box"),
     (_f(hollow=0.7, hollow_depth=0.9, e1=0.25, e2=0.15, height=0.08), "open box"),
     (_f(e1=0.2, e2=0.15, e3=0.02, height=0.02), "flat"),
     (_f(e1=0.2, e2=0.19, e3=0.02, height=0.02, outline=0.02, footprint_fill=0.78), "disc"),

@@ -21,6 +21,8 @@ _HUES = [(15, "red"), (40, "orange"), (70, "yellow"), (160, "green"), (200, "tea
 COLOUR_SHARE = 0.2  # a hue covering at least this share of an object's points is said
 NEUTRAL_SHARE = 0.3  # a neutral colour needs more (shadows and highlights are neutral too)
 NEUTRALS = frozenset({"white", "grey", "black"})
+SHADED_WHITE_SHARE = 0.7  # an object at least this neutral can be a white one partly in shade ...
+SHADED_WHITE_LIT = 1.1  # ... when its brightest tenth is this much above the scene's white level
 
 
 def colour_words(rgb: np.ndarray, white: float = 0.75) -> np.ndarray:
@@ -111,7 +113,14 @@ def object_colours(obj: ObjectModel, gains: np.ndarray, white: float = 0.75) -> 
     COLOUR_SHARE, a neutral (white, grey, black: also shadows, highlights, a rim's edge) at least NEUTRAL_SHARE."""
     if not len(obj.colors):
         return []
-    words = colour_words(np.clip(np.asarray(obj.colors, np.float64) * gains, 0.0, 1.0), white)
+    c = np.clip(np.asarray(obj.colors, np.float64) * gains, 0.0, 1.0)
+    words = colour_words(c, white)
+    # a white object's faces turned from the light read grey: an object mostly neutral whose lit tenth is as
+    # bright as the scene's whites is white throughout (a grey one's lit faces stay below them)
+    neutral = (words == "grey") | (words == "white")
+    if neutral.sum() >= 20 and neutral.mean() >= SHADED_WHITE_SHARE:
+        if np.quantile(c.max(1)[neutral], 0.9) >= SHADED_WHITE_LIT * white:
+            words = np.where(words == "grey", "white", words)
     vals, counts = np.unique(words, return_counts=True)
     order = np.argsort(-counts, kind="stable")
     share = counts[order] / counts.sum()

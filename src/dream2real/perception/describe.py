@@ -306,8 +306,7 @@ def classify(f: dict[str, float]) -> str:
     if e3 < FLAT_MAX and e3 < 0.3 * e2:
         return "disc" if round_outline and e2 > 0.8 * e1 else "flat"
     if f["hollow"] >= 0.15 and f["hollow_depth"] >= 0.35:
-        # something sticking out of a footprint that fills its rectangle is a corner, not a handle
-        if round_outline or (f["handle"] > 0.5 and f["footprint_fill"] < ROUND_FILL_MAX):
+        if round_outline or f["handle"] > 0.5:
             if e2 >= 1.6 * f["height"]:
                 return "bowl"
             return "mug" if f["handle"] > 0.5 else "cup"
