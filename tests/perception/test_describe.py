@@ -60,11 +60,12 @@ def test_colour_words_name_hues_and_neutrals():
 def test_pink_is_a_pale_red_and_brown_a_dull_dark_red_too():
     cols = np.array([[0.95, 0.55, 0.70], [0.97, 0.55, 0.62], [0.6, 0.35, 0.42],  # pinks, one in shadow
                      [0.53, 0.28, 0.21], [0.45, 0.2, 0.18],  # reddish browns (dull and dark)
-                     [0.8, 0.1, 0.1], [0.45, 0.06, 0.06], [0.85, 0.35, 0.3], [1.0, 0.6, 0.58], [0.5, 0.2, 0.65]])
+                     [0.8, 0.1, 0.1], [0.45, 0.06, 0.06], [0.85, 0.35, 0.3], [1.0, 0.6, 0.58], [0.5, 0.2, 0.65],
+                     [0.55, 0.18, 0.62]])  # a saturated purple a warm light turned a little toward red
     words = colour_words(cols, white=0.75).tolist()
     # a saturated red stays red in shadow, a light dull red is no brown, the highlight on a red is red, a purple
     # is no pink
-    assert words == ["pink", "pink", "pink", "brown", "brown", "red", "red", "red", "red", "purple"]
+    assert words == ["pink", "pink", "pink", "brown", "brown", "red", "red", "red", "red", "purple", "purple"]
 
 
 def test_white_balance_undoes_a_coloured_light():

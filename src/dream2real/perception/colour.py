@@ -17,7 +17,7 @@ if TYPE_CHECKING:
 
 # hue bins (degrees) for colour words, and the named colours' order of preference in a name
 _HUES = [(15, "red"), (40, "orange"), (70, "yellow"), (160, "green"), (200, "teal"), (255, "blue"),
-         (290, "purple"), (335, "pink"), (360, "red")]
+         (300, "purple"), (335, "pink"), (360, "red")]  # purple up to magenta (300), where red outweighs blue
 COLOUR_SHARE = 0.2  # a hue covering at least this share of an object's points is said
 NEUTRAL_SHARE = 0.3  # a neutral colour needs more (shadows and highlights are neutral too)
 NEUTRALS = frozenset({"white", "grey", "black"})
