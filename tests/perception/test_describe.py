@@ -149,14 +149,12 @@ def test_shape_classes_from_measurements(features, shape):
     assert classify(features) == shape
 
 
-def test_smallest_rectangle_gives_a_turned_squares_sides():
-    # a 14 x 12 cm rectangle turned by 40 degrees: its principal axes would see up to its diagonal
+def test_smallest_rectangle_of_a_turned_rectangle():
+    # a 14 x 12 cm rectangle turned by 40 degrees: its axis-aligned box would be far larger
     t = np.deg2rad(40)
     R = np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]])
     g = np.stack(np.meshgrid(np.linspace(-0.07, 0.07, 30), np.linspace(-0.06, 0.06, 26)), -1).reshape(-1, 2)
-    area, long_side, short_side = _min_rect(g @ R.T)
-    assert long_side == pytest.approx(0.14, abs=1e-6) and short_side == pytest.approx(0.12, abs=1e-6)
-    assert area == pytest.approx(0.14 * 0.12, abs=1e-6)
+    assert _min_rect(g @ R.T) == pytest.approx(0.14 * 0.12, abs=1e-6)
 
 
 def test_description_round_trips_and_reads_well():

@@ -207,23 +207,20 @@ def _solid_above(obj: ObjectModel, base: float) -> np.ndarray:
     return solid
 
 
-def _min_rect(xy: np.ndarray) -> tuple[float, float, float]:
-    """(area, longer side, shorter side) of the smallest rectangle (any rotation) around 2-D points: rotating
-    calipers over the hull's edges."""
+def _min_rect(xy: np.ndarray) -> float:
+    """Area of the smallest rectangle (any rotation) around 2-D points: rotating calipers over the hull's edges."""
     from scipy.spatial import ConvexHull, QhullError
 
     try:
         hull = xy[ConvexHull(xy).vertices]
     except (QhullError, ValueError):
-        return 0.0, 0.0, 0.0
+        return 0.0
     e = np.roll(hull, -1, axis=0) - hull
     ang = np.arctan2(e[:, 1], e[:, 0])
     c, s = np.cos(ang), np.sin(ang)
     u = hull @ np.stack([c, s])  # (hull points, edges): coordinates along each edge
     v = hull @ np.stack([-s, c])
-    du, dv = u.max(0) - u.min(0), v.max(0) - v.min(0)
-    k = int(np.argmin(du * dv))
-    return float(du[k] * dv[k]), float(max(du[k], dv[k])), float(min(du[k], dv[k]))
+    return float(np.min((u.max(0) - u.min(0)) * (v.max(0) - v.min(0))))
 
 
 def _solid_fills(obj: ObjectModel, base: float) -> tuple[float, float]:
@@ -244,7 +241,7 @@ def _solid_fills(obj: ObjectModel, base: float) -> tuple[float, float]:
         return 0.0, 0.0
     ij = np.argwhere(cols).astype(np.float64)
     corners = np.concatenate([ij + d for d in ((0, 0), (0, 1), (1, 0), (1, 1))]) * vs
-    rect = _min_rect(corners)[0]
+    rect = _min_rect(corners)
     has = solid.any(2)
     top = z[solid.shape[2] - 1 - np.argmax(solid[:, :, ::-1], axis=2)][has]
     height = float(top.max() - base)
