@@ -122,6 +122,11 @@ def _f(**kw) -> dict[str, float]:
     (_f(hollow=0.7, hollow_depth=0.9, outline=0.02, footprint_fill=0.78, e2=0.08, height=0.1), "cup"),
     (_f(hollow=0.7, hollow_depth=0.9, outline=0.05, handle=1.0, e2=0.08, height=0.1, footprint_fill=0.6), "mug"),
     (_f(hollow=0.7, hollow_depth=0.9, e1=0.25, e2=0.15, height=0.08), "open box"),
+    # wide and low with a handle (a basket's), its footprint filling its rectangle: square corners, no bowl
+    (_f(hollow=0.7, hollow_depth=0.9, outline=0.1, handle=1.0, e1=0.29, e2=0.17, height=0.08,
+        footprint_fill=0.94), "open box"),
+    (_f(hollow=0.7, hollow_depth=0.9, outline=0.1, handle=1.0, e1=0.19, e2=0.18, height=0.06,
+        footprint_fill=0.8), "bowl"),
     (_f(e1=0.2, e2=0.15, e3=0.02, height=0.02), "flat"),
     (_f(e1=0.2, e2=0.19, e3=0.02, height=0.02, outline=0.02, footprint_fill=0.78), "disc"),
     (_f(e1=0.2, e2=0.04, e3=0.03), "long"),

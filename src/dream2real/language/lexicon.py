@@ -72,7 +72,9 @@ def _n(shapes: dict[str, float], colours: tuple[str, ...], lo: float, hi: float,
 NOUNS: dict[str, Noun] = {
     # fruit and vegetables
     # round fruit about as long as wide (a lemon, a pear, an egg longer), in market sizes
-    "apple": _n(_ROUND_FRUIT, ("red", "green", "yellow"), 0.05, 0.11, w=(0.06, 0.1), t=(0.055, 0.1), el=(1.0, 1.25)),
+    # an apple is sold from about 6.5 cm across (the grading standards' least size); a tomato is mostly smaller
+    "apple": _n(_ROUND_FRUIT, ("red", "green", "yellow"), 0.05, 0.11, w=(0.065, 0.1), t=(0.065, 0.1),
+                el=(1.0, 1.25)),
     "orange": _n(_ROUND_FRUIT, ("orange",), 0.05, 0.11, w=(0.055, 0.1), t=(0.05, 0.1), el=(1.0, 1.2)),
     "tangerine": _n(_ROUND_FRUIT, ("orange",), 0.04, 0.09, w=(0.04, 0.08), t=(0.035, 0.075), el=(1.0, 1.25)),
     "lemon": _n(_ROUND_FRUIT, ("yellow",), 0.04, 0.1, w=(0.045, 0.07), t=(0.045, 0.07), el=(1.15, 1.6)),
@@ -118,17 +120,19 @@ NOUNS: dict[str, Noun] = {
     "cookie": _n(_BOX, ANY_COLOUR, 0.1, 0.3),  # on a table: a packet or a box of them
     "cookie box": _n(_BOX, ANY_COLOUR, 0.1, 0.3),
     "chip": _n({**_BOX, "object": 0.7}, ANY_COLOUR, 0.1, 0.35),
-    "metal box": _n({**_OPEN_BOX, "box": 1.0}, ("grey", "white", "black"), 0.08, 0.4),
+    # a tin or cash box is 5 cm deep or more; a tray, as wide, is 2-4 cm
+    "metal box": _n({**_OPEN_BOX, "box": 1.0}, ("grey", "white", "black"), 0.08, 0.4, t=(0.045, 0.3)),
     "lunch box": _n({**_BOX, "open box": 0.9}, ANY_COLOUR, 0.12, 0.3, w=(0.1, 0.22), t=(0.04, 0.12)),
     # kitchenware
     "bowl": _n(_BOWL, ANY_COLOUR, 0.08, 0.35),
     "plate": _n(_PLATE, ANY_COLOUR, 0.12, 0.35, w=(0.12, 0.35), t=(0.01, 0.045), el=(1.0, 1.3)),
     "dish": _n({**_PLATE, "bowl": 0.9}, ANY_COLOUR, 0.1, 0.4),
     "saucer": _n(_PLATE, ANY_COLOUR, 0.1, 0.2, w=(0.1, 0.2), t=(0.01, 0.035), el=(1.0, 1.3)),
-    "cup": _n(_CUP, ANY_COLOUR, 0.05, 0.14, w=(0.05, 0.11), t=(0.05, 0.11)),
+    # a cup is about as tall as wide or lower; a drinking glass mostly taller (a tumbler 1.5-2 times its width)
+    "cup": _n(_CUP, ANY_COLOUR, 0.05, 0.14, w=(0.05, 0.11), t=(0.05, 0.11), el=(1.0, 1.6)),
     # a mug's body is 8-9 cm across and about as tall; its handle adds 3-4 cm one way
     "mug": _n(_MUG, ANY_COLOUR, 0.07, 0.16, w=(0.07, 0.13), t=(0.065, 0.12), el=(1.0, 1.6)),
-    "glass": _n(_GLASS, ANY_COLOUR, 0.05, 0.2, w=(0.05, 0.1), t=(0.05, 0.1)),
+    "glass": _n(_GLASS, ANY_COLOUR, 0.05, 0.2, w=(0.05, 0.1), t=(0.05, 0.1), el=(1.5, 3.0)),
     "tumbler": _n(_GLASS, ANY_COLOUR, 0.05, 0.16, w=(0.05, 0.1), t=(0.05, 0.1)),
     "pot": _n({**_CUP, "bowl": 0.8, "cylinder": 0.7}, ANY_COLOUR, 0.12, 0.4),
     "pan": _n({**_PLATE, "bowl": 0.8, "long": 0.6}, ANY_COLOUR, 0.15, 0.5),
@@ -154,7 +158,8 @@ NOUNS: dict[str, Noun] = {
     "container": _n(_CONTAINER, ANY_COLOUR, 0.05, 0.6),
     "tub": _n({**_CONTAINER, "cylinder": 0.6}, ANY_COLOUR, 0.08, 0.4),
     # stationery and household
-    "book": _n(_FLAT_BOX, ANY_COLOUR, 0.12, 0.35, w=(0.1, 0.25), t=(0.008, 0.07)),
+    # a book's page is seldom square: 1.3-1.6 times as tall as wide (A5, a paperback, a letter-size binder)
+    "book": _n(_FLAT_BOX, ANY_COLOUR, 0.12, 0.35, w=(0.1, 0.25), t=(0.008, 0.07), el=(1.15, 2.0)),
     "notebook": _n(_FLAT_BOX, ANY_COLOUR, 0.12, 0.35, w=(0.09, 0.23), t=(0.003, 0.04)),
     "magazine": _n({"flat": 1.0, "box": 0.6}, ANY_COLOUR, 0.18, 0.35, w=(0.13, 0.25), t=(0.002, 0.02)),
     "pen": _n(_LONG, ANY_COLOUR, 0.1, 0.18, w=(0.007, 0.02), t=(0.007, 0.02)),

@@ -305,7 +305,9 @@ def classify(f: dict[str, float]) -> str:
     if f["hollow"] >= 0.15 and f["hollow_depth"] >= 0.35:
         if round_outline or f["handle"] > 0.5:
             if e2 >= 1.6 * f["height"]:
-                return "bowl"
+                # wide and low: a bowl, unless its footprint fills its rectangle (square corners: a basket
+                # or a box, whose rim or handle read as a handle)
+                return "open box" if f["footprint_fill"] >= ROUND_FILL_MAX else "bowl"
             return "mug" if f["handle"] > 0.5 else "cup"
         return "open box"
     if e1 > 2.5 * e2:
