@@ -316,6 +316,10 @@ def test_everyday_proportions_tell_a_tray_a_square_box_and_a_short_cup_apart():
     fruit = [_dims_obj(1, "red round object 1", "round", ("red",), (0.079, 0.06, 0.058)),
              _dims_obj(2, "red round object 2", "round", ("red",), (0.088, 0.085, 0.082), 0.3)]
     assert _ground("the apple", fruit) == [2]
+    # a sitting teddy bear is a round, bumpy mass; a toy car, twice as long as wide, is not one
+    toys = [_dims_obj(1, "blue object", "object", ("blue",), (0.106, 0.05, 0.042)),
+            _dims_obj(2, "brown round object", "round", ("brown",), (0.108, 0.071, 0.058), 0.3)]
+    assert _ground("the teddy bear", toys) == [2]
 
 
 def test_a_toy_robot_is_an_object_the_robot_addressed_is_not():

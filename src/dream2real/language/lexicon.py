@@ -191,8 +191,8 @@ NOUNS: dict[str, Noun] = {
                    w=(0.1, 0.2), t=(0.01, 0.05)),
     "battery": _n(_CYL, ANY_COLOUR, 0.03, 0.08, w=(0.008, 0.035), t=(0.008, 0.035)),
     # tools
-    # lying, its head widens it
-    "hammer": _n({**_LONG, "object": 0.6, "flat": 0.7}, ANY_COLOUR, 0.2, 0.4,
+    # lying, its head widens it: as often measured flat as long
+    "hammer": _n({**_LONG, "object": 0.6, "flat": 1.0}, ANY_COLOUR, 0.2, 0.4,
                  w=(0.07, 0.16), t=(0.02, 0.045)),
     "screwdriver": _n(_LONG_TOOL, ANY_COLOUR, 0.12, 0.3, w=(0.018, 0.045), t=(0.018, 0.045)),  # its handle
     "wrench": _n({**_LONG, "flat": 0.7}, ("grey", "black", "red", "blue"), 0.12, 0.35,
@@ -213,8 +213,10 @@ NOUNS: dict[str, Noun] = {
               w=(0.025, 0.1), t=(0.02, 0.09), el=(1.5, 3.0)),
     "toy robot": _n(_IRREGULAR, ANY_COLOUR, 0.06, 0.35),
     "robot": _n(_IRREGULAR, ANY_COLOUR, 0.06, 0.4),
-    "teddy bear": _n({**_IRREGULAR, "round": 0.7}, ANY_COLOUR, 0.1, 0.45),  # plush comes in every colour
-    "bear": _n({**_IRREGULAR, "round": 0.7}, ("brown", "white", "yellow", "pink"), 0.1, 0.45),
+    # plush comes in every colour; a sitting bear seen from around is a round, bumpy mass, at most about
+    # 1.8 times as long as wide (a toy car is longer)
+    "teddy bear": _n({**_IRREGULAR, "round": 0.85}, ANY_COLOUR, 0.1, 0.45, el=(1.0, 1.8)),
+    "bear": _n({**_IRREGULAR, "round": 0.85}, ("brown", "white", "yellow", "pink"), 0.1, 0.45, el=(1.0, 1.8)),
     "doll": _n(_IRREGULAR, ANY_COLOUR, 0.1, 0.45),
     "duck": _n({**_IRREGULAR, "round": 0.6}, ("yellow",), 0.04, 0.15, w=(0.05, 0.12), t=(0.05, 0.12), el=(1.0, 1.4)),
     "rubber duck": _n({**_IRREGULAR, "round": 0.6}, ("yellow",), 0.04, 0.15,
