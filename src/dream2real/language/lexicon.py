@@ -120,7 +120,7 @@ NOUNS: dict[str, Noun] = {
     "cookie": _n(_BOX, ANY_COLOUR, 0.1, 0.3),  # on a table: a packet or a box of them
     "cookie box": _n(_BOX, ANY_COLOUR, 0.1, 0.3),
     "chip": _n({**_BOX, "object": 0.7}, ANY_COLOUR, 0.1, 0.35),
-    # a tin or cash box is 5 cm deep or more; a tray, as wide, is 2-4 cm
+    # a tin or cash box is about 5 cm deep or more; a tray, as wide, is 2-4 cm
     "metal box": _n({**_OPEN_BOX, "box": 1.0}, ("grey", "white", "black"), 0.08, 0.4, t=(0.045, 0.3)),
     "lunch box": _n({**_BOX, "open box": 0.9}, ANY_COLOUR, 0.12, 0.3, w=(0.1, 0.22), t=(0.04, 0.12)),
     # kitchenware
@@ -158,7 +158,8 @@ NOUNS: dict[str, Noun] = {
     "container": _n(_CONTAINER, ANY_COLOUR, 0.05, 0.6),
     "tub": _n({**_CONTAINER, "cylinder": 0.6}, ANY_COLOUR, 0.08, 0.4),
     # stationery and household
-    # a book's page is seldom square: 1.3-1.6 times as tall as wide (A5, a paperback, a letter-size binder)
+    # a book's page is seldom square: mostly 1.3-1.6 times as tall as wide (A5, a paperback, a letter-size
+    # binder); 1.15-2 is allowed
     "book": _n(_FLAT_BOX, ANY_COLOUR, 0.12, 0.35, w=(0.1, 0.25), t=(0.008, 0.07), el=(1.15, 2.0)),
     "notebook": _n(_FLAT_BOX, ANY_COLOUR, 0.12, 0.35, w=(0.09, 0.23), t=(0.003, 0.04)),
     "magazine": _n({"flat": 1.0, "box": 0.6}, ANY_COLOUR, 0.18, 0.35, w=(0.13, 0.25), t=(0.002, 0.02)),
