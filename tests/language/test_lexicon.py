@@ -298,28 +298,27 @@ def test_a_screwdriver_may_be_measured_necked():
     assert _ground("the blue screwdriver", tools) == [1]
 
 
-def test_everyday_proportions_tell_a_tray_a_square_box_and_a_short_cup_apart():
+@pytest.mark.parametrize(("phrase", "first", "second", "expected"), [
     # a metal box is deep; a tray as wide is a few centimetres
-    open_boxes = [_dims_obj(1, "white open box 1", "open box", ("white",), (0.41, 0.3, 0.036)),
-                  _dims_obj(2, "white open box 2", "open box", ("white",), (0.19, 0.19, 0.067), 0.3)]
-    assert _ground("the metal box", open_boxes) == [2]
+    ("the metal box", ("white open box 1", "open box", ("white",), (0.41, 0.3, 0.036)),
+     ("white open box 2", "open box", ("white",), (0.19, 0.19, 0.067)), [2]),
     # a book's page is not square: a square box of the same thickness is not the book
-    boxes = [_dims_obj(1, "red box 1", "box", ("red",), (0.188, 0.188, 0.067)),
-             _dims_obj(2, "red box 2", "box", ("red",), (0.213, 0.147, 0.047), 0.3)]
-    assert _ground("the book", boxes) == [2]
+    ("the book", ("red box 1", "box", ("red",), (0.188, 0.188, 0.067)),
+     ("red box 2", "box", ("red",), (0.213, 0.147, 0.047)), [2]),
     # a drinking glass is taller than wide, a cup about as tall as wide
-    cups = [_dims_obj(1, "blue cup 1", "cup", ("blue",), (0.105, 0.08, 0.07)),
-            _dims_obj(2, "blue cup 2", "cup", ("blue",), (0.148, 0.076, 0.074), 0.3)]
-    assert _ground("the glass", cups) == [2]
-    assert _ground("the cup", cups) == [1]
+    ("the glass", ("blue cup 1", "cup", ("blue",), (0.105, 0.08, 0.07)),
+     ("blue cup 2", "cup", ("blue",), (0.148, 0.076, 0.074)), [2]),
+    ("the cup", ("blue cup 1", "cup", ("blue",), (0.105, 0.08, 0.07)),
+     ("blue cup 2", "cup", ("blue",), (0.148, 0.076, 0.074)), [1]),
     # an apple is at least about 6.5 cm across; a smaller red round thing is not one
-    fruit = [_dims_obj(1, "red round object 1", "round", ("red",), (0.079, 0.06, 0.058)),
-             _dims_obj(2, "red round object 2", "round", ("red",), (0.088, 0.085, 0.082), 0.3)]
-    assert _ground("the apple", fruit) == [2]
+    ("the apple", ("red round object 1", "round", ("red",), (0.079, 0.06, 0.058)),
+     ("red round object 2", "round", ("red",), (0.088, 0.085, 0.082)), [2]),
     # a sitting teddy bear is a round, bumpy mass; a toy car, twice as long as wide, is not one
-    toys = [_dims_obj(1, "blue object", "object", ("blue",), (0.106, 0.05, 0.042)),
-            _dims_obj(2, "brown round object", "round", ("brown",), (0.108, 0.071, 0.058), 0.3)]
-    assert _ground("the teddy bear", toys) == [2]
+    ("the teddy bear", ("blue object", "object", ("blue",), (0.106, 0.05, 0.042)),
+     ("brown round object", "round", ("brown",), (0.108, 0.071, 0.058)), [2]),
+])
+def test_everyday_proportions_tell_apart_what_shape_and_colour_cannot(phrase, first, second, expected):
+    assert _ground(phrase, [_dims_obj(1, *first), _dims_obj(2, *second, 0.3)]) == expected
 
 
 def test_a_toy_robot_is_an_object_the_robot_addressed_is_not():

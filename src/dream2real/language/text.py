@@ -418,18 +418,23 @@ def is_stop(tokens: list[str], i: int, stop: set[str] | frozenset[str]) -> bool:
     if t == "can":  # "can you ...", "can the banana go ..." ask; "the soda can", "can 1" name
         nxt = tokens[i + 1] if i + 1 < len(tokens) else ""
         return nxt in _PRONOUNS or (i == 0 and nxt in _DETERMINERS)
-    if t in STOPWORDS and i > 0 and (singular(tokens[i - 1]), t) in _compound_nouns():
+    if i > 0 and t in (heads := _compound_heads()) and singular(tokens[i - 1]) in heads[t]:
         return False  # the head of a compound noun ("toy robot"), not the word that addresses the robot
     return t in stop or t in STOPWORDS
 
 
 @lru_cache(maxsize=1)
-def _compound_nouns() -> frozenset[tuple[str, ...]]:
-    """The lexicon's two-word nouns whose second word is otherwise a function word."""
+def _compound_heads() -> dict[str, frozenset[str]]:
+    """For the lexicon's two-word nouns whose second word is otherwise a function word ("toy robot"): that
+    word -> the first words it follows."""
     from dream2real.language.lexicon import NOUNS
 
-    keys = (tuple(singular(w) for w in k.split()) for k in NOUNS)
-    return frozenset(k for k in keys if len(k) == 2 and k[1] in STOPWORDS)
+    heads: dict[str, set[str]] = {}
+    for key in NOUNS:
+        words = [singular(w) for w in key.split()]
+        if len(words) == 2 and words[1] in STOPWORDS:
+            heads.setdefault(words[1], set()).add(words[0])
+    return {h: frozenset(f) for h, f in heads.items()}
 
 
 def content_words(tokens: list[str], extra_stop: set[str] | frozenset[str] = frozenset()) -> list[str]:
