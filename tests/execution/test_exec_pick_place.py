@@ -270,3 +270,24 @@ def test_grasp_retries_are_bounded_and_say_what_each_met():
         assert res.outcome is Outcome.NO_PLAN and len(calls) == 2
         assert res.message == "grasp 1: no motion 1; grasp 2: no motion 2"
         assert at_home(world)
+
+
+def test_a_preplace_that_leaves_the_object_over_an_edge_moves_further_back():
+    # a goal on a low platform, come in to horizontally from the robot's side (as into a shelf level): 10 cm back
+    # the box still hangs just above the platform's front edge, where a carry lagging under the load catches it
+    platform = {"name": "platform", "description": "a low platform", "fixed": True,
+                "shape": {"type": "box", "extents": [0.2, 0.2, 0.04]}, "position": [0.12, 0.05]}
+    with SimWorld(small_scene(platform)) as world:
+        pp = PickPlace(world, ExecutionConfig())
+        pp._free_directions = lambda T: [np.array([-1.0, 0.0, 0.0])]  # towards the robot's base only
+        plan_motion, seen = pp.plan_motion, []
+        pp.plan_motion = lambda choice, q: (seen.append(choice), plan_motion(choice, q))[1]
+        pts, nrm = observed_surface(world, "box")
+        p0, _ = world.object_pose("box")
+        res = pp.run(pts, nrm, [translation(np.array([0.1, 0.05, 0.062]) - p0)])
+        assert res.outcome is Outcome.SUCCESS, res.message
+        back = seen[0].T_preplace[:3, 3] - seen[0].T_place[:3, 3]
+        assert back[0] < -0.149  # 15 or 20 cm back (preplace_further), not 10
+        lo, _ = world.object_aabb("platform")
+        # there the box (5 cm wide, grasped at its top's centre) is clear of the platform's front face
+        assert seen[0].T_preplace[0, 3] + 0.025 < lo[0] - 0.02

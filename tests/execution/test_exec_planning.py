@@ -68,3 +68,26 @@ def test_clear_error_without_ompl(monkeypatch, wall_world):
     monkeypatch.setitem(sys.modules, "ompl", None)
     with pytest.raises(PlannerUnavailableError, match="pip install ompl"):
         plan_rrt_connect(CollisionChecker(wall_world), Q_A, Q_B)
+
+
+@pytest.mark.parametrize(("gap", "clearance", "free"), [(0.005, 0.0, True), (0.005, 0.01, False),
+                                                        (0.02, 0.01, True)])
+def test_held_object_kept_clear_of_the_scene(wall_world, gap, clearance, free):
+    """A held object ``gap`` from the wall is a collision only when the check asks for more clearance than that
+    (contact points stop at touching; the clearance is measured with closest points)."""
+    from dream2real.execution.planning import Held
+
+    world = wall_world
+    q = np.array(PANDA_HOME)
+    box = world.objects["box"].body
+    pose0 = world.object_pose("box")
+    T_obj = np.eye(4)
+    T_obj[:3, 3] = [-0.05, 0.015 + 0.025 + gap, 0.1]  # the box's near face ``gap`` from the wall's face
+    world.robot.set_joints(q)
+    held = Held(box, np.linalg.inv(world.robot.tool_pose()) @ T_obj)
+    checker = CollisionChecker(world, held=held, held_clearance=clearance)
+    try:
+        assert CollisionChecker(world).valid(q)  # the arm itself is free here
+        assert checker.valid(q) is free
+    finally:
+        world.set_object_pose("box", *pose0)

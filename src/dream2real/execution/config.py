@@ -43,6 +43,11 @@ class ExecutionConfig:
     max_lower: float = 0.02
     lift_height: float = 0.12
     preplace_height: float = 0.10
+    # the held object at the pre-place is kept this far from the scene where a pre-place further back along the
+    # same way in (preplace_further) gives it that: 10 cm back from a goal deep in a shelf level it still hangs
+    # over the board's front edge, and the carry's joint-space line, lagging under the load, catches the edge
+    preplace_clearance: float = 0.02
+    preplace_further: tuple[float, ...] = (0.15, 0.2)
     ik_tol_m: float = 0.004
     ik_tol_deg: float = 3.0
     place_margin: float = 0.006  # penetration of the held object at the place pose tolerated (resting contact)
@@ -60,7 +65,9 @@ class ExecutionConfig:
     # the arm stopped this far (rad, any joint) short of a carry path's end with the held object touching the
     # scene: it met something (short of it with nothing touching, it only lags under the load)
     blocked_tol: float = 0.1
-    carry_clearance: float = 0.005  # m kept from the scene by the held object on a carry planned again
+    # m kept from the scene by the held object on the carry where a plan that keeps it exists (else none is
+    # kept): under the load the arm tracks the carry up to a centimetre low, onto a shelf board's front edge
+    carry_clearance: float = 0.01
     max_joint_speed: float = 2.0  # rad/s while tracking a path (the Panda's limits are 2.2-2.6)
     contact_speed: float = 0.3  # rad/s for the last centimetres to a contact (grasp, place)
     settle_s: float = 1.5

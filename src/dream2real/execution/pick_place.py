@@ -342,7 +342,7 @@ class PickPlace:
         object needs to clear the scene (None: unreachable)."""
         T_place = G @ gp.T_grasp  # the object moves by G, and the cup with it
         for back in self._free_directions(T_place):
-            pl = self._placement_from(gp, T_place, shift(T_place, self.cfg.preplace_height * back), q_seed)
+            pl = self._placement_from(gp, T_place, back, q_seed)
             if pl is not None:
                 return pl
         # an imagined goal can float up to a centimetre above its support (execution lowers it until it rests):
@@ -352,7 +352,7 @@ class PickPlace:
             return None
         T_low = shift(T_place, np.array([0.0, 0.0, -drop]))
         for back in self._free_directions(T_low):
-            pl = self._placement_from(gp, T_low, shift(T_low, self.cfg.preplace_height * back), q_seed, -drop)
+            pl = self._placement_from(gp, T_low, back, q_seed, -drop)
             if pl is not None:
                 return pl
         return None
@@ -392,37 +392,54 @@ class PickPlace:
                 out.append(d)
         return out
 
-    def _placement_from(self, gp: _GraspPlan, T_place: np.ndarray, T_preplace: np.ndarray,
+    def _placement_from(self, gp: _GraspPlan, T_place: np.ndarray, back: np.ndarray,
                         q_seed: np.ndarray, base_dz: float = 0.0) -> _Placement | None:
+        """Pre-place ``preplace_height`` back from ``T_place`` along ``back`` (further back where the held object
+        would be within ``preplace_clearance`` of the scene there and is not further back), then the place."""
         cfg = self.cfg
-        q_pp = self._ik(T_preplace, q_seed)
-        if q_pp is None:
-            return None
         held = Held(gp.body, gp.tool_to_object)
         try:
             fingers = self.hand.opening(gp.grasp, True)
             free = CollisionChecker(self.world, held=held, fingers=fingers)
-            if not free.valid(q_pp):
+            clear = CollisionChecker(self.world, held=held, held_clearance=cfg.preplace_clearance, fingers=fingers)
+            T_pp = shift(T_place, cfg.preplace_height * back)
+            q_pp = self._ik(T_pp, q_seed)
+            if q_pp is None or not free.valid(q_pp):
                 return None
-            checker = CollisionChecker(self.world, held=held, margin=cfg.place_margin, fingers=fingers)
-            n_raise = int(np.floor(cfg.max_place_raise / cfg.place_raise_step + 1e-9)) if cfg.place_raise_step else 0
-            q_prev = q_pp
-            for i in range(n_raise + 1):
-                dz = i * cfg.place_raise_step
-                T_raised = shift(T_place, np.array([0, 0, dz]))
-                q_place = self._ik(T_raised, q_prev)
-                if q_place is None:
-                    return None
-                # the way in is the straight tool line: its inner points must be free too
-                if checker.valid(q_place):
-                    way = self.straight(q_pp, T_preplace, T_raised, kept=False)
-                    if way is not None and np.abs(way[-1] - q_place).max() <= 0.3 and \
-                            all(free.valid(q) for q in way[1:-1]):
-                        return _Placement(T_preplace, T_raised, q_pp, q_place, base_dz + dz)
-                q_prev = q_place  # the next, higher pose starts from this solution
-            return None
+            if cfg.preplace_clearance > 0 and not clear.valid(q_pp):
+                for dist in cfg.preplace_further:
+                    T_far = shift(T_place, dist * back)
+                    q_far = self._ik(T_far, q_seed)
+                    if q_far is not None and clear.valid(q_far):
+                        pl = self._place_from(gp, T_place, T_far, q_far, free, fingers, base_dz)
+                        if pl is not None:
+                            return pl
+            return self._place_from(gp, T_place, T_pp, q_pp, free, fingers, base_dz)
         finally:
             self._reset_body(gp.body)
+
+    def _place_from(self, gp: _GraspPlan, T_place: np.ndarray, T_preplace: np.ndarray, q_pp: np.ndarray,
+                    free: CollisionChecker, fingers: float | None, base_dz: float) -> _Placement | None:
+        """The place pose reached on the straight tool line from a reachable pre-place, raised as far as the
+        held object needs to clear the scene (None: not within ``max_place_raise``)."""
+        cfg = self.cfg
+        checker = CollisionChecker(self.world, held=free.held, margin=cfg.place_margin, fingers=fingers)
+        n_raise = int(np.floor(cfg.max_place_raise / cfg.place_raise_step + 1e-9)) if cfg.place_raise_step else 0
+        q_prev = q_pp
+        for i in range(n_raise + 1):
+            dz = i * cfg.place_raise_step
+            T_raised = shift(T_place, np.array([0, 0, dz]))
+            q_place = self._ik(T_raised, q_prev)
+            if q_place is None:
+                return None
+            # the way in is the straight tool line: its inner points must be free too
+            if checker.valid(q_place):
+                way = self.straight(q_pp, T_preplace, T_raised, kept=False)
+                if way is not None and np.abs(way[-1] - q_place).max() <= 0.3 and \
+                        all(free.valid(q) for q in way[1:-1]):
+                    return _Placement(T_preplace, T_raised, q_pp, q_place, base_dz + dz)
+            q_prev = q_place  # the next, higher pose starts from this solution
+        return None
 
     # ------------------------------------------------------------------ step 2: motion planning
     def plan_motion(self, choice: GraspChoice, q_home: np.ndarray) -> MotionPlan:
@@ -432,8 +449,13 @@ class PickPlace:
         p1 = plan_rrt_connect(CollisionChecker(self.world, fingers=hand.opening(choice.grasp, False)), q_home,
                               choice.q_pregrasp, cfg.plan_time_s)
         held = Held(choice.body, choice.tool_to_object)
-        p2 = plan_rrt_connect(CollisionChecker(self.world, held=held, fingers=hand.opening(choice.grasp, True)),
-                              choice.q_lift, choice.q_preplace, cfg.plan_time_s)
+        p2 = None
+        for clearance in (cfg.carry_clearance, 0.0):  # kept clear of the scene where it can be, else touching
+            p2 = plan_rrt_connect(CollisionChecker(self.world, held=held, held_clearance=clearance,
+                                                   fingers=hand.opening(choice.grasp, True)),
+                                  choice.q_lift, choice.q_preplace, cfg.plan_time_s)
+            if p2.path is not None:
+                break
         self.robot.set_fingers(0.0)
         self._reset_body(choice.body)
         self.robot.set_joints(q_home)
@@ -601,8 +623,9 @@ class PickPlace:
         t0 = time.perf_counter()
         try:
             pr = None
-            for margin in (-cfg.carry_clearance, 0.0):
-                pr = plan_rrt_connect(CollisionChecker(self.world, held=held, margin=margin, fingers=fingers),
+            for clearance in (cfg.carry_clearance, 0.0):
+                pr = plan_rrt_connect(CollisionChecker(self.world, held=held, held_clearance=clearance,
+                                                       fingers=fingers),
                                       self.robot.joints(), choice.q_preplace, cfg.plan_time_s)
                 if pr.path is not None:
                     break

@@ -75,6 +75,9 @@ class CollisionChecker:
     held: Held | None = None
     ignore_bodies: set[int] = field(default_factory=set)  # e.g. the object about to be grasped
     margin: float = 0.0  # penetration (m) tolerated: contact at exactly 0 is fine
+    # distance (m) the held object must keep from the scene (0: ``margin`` applies to it as to the arm); the
+    # arm's links are not held to it, or a wrist near its own forearm would be a collision
+    held_clearance: float = 0.0
     fingers: float | None = None  # each finger's opening (m) to check with; None: as they are
     checks: int = 0
 
@@ -130,6 +133,20 @@ class CollisionChecker:
                     continue
                 if c[2] == rb and c[4] in HAND_LINKS:
                     continue
+                return False
+            if self.held_clearance > 0 and not self._held_clear(held):
+                return False
+        return True
+
+    def _held_clear(self, held: int) -> bool:
+        """Is the held object at least ``held_clearance`` from every scene body? Contact points stop at the
+        touching distance, so the bodies near its box are asked for their closest points within it."""
+        p, d = self.p, self.held_clearance
+        lo, hi = p.getAABB(held, physicsClientId=self.cid)
+        near = p.getOverlappingObjects([v - d for v in lo], [v + d for v in hi], physicsClientId=self.cid) or []
+        skip = {held, self.robot.body, *self.ignore_bodies}
+        for body in {b for b, _ in near} - skip:
+            if p.getClosestPoints(held, body, d, physicsClientId=self.cid):
                 return False
         return True
 
