@@ -69,6 +69,10 @@ class ExecutionConfig:
     # kept): under the load the arm tracks the carry up to a centimetre low, onto a shelf board's front edge
     carry_clearance: float = 0.01
     max_joint_speed: float = 2.0  # rad/s while tracking a path (the Panda's limits are 2.2-2.6)
+    # the path's target waits (at most max_lag_steps simulation steps at each of its points) while any joint is
+    # more than this (rad) behind it; 0: the target moves on at max_joint_speed regardless
+    max_lag: float = 0.03
+    max_lag_steps: int = 24
     contact_speed: float = 0.3  # rad/s for the last centimetres to a contact (grasp, place)
     settle_s: float = 1.5
     # achieved-vs-goal position error counted as placed where asked: as tight as the tightest success regions

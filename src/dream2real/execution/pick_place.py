@@ -712,9 +712,17 @@ class PickPlace:
               speed: float | None = None) -> float:
         """Follow a joint path under physics; returns the final max joint error (rad). Bounded in steps."""
         step = (speed or self.cfg.max_joint_speed) * self.cfg.time_step * 2
+        lag, wait = self.cfg.max_lag, self.cfg.max_lag_steps
         for q in interpolate(path, step)[1:]:
             self._command(q)
             self.step(2)
+            # the target waits for an arm that falls behind (a heavy load, a fast turn): joints lagging unequally
+            # leave the planned line, and the held object meets what the plan cleared. Bounded: an arm held
+            # back by the scene does not stop the loop (the caller sees the error at the end)
+            for _ in range(wait if lag > 0 else 0):
+                if float(np.abs(self.robot.joints() - q).max()) <= lag:
+                    break
+                self.step(1)
         goal = np.asarray(path[-1], float)
         err = float(np.abs(self.robot.joints() - goal).max())
         for _ in range(hold_steps):  # converge on the last waypoint, bounded
