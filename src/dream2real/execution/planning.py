@@ -75,8 +75,8 @@ class CollisionChecker:
     held: Held | None = None
     ignore_bodies: set[int] = field(default_factory=set)  # e.g. the object about to be grasped
     margin: float = 0.0  # penetration (m) tolerated: contact at exactly 0 is fine
-    # distance (m) the held object must keep from the scene (0: ``margin`` applies to it as to the arm); the
-    # arm's links are not held to it, or a wrist near its own forearm would be a collision
+    # distance (m) the held object must keep from the scene's bodies (not from the arm holding it, which is
+    # checked with ``margin`` as before); 0: only ``margin`` applies
     held_clearance: float = 0.0
     fingers: float | None = None  # each finger's opening (m) to check with; None: as they are
     checks: int = 0
