@@ -46,3 +46,17 @@ def test_flags_come_from_the_tree_once():
                       "imagination.search.coarse_to_fine", "imagination.top_k"}
     flags = [leaf.flag for leaf in tree.leaves(Dream2RealConfig) if leaf.flag]
     assert len(flags) == len(set(flags))  # one flag, one leaf
+
+
+def test_a_retired_key_in_an_older_file_is_ignored_with_a_warning(tmp_path):
+    # a run folder written before execution.regrasp_budget_s became a count (regrasp_budget) is still read
+    path = tmp_path / "old.yaml"
+    text = tree.dump_yaml(Dream2RealConfig()).replace("  regrasp_budget: 3000\n", "  regrasp_budget_s: 60.0\n")
+    assert "regrasp_budget_s" in text
+    path.write_text(text)
+    with pytest.warns(UserWarning, match="regrasp_budget_s is no longer used"):
+        back = tree.load_yaml(Dream2RealConfig, path)
+    assert back.execution.regrasp_budget == 3000
+    path.write_text(text.replace("regrasp_budget_s", "regrasp_budget_x"))
+    with pytest.raises(UserError, match="unknown key"):
+        tree.load_yaml(Dream2RealConfig, path)

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 from dream2real.utils.config import opt
 
 
 @dataclass
 class ExecutionConfig:
+    RETIRED: ClassVar[dict[str, str]] = {"regrasp_budget_s": "regrasp_budget counts goal placements instead"}
+
     hand: str = opt("suction", "end effector: suction (the paper's compliant cup) or parallel-jaw (the Panda's own "
                                "two fingers, holding by friction)", flag="--hand")
     grasp_planner: str = opt("", "grasp planner back-end (default: the hand's own: suction or antipodal)",
@@ -29,7 +32,9 @@ class ExecutionConfig:
     regrasp: bool = opt(True, "when no single grasp reaches the goal, put the object down in between in another "
                               "resting pose and take it again", flag="--no-regrasp")
     regrasp_tries: int = 6  # intermediate poses checked (both steps reachable) before giving up
-    regrasp_budget_s: float = 60.0  # seconds of reachability checks for them
+    # goal placements checked for them, at most: a count, not seconds, so that a run ends the same way on a loaded
+    # machine (a dev run found its intermediate pose after 2,417, 76 s here, and failed under load with 60 s)
+    regrasp_budget: int = 3000
     retry_tol_m: float = 0.03  # the closed loop tries again when it sees the object further than this from the goal
     pregrasp_dist: float = 0.08  # approach this far along the normal
     # where the rigid fingertips stop relative to the surface (+ = into it); the compliant cup bridges

@@ -108,6 +108,7 @@ class PickPlace:
         self.frames: list[np.ndarray] = []
         self.tool_path: list[list[float]] = []  # the tool point every TOOL_PATH_EVERY steps (world, m), for viewers
         self._steps = 0
+        self.placements_checked = 0  # goal placements checked (a deterministic measure of reachability work)
         self._constraint: int | None = None
         self._cam = None
         self._pose0: dict[int, np.ndarray] = {}  # every body's pose at the start: checks move bodies, this restores
@@ -340,6 +341,7 @@ class PickPlace:
     def _placement(self, gp: _GraspPlan, G: np.ndarray, q_seed: np.ndarray) -> _Placement | None:
         """Pre-place and place for goal ``G`` with grasp ``gp``, the place pose raised as far as the held
         object needs to clear the scene (None: unreachable)."""
+        self.placements_checked += 1
         T_place = G @ gp.T_grasp  # the object moves by G, and the cup with it
         for back in self._free_directions(T_place):
             pl = self._placement_from(gp, T_place, back, q_seed)

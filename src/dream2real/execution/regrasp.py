@@ -123,9 +123,10 @@ def _second_step_reachable(pick: PickPlace, body: int, M: np.ndarray, points: np
 
 
 def plan_intermediate(pick: PickPlace, points: np.ndarray, normals: np.ndarray, goals: list[np.ndarray],
-                      tries: int, budget_s: float) -> Intermediate | None:
+                      tries: int, budget: int) -> Intermediate | None:
     """The first intermediate pose (best ordered) that one grasp reaches from where the object is and another
-    grasp reaches the goal from; None when none of ``tries`` checked within ``budget_s`` does."""
+    grasp reaches the goal from; None when none of ``tries`` checked within ``budget`` goal placements does
+    (a count, not seconds: the same run ends the same way on a loaded machine)."""
     q_home = pick.robot.joints()
     pick._pose0 = {b: pick.body_pose(b) for b in pick.bodies}
     try:
@@ -133,9 +134,9 @@ def plan_intermediate(pick: PickPlace, points: np.ndarray, normals: np.ndarray, 
     except StepFailed:
         return None
     left = intermediates(points, goals[0])
-    t0 = time.perf_counter()
+    start = pick.placements_checked
     for _ in range(tries):
-        if not left or time.perf_counter() - t0 > budget_s:
+        if not left or pick.placements_checked - start > budget:
             break
         try:
             first = pick.choose_grasp(grasps, [i.motion for i in left], q_home)
@@ -148,7 +149,7 @@ def plan_intermediate(pick: PickPlace, points: np.ndarray, normals: np.ndarray, 
 
 
 def regrasp(pick: PickPlace, points: np.ndarray, normals: np.ndarray, goals: list[np.ndarray],
-            look, tries: int = 6, budget_s: float = 60.0, max_intermediates: int = 2) -> ExecutionResult | None:
+            look, tries: int = 6, budget: int = 3000, max_intermediates: int = 2) -> ExecutionResult | None:
     """Pick and place through an intermediate resting pose; None when none makes the goal reachable (nothing
     has moved then). ``look(motion)`` returns the wrist camera's sighting of the object (a
     :class:`~dream2real.execution.closed_loop.Sighting`, motions from the scan pose) where ``motion`` put it.
@@ -157,6 +158,7 @@ def regrasp(pick: PickPlace, points: np.ndarray, normals: np.ndarray, goals: lis
     was put, and from there the goal can be out of reach after all: then one more intermediate pose from
     where it lies, up to ``max_intermediates``."""
     t0 = time.perf_counter()
+    start = pick.placements_checked
     q_home = np.array(pick.home_joints, float)
     M = np.eye(4)  # the object's scan pose -> where it is now
     steps: list[dict] = []
@@ -164,7 +166,8 @@ def regrasp(pick: PickPlace, points: np.ndarray, normals: np.ndarray, goals: lis
     result: ExecutionResult | None = None
     for _ in range(max_intermediates):
         here_p, here_n = _moved(points, normals, M)
-        inter = plan_intermediate(pick, here_p, here_n, _from(goals, M), tries, budget_s - (time.perf_counter() - t0))
+        inter = plan_intermediate(pick, here_p, here_n, _from(goals, M), tries,
+                                  budget - (pick.placements_checked - start))
         if inter is None:
             break
         first = pick.run(here_p, here_n, [inter.motion])

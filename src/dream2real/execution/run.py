@@ -288,7 +288,7 @@ def _regrasp(pick: PickPlace, direct: ExecutionResult, scan_root: Path, inp: Run
     model = load_scene_model(scan_root)
     bg = background_union(model, movable_of(model, scan_root, inp.movable_id, inp.movable_name).id)
     res = regrasp(pick, points, normals, goals, lambda M: look(pick, points, bg, M, cfg.retry_tol_m),
-                  cfg.regrasp_tries, cfg.regrasp_budget_s)
+                  cfg.regrasp_tries, cfg.regrasp_budget)
     if res is None:
         direct.message += "; no intermediate resting pose makes it reachable either"
         return direct

@@ -19,6 +19,7 @@ import functools
 import json
 import types
 import typing
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, TypeVar
@@ -158,6 +159,11 @@ def from_dict(cls: type[C], data: dict[str, Any] | None, where: str = "config", 
         raise UserError(f"{where}: {prefix.rstrip('.') or 'the config'} must be a mapping, got {data!r}")
     hints = _hints(cls)
     names = {f.name for f in dataclasses.fields(cls)}
+    # keys a config class no longer has, with why (``RETIRED``): a run folder written before is still read
+    retired: dict[str, str] = getattr(cls, "RETIRED", {})
+    for key in sorted(set(data) & set(retired)):
+        warnings.warn(f"{where}: {prefix}{key} is no longer used ({retired[key]}); ignored", stacklevel=2)
+    data = {k: v for k, v in data.items() if k not in retired}
     unknown = sorted(set(data) - names)
     if unknown:
         raise UserError(f"{where}: unknown key {prefix}{unknown[0]}; known keys here: {', '.join(sorted(names))}")
