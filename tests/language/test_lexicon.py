@@ -298,6 +298,10 @@ def test_a_screwdriver_may_be_measured_necked():
     assert _ground("the blue screwdriver", tools) == [1]
 
 
+_SQUAT_AND_TALL_CUP = (("blue cup 1", "cup", ("blue",), (0.105, 0.08, 0.07)),
+                       ("blue cup 2", "cup", ("blue",), (0.148, 0.076, 0.074)))
+
+
 @pytest.mark.parametrize(("phrase", "first", "second", "expected"), [
     # a metal box is deep; a tray as wide is a few centimetres
     ("the metal box", ("white open box 1", "open box", ("white",), (0.41, 0.3, 0.036)),
@@ -306,10 +310,8 @@ def test_a_screwdriver_may_be_measured_necked():
     ("the book", ("red box 1", "box", ("red",), (0.188, 0.188, 0.067)),
      ("red box 2", "box", ("red",), (0.213, 0.147, 0.047)), [2]),
     # a drinking glass is taller than wide, a cup about as tall as wide
-    ("the glass", ("blue cup 1", "cup", ("blue",), (0.105, 0.08, 0.07)),
-     ("blue cup 2", "cup", ("blue",), (0.148, 0.076, 0.074)), [2]),
-    ("the cup", ("blue cup 1", "cup", ("blue",), (0.105, 0.08, 0.07)),
-     ("blue cup 2", "cup", ("blue",), (0.148, 0.076, 0.074)), [1]),
+    ("the glass", *_SQUAT_AND_TALL_CUP, [2]),
+    ("the cup", *_SQUAT_AND_TALL_CUP, [1]),
     # an apple is at least about 6.5 cm across; a smaller red round thing is not one
     ("the apple", ("red round object 1", "round", ("red",), (0.079, 0.06, 0.058)),
      ("red round object 2", "round", ("red",), (0.088, 0.085, 0.082)), [2]),

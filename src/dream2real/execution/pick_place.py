@@ -30,7 +30,7 @@ from dream2real.errors import UserError
 from dream2real.execution.config import ExecutionConfig
 from dream2real.execution.grasp import GRASP_PLANNERS, GraspCandidate
 from dream2real.execution.hands import FINGER_LINKS, HANDS, shift
-from dream2real.execution.planning import CollisionChecker, Held, interpolate, plan_rrt_connect
+from dream2real.execution.planning import CollisionChecker, Held, PlanResult, interpolate, plan_rrt_connect
 from dream2real.execution.result import (
     ExecutionResult,
     ExecutionTrace,
@@ -450,14 +450,8 @@ class PickPlace:
         hand = self.hand
         p1 = plan_rrt_connect(CollisionChecker(self.world, fingers=hand.opening(choice.grasp, False)), q_home,
                               choice.q_pregrasp, cfg.plan_time_s)
-        held = Held(choice.body, choice.tool_to_object)
-        p2 = None
-        for clearance in (cfg.carry_clearance, 0.0):  # kept clear of the scene where it can be, else touching
-            p2 = plan_rrt_connect(CollisionChecker(self.world, held=held, held_clearance=clearance,
-                                                   fingers=hand.opening(choice.grasp, True)),
-                                  choice.q_lift, choice.q_preplace, cfg.plan_time_s)
-            if p2.path is not None:
-                break
+        p2 = self._plan_carry(Held(choice.body, choice.tool_to_object), hand.opening(choice.grasp, True),
+                              choice.q_lift, choice.q_preplace)
         self.robot.set_fingers(0.0)
         self._reset_body(choice.body)
         self.robot.set_joints(q_home)
@@ -469,6 +463,18 @@ class PickPlace:
             raise StepFailed(Outcome.NO_PLAN,
                              f"no collision-free motion {bad} within {cfg.plan_time_s:.1f} s ({pr.status})", plan)
         return plan
+
+    def _plan_carry(self, held: Held, fingers: float | None, q_from: np.ndarray, q_to: np.ndarray) -> PlanResult:
+        """A carry with the held object kept ``carry_clearance`` from the scene where such a way is found in
+        time, else one where it may touch it."""
+        pr = None
+        for clearance in (self.cfg.carry_clearance, 0.0):
+            pr = plan_rrt_connect(CollisionChecker(self.world, held=held, held_clearance=clearance, fingers=fingers),
+                                  q_from, q_to, self.cfg.plan_time_s)
+            if pr.path is not None:
+                break
+        assert pr is not None
+        return pr
 
     # ------------------------------------------------------------------ step 3: execution under physics
     def execute(self, choice: GraspChoice, plan: MotionPlan, q_home: np.ndarray) -> ExecutionTrace:
@@ -624,21 +630,15 @@ class PickPlace:
         state = self.p.saveState(physicsClientId=self.cid)  # the planner's checks set joints and the held pose
         t0 = time.perf_counter()
         try:
-            pr = None
-            for clearance in (cfg.carry_clearance, 0.0):
-                pr = plan_rrt_connect(CollisionChecker(self.world, held=held, held_clearance=clearance,
-                                                       fingers=fingers),
-                                      self.robot.joints(), choice.q_preplace, cfg.plan_time_s)
-                if pr.path is not None:
-                    break
+            pr = self._plan_carry(held, fingers, self.robot.joints(), choice.q_preplace)
         finally:
             self.p.restoreState(state, physicsClientId=self.cid)
             self.p.removeState(state, physicsClientId=self.cid)
-        trace.carry_again = {"segment": "carry_again", "status": pr.status if pr is not None else "failed",
+        trace.carry_again = {"segment": "carry_again", "status": pr.status,
                              "time_s": round(time.perf_counter() - t0, 4),
-                             "waypoints": len(pr.path) if pr is not None and pr.path is not None else 0,
+                             "waypoints": len(pr.path) if pr.path is not None else 0,
                              "why": "the held object was stopped on the planned way; the arm backed off along it"}
-        if pr is None or pr.path is None:
+        if pr.path is None:
             return False
         return self.track(pr.path, speed=0.5 * cfg.max_joint_speed) <= cfg.blocked_tol or not self._touching(held.body)
 
