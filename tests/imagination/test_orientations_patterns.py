@@ -159,3 +159,46 @@ def test_round_objects_get_no_squared_yaws():
     ball = rng.normal(size=(2000, 3))
     ball /= np.linalg.norm(ball, axis=1, keepdims=True)
     assert len(_with_aligned_yaws(axis_rotations("yaw8"), 0.035 * ball)) == 8
+
+
+def _seen_from(obj, camera):
+    """The object as one camera at ``camera`` sees it: its surface points that face the camera."""
+    import dataclasses
+
+    see = ((np.asarray(camera) - obj.points) * obj.normals).sum(1) > 0.02
+    return dataclasses.replace(obj, points=obj.points[see], normals=obj.normals[see], colors=obj.colors[see])
+
+
+def test_axis24_stands_a_half_seen_lying_bottle_straight():
+    """The principal axes of the surface a view sees of a lying bottle lean 9 degrees off its axis; the 6-DoF grid
+    takes a round object's symmetry axis from its wall instead, so one of its rotations stands the bottle straight."""
+    true = (_rot([0, 0, 1], 37) @ _rot([0, 1, 0], 90))[:3, :3] @ np.array([0.0, 0.0, 1.0])
+    bottle = _seen_from(lying_bottle(37.0), [0.3, -0.3, 0.4])
+    lean = np.degrees(np.arccos(abs(principal_axes(bottle.points - bottle.points.mean(0))[:, 0] @ true)))
+    assert lean > 5.0
+    scene = build_scene()
+    scene.objects.append(bottle)
+    grid = build_grid(scene, bottle, ImagineConfig(grid=(4, 4, 2), orientations="axis24"))
+    tilt = np.degrees(np.arccos(np.abs((grid.rotations @ true)[:, 2]).max()))
+    assert tilt < 0.5
+
+
+def test_wall_axis_and_symmetry_axis_substitution():
+    from dream2real.imagination.orientation import wall_axis
+    from dream2real.imagination.poses import with_symmetry_axis
+
+    rng = np.random.default_rng(1)
+    a = np.array([np.cos(0.4), np.sin(0.4), 0.0])
+    e1, e2 = np.cross(a, [0, 0, 1.0]), np.array([0, 0, 1.0])
+    ang = rng.uniform(-0.3, np.pi + 0.3, 3000)  # the upper half of the wall and a little more
+    wall = np.outer(np.cos(ang), e1) + np.outer(np.sin(ang), e2)
+    caps = np.repeat(a[None], 400, 0)  # a cap's normals lie along the axis: left out
+    guess = np.array([np.cos(0.5), np.sin(0.5), 0.0])  # 5.7 degrees off
+    got = wall_axis(np.concatenate([wall, caps]), guess)
+    assert np.degrees(np.arccos(min(1.0, float(got @ a)))) < 0.1
+    A = principal_axes(rng.normal(size=(500, 3)) * [0.05, 0.02, 0.01])
+    tilted = A[:, 0] + 0.1 * A[:, 1]
+    B = with_symmetry_axis(A, tilted)
+    assert np.allclose(B[:, 0], tilted / np.linalg.norm(tilted)) and np.allclose(B.T @ B, np.eye(3), atol=1e-9)
+    assert np.isclose(np.linalg.det(B), 1.0) and np.allclose(with_symmetry_axis(A, None), A)
+    assert float(B[:, 1] @ A[:, 1]) > 0.99  # the others move as little as they must

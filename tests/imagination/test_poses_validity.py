@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -332,6 +334,80 @@ def test_a_can_standing_half_off_the_block_is_not_balanced(scene):
     # the block's top is at z = 0.05 over x in [0.06, 0.14]; the can (radius 3 cm, 10 cm tall) stands on it
     R = np.repeat(np.eye(3)[None], 3, axis=0)
     t = np.array([[0.10, 0.0, 0.10], [0.075, 0.0, 0.10], [0.058, 0.0, 0.10]]) + (can.centroid - [-0.1, 0.15, 0.05])
-    ok = balanced(scene, can, R, t, cfg)
+    where = dataclasses.replace(cfg, validity=dataclasses.replace(cfg.validity, stability_shift=0.0))
+    ok = balanced(scene, can, R, t, where)
     assert ok.tolist() == [True, True, False]  # centred; its base 1.5 cm over the edge; its axis at the edge
     assert check_poses(scene, can, R[2:], t[2:], cfg)["unsupported"].tolist() == [False]  # support alone passes it
+    # set down 1 cm further out (the shifts the support test also makes), the second's axis is 5 mm from the edge
+    assert balanced(scene, can, R, t, cfg).tolist() == [True, False, False]
+
+
+def _shelf_board_scene(voxel: float = 0.006):
+    """A table with a board 10 cm up whose front edge is at x = 0, seen (as a scan sees furniture) only as points
+    of its top and front face: the support's field gives them ``SHELL_VOXELS`` of thickness."""
+    import trimesh
+
+    from dream2real.perception.config import PerceptionConfig
+    from dream2real.perception.fusion import support_field
+    from dream2real.perception.geometry import Support
+    from tests.imagination.conftest import build_scene, make_object
+
+    g = np.arange(0.0, 0.2, 0.002)
+    ys = np.arange(-0.15, 0.15, 0.002)
+    top = np.stack(np.meshgrid(g, ys, [0.1], indexing="ij"), -1).reshape(-1, 3)
+    front = np.stack(np.meshgrid([0.0], ys, np.arange(0.08, 0.1, 0.002), indexing="ij"), -1).reshape(-1, 3)
+    sup = Support(np.array([0.0, 0.0, 1.0, 0.0]), 0.002, 0.0005, np.array([[1.0, 0, 0], [0, 1.0, 0]]),
+                  np.array([[-0.3, -0.3], [0.3, -0.3], [0.3, 0.3], [-0.3, 0.3]]))
+    fld = support_field(sup, np.concatenate([top, front]).astype(np.float32), np.array([-0.3, -0.3, -0.03]),
+                        np.array([0.3, 0.3, 0.25]), PerceptionConfig(voxel_size=voxel))
+    scene = build_scene(with_box=False)
+    scene.support.sdf = fld
+    can = make_object(9, "tall can", trimesh.creation.cylinder(0.03, 0.1).apply_translation([-0.2, -0.2, 0.05]),
+                      [0.0, 1.0, 0.0])
+    scene.objects.append(can)
+    return scene, can
+
+
+def test_a_can_over_a_shelf_boards_edge_is_not_balanced_on_the_fields_skin(monkeypatch):
+    """The field of a board seen as points reaches 1.5 voxels (9 mm) beyond its front edge; a can whose axis is at
+    the real edge rests on that skin with its centre of mass inside its footprint there, but it tips over when let
+    go. The balance test measures the footprint on the board's points, not on the skin."""
+    from dream2real.imagination.config import ImagineConfig
+    from dream2real.imagination.validity import background_union, balanced, check_poses
+
+    scene, can = _shelf_board_scene()
+    cfg = ImagineConfig()
+    cfg = dataclasses.replace(cfg, validity=dataclasses.replace(cfg.validity, stability_shift=0.0))  # no shifts
+    fld = background_union(scene, can.id)
+    edge = [x for x in np.arange(-0.02, 0.01, 0.0005) if fld.query(np.array([[x, 0.0, 0.099]]))[0] < 0][0]
+    assert edge < -0.007  # the skin: the field says board 7 mm and more in front of its real edge
+    R = np.repeat(np.eye(3)[None], 3, axis=0)
+    # the can's bottom 9 mm above the board's top, as a grid pose over the skin hovers before it is settled
+    t = np.array([[0.06, 0.0, 0.159], [0.03, 0.0, 0.159], [0.002, 0.0, 0.159]]) + (can.centroid - [-0.2, -0.2, 0.05])
+    assert not check_poses(scene, can, R, t, cfg)["unsupported"].any()
+    assert balanced(scene, can, R, t, cfg).tolist() == [True, True, False]  # on the board; base 0 to 6 cm; axis at
+    # the edge. The same poses against the field as it is (the skin counted as board) call the last one balanced:
+    import dream2real.imagination.validity as V
+
+    monkeypatch.setattr(V, "true_surface_distance", lambda model, mid: background_union(model, mid).query)
+    assert balanced(scene, can, R, t, cfg).tolist() == [True, True, True]
+
+
+def test_a_block_near_a_boxs_wall_is_balanced_when_shifted_into_the_wall():
+    """Shifted 1 cm toward the wall it stands 5 mm from, a block hovering a centimetre over a box's floor (as grid
+    poses do before they are settled) runs into the wall at its own height: the wall stops it, it does not bear
+    it, so the block still balances on the floor."""
+    import trimesh
+
+    from dream2real.imagination.config import ImagineConfig
+    from dream2real.imagination.validity import balanced
+    from tests.imagination.conftest import build_scene, make_object
+
+    scene = build_scene()  # its open box: centre (0.05, -0.17), inside y -0.23 .. -0.11, floor top at z = 0.01
+    brick = make_object(9, "brick", trimesh.creation.box([0.08, 0.04, 0.03]).apply_translation([-0.2, 0.2, 0.015]),
+                        [0.2, 0.2, 0.9])
+    scene.objects.append(brick)
+    R = np.eye(3)[None]
+    for y in (-0.135, -0.17):  # 5 mm from the wall at y = -0.11; in the middle
+        t = np.array([[0.05, y, 0.035]]) + (brick.centroid - [-0.2, 0.2, 0.015])
+        assert balanced(scene, brick, R, t, ImagineConfig()).tolist() == [True]

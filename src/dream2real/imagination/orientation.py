@@ -124,7 +124,26 @@ def round_axis(q: np.ndarray, normals: np.ndarray | None = None, height: float |
     R, res, i = fits[0]
     if res > 0.08 or (len(fits) > 1 and fits[1][1] < 1.5 * res) or R > 0.25:
         return None
-    return cands[i]
+    return cands[i] if i == 0 or normals is None else wall_axis(normals, cands[i])
+
+
+def wall_axis(normals: np.ndarray, axis: np.ndarray, iterations: int = 3) -> np.ndarray:
+    """A lying round object's axis refined from its wall's normals, which are all perpendicular to it: the
+    direction least along them (their scatter's smallest eigenvector), the wall taken again about each estimate.
+
+    The horizontal principal direction a lying object's axis is first taken as leans toward the side the scan saw
+    more (1-6 degrees on the paper's shelf scans; the normals give 0.3-3.4); a bottle stood up along it stands
+    tilted. The caps' and a neck's shoulders' normals (within 70 degrees of the axis) are left out."""
+    a = np.asarray(axis, np.float64) / np.linalg.norm(axis)
+    n = np.asarray(normals, np.float64)
+    for _ in range(iterations):
+        wall = n[np.abs(n @ a) < 0.35]
+        if len(wall) < 20:
+            break
+        _, vec = np.linalg.eigh(wall.T @ wall)
+        b = vec[:, 0]
+        a = b if float(b @ a) >= 0 else -b
+    return a
 
 
 def object_axes(points: np.ndarray, surface: np.ndarray | None = None, normals: np.ndarray | None = None) -> ObjectAxes:

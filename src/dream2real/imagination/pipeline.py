@@ -196,6 +196,16 @@ def refine(model, movable, grid: CandidateGrid, cfg: ImagineConfig, ctx: Scoring
         return np.zeros(3)
     rots = np.repeat(grid.rotations[o][None], len(better), 0)
     ok = check_poses(model, movable, rots, trans[better], cfg)["valid"]
+    if cfg.validity.balance and ok.any():
+        # a shift toward an edge can leave the pose supported but its centre of mass past what bears it: a pose
+        # that stands keeps standing (one that does not, kept because none stands, is shifted as before)
+        from dream2real.imagination.validity import balanced
+
+        idx = np.flatnonzero(ok)
+        both = balanced(model, movable, np.repeat(rots[:1], len(idx) + 1, 0),
+                        np.concatenate([t0[None], trans[np.asarray(better)[idx]]]), cfg)
+        if both[0]:
+            ok[idx] = both[1:]
     for m, v in zip(better, ok, strict=True):
         if v:
             return off[m]

@@ -187,6 +187,34 @@ def principal_axes(q: np.ndarray) -> np.ndarray:
     return A
 
 
+def with_symmetry_axis(A: np.ndarray, axis: np.ndarray | None) -> np.ndarray:
+    """Proper rotation A with its column nearest ``axis`` replaced by it (sign kept) and the others made
+    orthogonal to it in order; A itself when ``axis`` is None.
+
+    A round object's symmetry axis (circle fits of its wall, ``orientation.round_axis``) is one of its principal
+    axes, but the principal axes of a scan's surface points lean off it: the scan sees a can's top and one side
+    more than the rest. On the dev scans' 144 elongated objects the surface's longest axis is 3.7 degrees off the
+    true one at the median (a standing can's up to 20), 0.8 with round objects' circle-fit axes in its place. A
+    lying bottle stood up along the leaning axis stands tilted and lands beside its goal."""
+    if axis is None:
+        return A
+    A = np.array(A, np.float64)
+    k = int(np.argmax(np.abs(A.T @ axis)))
+    cols = [None, None, None]
+    cols[k] = axis / np.linalg.norm(axis) * (1.0 if float(A[:, k] @ axis) >= 0 else -1.0)
+    done = [cols[k]]
+    for j in range(3):
+        if j == k:
+            continue
+        v = A[:, j] - sum(float(A[:, j] @ u) * u for u in done)
+        cols[j] = v / np.linalg.norm(v)
+        done.append(cols[j])
+    B = np.stack(cols, 1)
+    if np.linalg.det(B) < 0:
+        B[:, 2 if k != 2 else 1] *= -1
+    return B
+
+
 def _with_aligned_yaws(yaws: np.ndarray, q: np.ndarray) -> np.ndarray:
     """The yaws relative to the scanned orientation, then the same yaws relative to the one that lines the
     object's longest horizontal axis up with world x (duplicates within 2 degrees dropped; none for an
@@ -244,7 +272,12 @@ def build_grid(model: SceneModel, movable: ObjectModel, cfg: ImagineConfig, task
     if goal_rots is not None:
         rots = goal_rots
     elif cfg.orientations == "axis24":
-        # 6-DoF: align the object's own principal axes with the world's in each of the 24 ways
+        # 6-DoF: align the object's own principal axes with the world's in each of the 24 ways; a round object's
+        # by its symmetry axis
+        from dream2real.imagination.orientation import object_axes
+
+        oa = object_axes(solid_points(movable), movable.points, movable.normals)
+        axes = with_symmetry_axis(axes, oa.up if oa.round else None)
         rots = np.einsum("oij,kj->oik", rots, axes)
     elif cfg.orientations.startswith("yaw") or cfg.orientations == "auto":
         rots = _with_aligned_yaws(rots, q)

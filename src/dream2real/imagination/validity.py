@@ -921,18 +921,45 @@ def check_poses(model: SceneModel, movable: ObjectModel, rotations: np.ndarray, 
             "unstable": unstable, "outside": outside}
 
 
+def true_surface_distance(model: SceneModel, movable_id: int):
+    """(N, 3) points -> (N,) distance to the background's surfaces where they are: the other objects' fields as
+    they are, the support's with its shells' thickness taken off down to the half voxel that snapping the points
+    to voxels leaves. A shelf board's field reaches 1.5 voxels (9 mm at 6 mm) beyond its real front edge; a goal
+    that balances on that skin tips over when let go."""
+    from dream2real.perception.fusion import SHELL_VOXELS
+    from dream2real.perception.model import union_fields
+
+    cache = model.__dict__.setdefault("_object_union", {})
+    if movable_id not in cache:
+        fields = [o.sdf for o in model.objects if o.id != movable_id and o.sdf is not None]
+        cache[movable_id] = union_fields(fields) if fields else None
+    others, sup = cache[movable_id], model.support.sdf
+    plane = np.asarray(model.support_plane, np.float32)
+
+    def query(p: np.ndarray) -> np.ndarray:
+        d = others.query(p) if others is not None else np.full(len(p), FAR, np.float32)
+        if sup is None:
+            return d
+        v = sup.query(p)
+        # the field is min(height over the plane, shells): where a shell is the nearer, its points lie deeper
+        shell = v < p @ plane[:3] + plane[3] - 1e-4
+        return np.minimum(d, np.where(shell, v + np.float32((SHELL_VOXELS - 0.5) * sup.voxel_size), v))
+    return query
+
+
 def balanced(model: SceneModel, movable: ObjectModel, rotations: np.ndarray, translations: np.ndarray,
              cfg: ImagineConfig, contact_gap: float = 0.008, margin: float = 0.15) -> np.ndarray:
     """(N,) whether each pose's centre of mass stands over what bears it: inside the outline of its lowest
-    points that rest within ``contact_gap`` of the background, by ``margin`` x the square root of that area.
+    points that rest within ``contact_gap`` of the background, by ``margin`` x the square root of that area,
+    also when shifted ``stability_shift`` in +-x and +-y (as the support test is).
 
     The support test (something within ``support_gap`` below a bottom point, also after a small shift) passes
     a bottle standing half over a shelf's edge; one whose centre of mass is not over what it rests on tips over
-    when it is let go. The centre of mass is that of the field's inside (uniform density; the surface points
-    crowd on the top a scan sees most), else of the solid's points."""
-    from scipy.spatial import ConvexHull, QhullError
-
-    fld = background_union(model, movable.id)
+    when it is let go. The shifts are the placing's error: a bottle whose axis stands 1 cm inside a board's
+    front edge balances where it is imagined and tips over when set down a centimetre further out. The centre
+    of mass is that of the field's inside (uniform density; the surface points crowd on the top a scan sees
+    most), else of the solid's points."""
+    surface = true_surface_distance(model, movable.id)
     q = (solid_points(movable) - movable.centroid).astype(np.float32)
     com0 = q.mean(0)
     if movable.sdf is not None and (movable.sdf.values < 0).any():
@@ -940,24 +967,42 @@ def balanced(model: SceneModel, movable: ObjectModel, rotations: np.ndarray, tra
         com0 = (movable.sdf.origin + movable.sdf.voxel_size * inner.mean(0) - movable.centroid).astype(np.float32)
     # a candidate may hover up to a height step above its support (settle lowers only the chosen one): contact is
     # measured from the lowest gap under its bottom points
-    steps = np.arange(0.0, cfg.validity.support_gap + contact_gap + 1e-9, 0.001, dtype=np.float32)
+    reach = cfg.validity.support_gap + contact_gap + 0.01  # + what the shells' thickness takes off
+    steps = np.arange(0.0, reach + 1e-9, 0.001, dtype=np.float32)
+    sh = cfg.validity.stability_shift
+    shifts = np.array([[0.0, 0.0, 0.0], *([[sh, 0, 0], [-sh, 0, 0], [0, sh, 0], [0, -sh, 0]] if sh > 0 else [])],
+                      np.float32)
     out = np.zeros(len(rotations), bool)
     for n, (R, t) in enumerate(zip(np.asarray(rotations, np.float32), np.asarray(translations, np.float32),
                                    strict=True)):
         p = q @ R.T + t
         base = p[p[:, 2] <= p[:, 2].min() + cfg.validity.support_band]
-        gap = np.full(len(base), np.inf, np.float32)
+        B = (base[None] + shifts[:, None]).reshape(-1, 3)
+        gap = np.full(len(B), np.inf, np.float32)
         for dz in steps[::-1]:  # the smallest drop at which each bottom point meets the background
-            gap[fld.query(base - np.array([0.0, 0.0, dz], np.float32)) < 0.001] = dz
-        if not np.isfinite(gap.min()):
-            continue
-        foot = base[gap <= gap.min() + contact_gap, :2].astype(np.float64)
+            gap[surface(B - np.array([0.0, 0.0, dz], np.float32)) < 0.001] = dz
+        # a shift into a wall (a box's side, a neighbour) brings bottom points that were clear of everything into
+        # it at their own height: the wall stops them, it does not bear them
+        clear = surface(base) >= 0.001
+        gap[(surface(B) < 0.001) & np.tile(clear, len(shifts))] = np.inf
+        gap = gap.reshape(len(shifts), len(base))
         com = (com0 @ R.T + t)[:2].astype(np.float64)
-        try:
-            hull = ConvexHull(foot)
-        except QhullError:  # a point or a line of contact: balanced only with the centre of mass right above it
-            out[n] = bool(np.linalg.norm(foot - com, axis=1).min() < 0.003)
-            continue
-        inside = float(-(hull.equations[:, :2] @ com + hull.equations[:, 2]).max())  # distance to the nearest edge
-        out[n] = inside >= margin * np.sqrt(hull.volume)  # a 2-D hull's volume is its area
+        out[n] = all(_over_foot(base[:, :2] + d[:2], g, com + d[:2], contact_gap, margin)
+                     for d, g in zip(shifts, gap, strict=True))
     return out
+
+
+def _over_foot(base: np.ndarray, gap: np.ndarray, com: np.ndarray, contact_gap: float, margin: float) -> bool:
+    """Is ``com`` (x-y) inside the outline of the bottom points that rest within ``contact_gap`` of the lowest
+    gap, by ``margin`` x the square root of its area? False when nothing is below."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    if not np.isfinite(gap.min()):
+        return False
+    foot = base[gap <= gap.min() + contact_gap].astype(np.float64)
+    try:
+        hull = ConvexHull(foot)
+    except QhullError:  # a point or a line of contact: balanced only with the centre of mass right above it
+        return bool(np.linalg.norm(foot - com, axis=1).min() < 0.003)
+    inside = float(-(hull.equations[:, :2] @ com + hull.equations[:, 2]).max())  # distance to the nearest edge
+    return inside >= margin * np.sqrt(hull.volume)  # a 2-D hull's volume is its area

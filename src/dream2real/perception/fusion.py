@@ -366,6 +366,12 @@ def open_interior(centres: np.ndarray, view: View, mask: np.ndarray, support: Su
     return (hv > floor + margin) & (hv < top) & (rc < np.interp(hv, hb, rb) - margin)
 
 
+# Background surfaces seen only as points (shelf boards, sides) get this many voxels of thickness in the support's
+# field, so they collide and support; their zero level lies that far outside the points, beyond a board's real
+# front edge too (``imagination.validity.true_surface_distance`` takes it off where an edge matters).
+SHELL_VOXELS = 1.5
+
+
 def support_field(support: Support, bg_points: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                   cfg: PerceptionConfig) -> VoxelField:
     """Signed distance of the support: the plane's half-space under the table, plus thin shells on the
@@ -394,7 +400,7 @@ def support_field(support: Support, bg_points: np.ndarray, lo: np.ndarray, hi: n
         dist = np.full(dims, EXACT_BAND_M, np.float32)
         box = tuple(slice(int(i), int(j)) for i, j in zip(a, b, strict=True))
         dist[box] = np.minimum(ndimage.distance_transform_edt(~occ).astype(np.float32) * vs, EXACT_BAND_M)
-        shell = dist.reshape(-1) - 1.5 * vs  # surfaces get 1.5 voxels of thickness
+        shell = dist.reshape(-1) - SHELL_VOXELS * vs
         sd = np.minimum(sd, shell)
     return VoxelField(lo.astype(np.float64), float(vs), sd.reshape(dims))
 
