@@ -923,9 +923,10 @@ def check_poses(model: SceneModel, movable: ObjectModel, rotations: np.ndarray, 
 
 def true_surface_distance(model: SceneModel, movable_id: int):
     """(N, 3) points -> (N,) distance to the background's surfaces where they are: the other objects' fields as
-    they are, the support's with its shells' thickness taken off down to the half voxel that snapping the points
-    to voxels leaves. A shelf board's field reaches 1.5 voxels (9 mm at 6 mm) beyond its real front edge; a goal
-    that balances on that skin tips over when let go."""
+    they are, the support's with its shells' thickness taken off (the distance to the voxels of the points a
+    scan saw). A shelf board's field reaches 1.5 voxels (9 mm at 6 mm) beyond its real front edge, and a bottom
+    point lowered past the edge passes within a few millimetres of the board's front face; a goal that balances
+    on either tips over when let go."""
     from dream2real.perception.fusion import SHELL_VOXELS
     from dream2real.perception.model import union_fields
 
@@ -943,7 +944,7 @@ def true_surface_distance(model: SceneModel, movable_id: int):
         v = sup.query(p)
         # the field is min(height over the plane, shells): where a shell is the nearer, its points lie deeper
         shell = v < p @ plane[:3] + plane[3] - 1e-4
-        return np.minimum(d, np.where(shell, v + np.float32((SHELL_VOXELS - 0.5) * sup.voxel_size), v))
+        return np.minimum(d, np.where(shell, v + np.float32(SHELL_VOXELS * sup.voxel_size), v))
     return query
 
 
