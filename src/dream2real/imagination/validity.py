@@ -980,12 +980,18 @@ def balanced(model: SceneModel, movable: ObjectModel, rotations: np.ndarray, tra
         base = p[p[:, 2] <= p[:, 2].min() + cfg.validity.support_band]
         B = (base[None] + shifts[:, None]).reshape(-1, 3)
         gap = np.full(len(B), np.inf, np.float32)
-        for dz in steps[::-1]:  # the smallest drop at which each bottom point meets the background
-            gap[surface(B - np.array([0.0, 0.0, dz], np.float32)) < 0.001] = dz
+        d0 = surface(B)
         # a shift into a wall (a box's side, a neighbour) brings bottom points that were clear of everything into
         # it at their own height: the wall stops them, it does not bear them
-        clear = surface(base) >= 0.001
-        gap[(surface(B) < 0.001) & np.tile(clear, len(shifts))] = np.inf
+        pushed = (d0 < 0.001) & np.tile(d0[:len(base)] >= 0.001, len(shifts))
+        gap[(d0 < 0.001) & ~pushed] = 0.0
+        left = np.flatnonzero(d0 >= 0.001)
+        for dz in steps[1:]:  # the smallest drop at which each bottom point meets the background (met: no more)
+            if not len(left):
+                break
+            met = surface(B[left] - np.array([0.0, 0.0, dz], np.float32)) < 0.001
+            gap[left[met]] = dz
+            left = left[~met]
         gap = gap.reshape(len(shifts), len(base))
         com = (com0 @ R.T + t)[:2].astype(np.float64)
         out[n] = all(_over_foot(base[:, :2] + d[:2], g, com + d[:2], contact_gap, margin)
