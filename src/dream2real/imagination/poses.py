@@ -200,7 +200,7 @@ def with_symmetry_axis(A: np.ndarray, axis: np.ndarray | None) -> np.ndarray:
         return A
     A = np.array(A, np.float64)
     k = int(np.argmax(np.abs(A.T @ axis)))
-    cols = [None, None, None]
+    cols: list[np.ndarray | None] = [None] * 3
     cols[k] = axis / np.linalg.norm(axis) * (1.0 if float(A[:, k] @ axis) >= 0 else -1.0)
     done = [cols[k]]
     for j in range(3):

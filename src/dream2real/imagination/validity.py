@@ -24,6 +24,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -921,7 +922,7 @@ def check_poses(model: SceneModel, movable: ObjectModel, rotations: np.ndarray, 
             "unstable": unstable, "outside": outside}
 
 
-def true_surface_distance(model: SceneModel, movable_id: int):
+def true_surface_distance(model: SceneModel, movable_id: int) -> Callable[[np.ndarray], np.ndarray]:
     """(N, 3) points -> (N,) distance to the background's surfaces where they are: the other objects' fields as
     they are, the support's with its shells' thickness taken off (the distance to the voxels of the points a
     scan saw). A shelf board's field reaches 1.5 voxels (9 mm at 6 mm) beyond its real front edge, and a bottom
