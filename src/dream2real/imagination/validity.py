@@ -969,7 +969,12 @@ def balanced(model: SceneModel, movable: ObjectModel, rotations: np.ndarray, tra
         com0 = (movable.sdf.origin + movable.sdf.voxel_size * inner.mean(0) - movable.centroid).astype(np.float32)
     # a candidate may hover up to a height step above its support (settle lowers only the chosen one): contact is
     # measured from the lowest gap under its bottom points
-    reach = cfg.validity.support_gap + contact_gap + 0.01  # + what the shells' thickness takes off
+    # the support test met something within support_gap of the field, whose shells lie their thickness above the
+    # true surface: the lowest true gap is at most that, and the footprint reaches contact_gap beyond it
+    from dream2real.perception.fusion import SHELL_VOXELS
+
+    skin = SHELL_VOXELS * model.support.sdf.voxel_size if model.support.sdf is not None else 0.0
+    reach = cfg.validity.support_gap + 0.001 + skin + contact_gap
     steps = np.arange(0.0, reach + 1e-9, 0.001, dtype=np.float32)
     sh = cfg.validity.stability_shift
     shifts = np.array([[0.0, 0.0, 0.0], *([[sh, 0, 0], [-sh, 0, 0], [0, sh, 0], [0, -sh, 0]] if sh > 0 else [])],
