@@ -220,6 +220,22 @@ def test_a_neutral_colour_said_is_half_met_by_its_measured_neighbour():
     assert ranked[0].score == pytest.approx(ranked[1].score)
 
 
+def test_a_dark_colour_said_is_half_met_by_an_object_measured_black():
+    # a navy mug under dim light reads black: "the blue mug" is it, not a can with some blue on its label
+    scene = [_dims_obj(1, "black cup with a handle", "mug", ("black",), (0.1, 0.084, 0.083)),
+             _dims_obj(2, "grey and blue object", "object", ("grey", "blue"), (0.11, 0.09, 0.07), 0.2)]
+    g = Grounder(scene)
+    got = g.one("the blue mug", content_words(tokenize("the blue mug"), GROUND_STOP))
+    assert got.ids == [1] and any("measured on black cup" in w for w in got.warnings)
+    # a blue object measured blue still beats a black one for "the blue ..."
+    two = [_dims_obj(1, "black cup with a handle", "mug", ("black",), (0.1, 0.084, 0.083)),
+           _dims_obj(2, "blue cup with a handle", "mug", ("blue",), (0.1, 0.085, 0.083), 0.2)]
+    assert _ground("the blue mug", two) == [2]
+    # a light colour has no dark form that reads black
+    ranked = Grounder(scene).rank(content_words(tokenize("the yellow mug"), GROUND_STOP))
+    assert all("measured on" not in w for m in ranked for w in m.notes)
+
+
 def test_objects_json_keeps_the_principal_extents():
     row = _dims_obj(1, "blue box", "box", ("blue",), (0.19, 0.14, 0.045)).to_dict()
     assert objects_from_data([row])[0].dims == (0.19, 0.14, 0.045)

@@ -122,6 +122,9 @@ def _f(**kw) -> dict[str, float]:
     (_f(hollow=0.7, hollow_depth=0.9, outline=0.02, footprint_fill=0.78, e2=0.08, height=0.1), "cup"),
     (_f(hollow=0.7, hollow_depth=0.9, outline=0.05, handle=1.0, e2=0.08, height=0.1, footprint_fill=0.6), "mug"),
     (_f(hollow=0.7, hollow_depth=0.9, e1=0.25, e2=0.15, height=0.08), "open box"),
+    # one view of a bowl: its foot's outline carved out of round by what it hid, its rim's still a circle
+    (_f(hollow=0.4, hollow_depth=0.8, outline=0.09, rim_outline=0.04, footprint_fill=0.79, e1=0.17, e2=0.14,
+        height=0.08), "bowl"),
     # wide and low with a handle (a basket's), its footprint filling its rectangle: square corners, no bowl
     (_f(hollow=0.7, hollow_depth=0.9, outline=0.1, handle=1.0, e1=0.29, e2=0.17, height=0.08,
         footprint_fill=0.94), "open box"),
@@ -152,6 +155,23 @@ def _f(**kw) -> dict[str, float]:
 ])
 def test_shape_classes_from_measurements(features, shape):
     assert classify(features) == shape
+
+
+def test_a_rim_encloses_its_inside_with_a_stretch_of_it_missing():
+    from dream2real.perception.describe import _enclosed
+
+    # a ring of radius 10 cells with a 50 degree stretch missing (hidden behind something in front)
+    ii, jj = np.indices((31, 31)) - 15
+    r, a = np.hypot(ii, jj), np.degrees(np.arctan2(ii, jj))
+    ring = (np.abs(r - 10) < 1.0) & ~((a > 20) & (a < 70))
+    inside = _enclosed(ring)
+    assert inside[15, 15] and inside[12:19, 12:19].all()
+    assert not inside[0, 0] and not inside[15, 30]
+    # an L: the inner corner is met on about a quarter of the directions only
+    ell = np.zeros((20, 20), bool)
+    ell[2:18, 2] = ell[17, 2:18] = True
+    assert not _enclosed(ell)[3:17, 3:18].any()
+    assert not _enclosed(np.zeros((5, 5), bool)).any()
 
 
 def test_smallest_rectangle_of_a_turned_rectangle():

@@ -104,6 +104,9 @@ def test_real_frame_separates_the_objects_on_the_table(real_tabletop_dir, tmp_pa
     for o in model.objects:
         assert o.sdf is not None and len(o.points) > 0
         assert float(np.max(o.size)) < 0.5
+    # one view of the teal bowl: a stretch of its rim is hidden or seen edge-on, its inside still enclosed
+    teal = next(o for o in model.objects if o.id == _label_at(lab, *OBJECTS[index]["teal bowl"][0]))
+    assert teal.extra["describe"]["shape"] == "bowl", teal.extra["describe"]
 
 
 # what a person calls the colour of objects in frame 0 whose colour the camera shows plainly (the mustard

@@ -52,6 +52,10 @@ PART_COLOUR = 0.05
 NEAR_NEUTRALS: dict[str, frozenset[str]] = {"white": frozenset({"grey", "silver"}),
                                             "grey": frozenset({"white", "black", "silver"}),
                                             "silver": frozenset({"grey", "white"}), "black": frozenset({"grey"})}
+# Dark colours read black where the light is dim (a navy mug, a dark green bottle, a maroon cup: colour words
+# name a pixel black below a brightness, whatever its hue): said of an object measured black, a half match too.
+# Light colours (yellow, orange, pink) have no dark form that reads black.
+NEAR_NEUTRALS.update({c: frozenset({"black"}) for c in ("blue", "green", "teal", "red", "purple", "brown")})
 PLACEHOLDER = re.compile(r"^@(\d+)$")  # a referring expression resolved to one object (language.referring)
 
 # Words never used to tell objects apart. Relation words go too ("the bowl on the

@@ -43,6 +43,7 @@ OPEN_SHAPES = frozenset({"bowl", "cup", "mug", "open box"})
 FLAT_MAX = 0.035  # metres: thinner than this (and much thinner than wide) is flat
 ROUND_SECTION_MIN = 0.4  # least ratio of a cylinder's two diameters as measured (one view sees half its depth)
 OVOID_MAX = 1.6  # most elongation of an egg-shaped solid (a lemon's is about 1.3-1.5)
+RIM_ENCLOSES = 0.8  # share of directions from a cell in which an open container's rim must rise around it
 ROUND_FILL_MAX = 0.88  # a footprint filling more of its smallest rectangle than this is no disc (pi/4 ~ 0.79)
 
 
@@ -121,12 +122,37 @@ def _cavity(obj: ObjectModel, base: float) -> tuple[float, float]:
         return 0.0, 0.0
     # a thin wall is one voxel wide with gaps where the carving nicked it: close them before asking what it encloses
     high = ndimage.binary_dilation(top >= base + 0.7 * height)
-    holes = ndimage.binary_fill_holes(high) & ~high
-    footprint = ndimage.binary_fill_holes(high | cols)
+    holes = _enclosed(high) & ~high
+    footprint = ndimage.binary_fill_holes(high | holes | cols)
     if not holes.any():
         return 0.0, 0.0
     depth = (zmax - float(np.median(np.where(cols[holes], top[holes], base)))) / height
     return float(holes.sum() / max(footprint.sum(), 1)), float(depth)
+
+
+def _enclosed(high: np.ndarray, directions: int = 16) -> np.ndarray:
+    """Cells of a 2-D grid that ``high`` surrounds: a straight line from the cell meets it in at least
+    ``RIM_ENCLOSES`` of ``directions`` evenly spaced directions. A rim seen whole encloses its inside in every
+    direction; one view of a bowl misses a stretch of its rim where something in front hides it, or where the
+    rim is seen edge-on, and the inside is still enclosed on most sides (the inner corner of an L-shaped object
+    only on a quarter of them)."""
+    out = np.zeros(high.shape, bool)
+    if not high.any():
+        return out
+    (i0, j0), (i1, j1) = np.argwhere(high).min(0), np.argwhere(high).max(0) + 1
+    box = high[i0:i1, j0:j1]  # only inside the rim's box can a cell be enclosed
+    n, m = box.shape
+    hits = np.zeros(box.shape, np.int32)
+    for a in np.linspace(0.0, 2 * np.pi, directions, endpoint=False):
+        met = np.zeros(box.shape, bool)
+        steps = {(int(round(k * np.cos(a))), int(round(k * np.sin(a)))) for k in range(1, n + m + 1)}
+        for di, dj in steps:  # cell (i, j) meets the rim at (i + di, j + dj): whole-array slices
+            if abs(di) < n and abs(dj) < m:
+                met[max(0, -di):n - max(0, di), max(0, -dj):m - max(0, dj)] |= \
+                    box[max(0, di):n - max(0, -di), max(0, dj):m - max(0, -dj)]
+        hits += met
+    out[i0:i1, j0:j1] = hits >= int(np.ceil(RIM_ENCLOSES * directions))
+    return out
 
 
 def _curvature(q: np.ndarray, long_axis: np.ndarray, side_axis: np.ndarray) -> float:
@@ -250,8 +276,9 @@ def _solid_fills(obj: ObjectModel, base: float) -> tuple[float, float]:
     return area / max(rect, 1e-12), volume / max(area * height, 1e-12)
 
 
-def shape_features(obj: ObjectModel, base: float) -> dict[str, float]:
-    """The measurements the shape class is decided from (all scale-free except ``thin`` and ``height``)."""
+def shape_features(obj: ObjectModel, base: float, one_view: bool = False) -> dict[str, float]:
+    """The measurements the shape class is decided from (all scale-free except ``thin`` and ``height``).
+    ``one_view``: the scan has a single view, whose carving leaves the solid's foot shaped by what it hid."""
     # the object's axes, roundness and handle: the same analysis the orientation goals use (one definition)
     from dream2real.imagination.orientation import object_axes, radius_profile
     from dream2real.perception.model import solid_points
@@ -270,6 +297,9 @@ def shape_features(obj: ObjectModel, base: float) -> dict[str, float]:
          "round_axis": float(ax.round), "standing": float(ax.standing), "handle": float(ax.handle is not None),
          "lying": float(ax.round and not ax.standing),
          "sloped": _sloped(obj.normals), "outline": _outline_roundness(P[:, :2]),
+         # one view carves the solid's foot by what it hid (a bowl's far side, the table behind it): its rim's
+         # outline is the one a round container shows; seen from all round, the whole outline is
+         "rim_outline": _outline_roundness(P[P[:, 2] >= base + 0.7 * height, :2]) if one_view else 1.0,
          "curvature": _curvature(q, ax.long, A[:, 1]) if ext[0] > 2 * ext[1] else 0.0}
     f["footprint_fill"], f["prism_fill"] = _solid_fills(obj, base)
     if ax.round:
@@ -303,7 +333,9 @@ def classify(f: dict[str, float]) -> str:
     if e3 < FLAT_MAX and e3 < 0.3 * e2:
         return "disc" if round_outline and e2 > 0.8 * e1 else "flat"
     if f["hollow"] >= 0.15 and f["hollow_depth"] >= 0.35:
-        if round_outline or f["handle"] > 0.5:
+        # a container's rim is the circle a round one shows, whatever one view's carving left around its foot
+        round_rim = min(f["outline"], f.get("rim_outline", 1.0)) < 0.08 and f["footprint_fill"] < ROUND_FILL_MAX
+        if round_rim or f["handle"] > 0.5:
             if e2 >= 1.6 * f["height"]:
                 # wide and low: a bowl, unless its footprint fills its rectangle (square corners: a basket
                 # or a box, whose rim or handle read as a handle)
@@ -411,11 +443,12 @@ def describe_objects(model: SceneModel) -> dict[int, Description]:
     white = white_level(allc, gains)
     out: dict[int, Description] = {}
     bases = {o.id: object_base(model, o) for o in model.objects}
+    one_view = len(model.poses) == 1 or bool(model.config.get("one_view"))
     for o in model.objects:
         if not len(o.points):
             continue
         base = table if bases[o.id] is None else bases[o.id]
-        f = shape_features(o, base)
+        f = shape_features(o, base, one_view=one_view)
         size = [f["e1"], f["e2"], f["e3"]] if f else sorted(np.asarray(o.size, float).tolist(), reverse=True)
         out[o.id] = Description(classify(f), object_colours(o, gains, white), size,
                                 f.get("height", float(o.points[:, 2].max() - base)), "", f)
