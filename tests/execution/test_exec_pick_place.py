@@ -86,6 +86,32 @@ def test_no_reachable_grasp_leaves_arm_home():
         assert at_home(world)
 
 
+def _pen(cx: float, cy: float, inner: float, wall: float = 0.01, height: float = 0.07) -> list[dict]:
+    """Four low walls around a square ``inner`` wide, centred at (cx, cy)."""
+    off, span = 0.5 * (inner + wall), inner + 2 * wall
+    sides = [((cx + off, cy), (wall, span)), ((cx - off, cy), (wall, span)),
+             ((cx, cy + off), (span, wall)), ((cx, cy - off), (span, wall))]
+    return [{"name": f"pen wall {k}", "description": "a low wall", "fixed": True, "position": list(xy),
+             "shape": {"type": "box", "extents": [*ext, height]}} for k, (xy, ext) in enumerate(sides)]
+
+
+def test_a_goal_against_a_wall_is_reached_down_a_way_that_grazes_it():
+    # the box (5 cm) goes into a pen 5.6 cm wide and 7 cm tall, imagined 3.5 mm off its centre: it overlaps one
+    # wall by 0.5 mm at the place (tolerated as resting contact) and all the way down past the wall
+    with SimWorld(small_scene(*_pen(0.15, -0.05, 0.056))) as world:
+        p0, _ = world.object_pose("box")
+        goal = translation([0.15 + 0.0035 - p0[0], -0.05 - p0[1], 0.0])
+        strict = run(world, [goal], graze_way_in=False)
+        assert strict.outcome is Outcome.NO_REACHABLE_GRASP and not strict.way_in_grazes
+        assert at_home(world)
+        res = run(world, [goal])
+        assert res.way_in_grazes and res.executed, res.message
+        # it went in from above and was let go over the pen (a box meeting a wall's top edge can catch on it)
+        assert res.grasp["approach"][2] < -0.95
+        p1, _ = world.object_pose("box")
+        assert abs(p1[0] - 0.15) < 0.01 and abs(p1[1] + 0.05) < 0.01, p1
+
+
 def test_no_plan_within_time_limit():
     box = {**BOX, "position": [0.0, -0.2]}
     with SimWorld(small_scene(WALL, box=box)) as world:

@@ -56,6 +56,7 @@ class ExecutionConfig:
     ik_tol_m: float = 0.004
     ik_tol_deg: float = 3.0
     place_margin: float = 0.006  # penetration of the held object at the place pose tolerated (resting contact)
+    graze_way_in: bool = True  # no goal reachable: try again letting the way in's last stretch graze (choose_grasp)
     # a perceived object lacks its unseen underside, so an imagined goal can sink it into the support by about
     # that much; the place pose is raised in place_raise_step steps, up to this, until the held object is clear
     max_place_raise: float = 0.025

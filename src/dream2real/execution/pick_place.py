@@ -20,7 +20,7 @@ import itertools
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, NoReturn
 
 import numpy as np
@@ -93,6 +93,10 @@ class _Placement:
 TOOL_PATH_EVERY = 8  # simulation steps between two recorded tool positions (a few hundred per run)
 
 
+class _NoGoalReached(StepFailed):
+    """A grasp is reachable, but no goal with it."""
+
+
 class PickPlace:
     """Runs one pick-and-place in a :class:`SimWorld` (with its robot)."""
 
@@ -111,6 +115,7 @@ class PickPlace:
         self.placements_checked = 0  # goal placements checked (a deterministic measure of reachability work)
         self._constraint: int | None = None
         self._cam = None
+        self._graze = False  # the way in's last stretch may graze as deep as the place pose (choose_grasp)
         self._pose0: dict[int, np.ndarray] = {}  # every body's pose at the start: checks move bodies, this restores
         # every body but the arm: the table, the floor and the scene's objects
         self.bodies = [b for b in range(self.p.getNumBodies(physicsClientId=self.cid))
@@ -226,7 +231,30 @@ class PickPlace:
     def choose_grasp(self, grasps: list[GraspCandidate], goals: list[np.ndarray], q_home: np.ndarray,
                      exclude: frozenset[tuple[int, float]] = frozenset()) -> GraspChoice:
         """The grasp that reaches the best-ranked goal; the goals it cannot reach are dropped and counted.
-        ``exclude``: (index in ``grasps``, yaw) of grasps already given up."""
+        ``exclude``: (index in ``grasps``, yaw) of grasps already given up.
+
+        When a grasp is reachable but no goal is, the goals are tried again with a way in whose last stretch,
+        as long as the object along it, may graze what the object comes to rest against as deeply as the place
+        pose may (``place_margin``): a box turned to fit another box's diagonal overlaps the simulated rim by
+        4 mm on its way down as at the place, and slides in. Only then, so every goal reached without it is
+        reached as before."""
+        try:
+            return self._choose_grasp(grasps, goals, q_home, exclude)
+        except _NoGoalReached as failed:
+            if not self.cfg.graze_way_in:
+                raise
+            self._graze = True
+            try:
+                choice = self._choose_grasp(grasps, goals, q_home, exclude)
+            except StepFailed:
+                raise failed from None
+            finally:
+                self._graze = False
+            choice.grazing = True
+            return choice
+
+    def _choose_grasp(self, grasps: list[GraspCandidate], goals: list[np.ndarray], q_home: np.ndarray,
+                      exclude: frozenset[tuple[int, float]]) -> GraspChoice:
         best: tuple[int, _GraspPlan] | None = None
         any_grasp = False
         for (i, g), yaw in itertools.product(enumerate(grasps), self.hand.yaws(self)):
@@ -245,9 +273,10 @@ class PickPlace:
                 break
         self.robot.set_joints(q_home)
         if best is None:
-            raise StepFailed(Outcome.NO_REACHABLE_GRASP,
-                             "no grasp candidate is reachable by the arm" if not any_grasp else
-                             f"none of the {len(goals)} goal candidates is reachable with any reachable grasp")
+            if not any_grasp:
+                raise StepFailed(Outcome.NO_REACHABLE_GRASP, "no grasp candidate is reachable by the arm")
+            raise _NoGoalReached(Outcome.NO_REACHABLE_GRASP,
+                                 f"none of the {len(goals)} goal candidates is reachable with any reachable grasp")
         k_best, gp = best
         # every goal with the chosen grasp, for the full count of what it cannot reach
         reachable = {k: pl for k, G in enumerate(goals) if (pl := self._placement(gp, G, gp.q_lift)) is not None}
@@ -437,8 +466,12 @@ class PickPlace:
             # the way in is the straight tool line: its inner points must be free too
             if checker.valid(q_place):
                 way = self.straight(q_pp, T_preplace, T_raised, kept=False)
+                # grazing (choose_grasp): on the way in the held object may touch what it rests against at the
+                # place as deeply as it does there (sliding down a wall it overlaps); the arm stays clear
+                along = replace(free, graze=checker.held_touches(q_place), graze_margin=cfg.place_margin) \
+                    if self._graze else free
                 if way is not None and np.abs(way[-1] - q_place).max() <= 0.3 and \
-                        all(free.valid(q) for q in way[1:-1]):
+                        all(along.valid(q) for q in way[1:-1]):
                     return _Placement(T_preplace, T_raised, q_pp, q_place, base_dz + dz)
             q_prev = q_place  # the next, higher pose starts from this solution
         return None

@@ -79,6 +79,9 @@ class CollisionChecker:
     # checked with ``margin`` as before); 0: only ``margin`` applies
     held_clearance: float = 0.0
     fingers: float | None = None  # each finger's opening (m) to check with; None: as they are
+    # bodies the held object may graze as deep as ``graze_margin`` (what it comes to rest against at a place)
+    graze: frozenset[int] = frozenset()
+    graze_margin: float = 0.0
     checks: int = 0
 
     def __post_init__(self) -> None:
@@ -128,15 +131,30 @@ class CollisionChecker:
                 continue
             return False
         if held is not None:
-            for c in p.getContactPoints(bodyA=held, physicsClientId=self.cid):
-                if c[8] >= -self.margin or c[2] in self.ignore_bodies:
-                    continue
-                if c[2] == rb and c[4] in HAND_LINKS:
-                    continue
-                return False
+            # the held object against the scene from fresh closest-point queries: set to one pose after another
+            # (a place pose raised in 3 mm steps, a way in), it keeps contact points in PyBullet's persistent
+            # manifold, measured along the normal they were found with, that report centimetres of penetration
+            # where there is none (780 of 5,300 checks of a box placed into another box); its contacts with the
+            # arm are the arm's, above
+            lo, hi = p.getAABB(held, physicsClientId=self.cid)
+            near = p.getOverlappingObjects(lo, hi, physicsClientId=self.cid) or []
+            for body in {b for b, _ in near} - {held, rb, *self.ignore_bodies}:
+                limit = self.graze_margin if body in self.graze else self.margin
+                if any(c[8] < -limit for c in p.getClosestPoints(held, body, 0.0, physicsClientId=self.cid)):
+                    return False
             if self.held_clearance > 0 and not self._held_clear(held):
                 return False
         return True
+
+    def held_touches(self, q: np.ndarray) -> frozenset[int]:
+        """The scene's bodies the held object penetrates at ``q`` (the arm and the ignored bodies aside)."""
+        assert self.held is not None
+        self.set_config(q)
+        p, held = self.p, self.held.body
+        lo, hi = p.getAABB(held, physicsClientId=self.cid)
+        near = {b for b, _ in p.getOverlappingObjects(lo, hi, physicsClientId=self.cid) or []}
+        return frozenset(b for b in near - {held, self.robot.body, *self.ignore_bodies}
+                         if any(c[8] < 0 for c in p.getClosestPoints(held, b, 0.0, physicsClientId=self.cid)))
 
     def _held_clear(self, held: int) -> bool:
         """Is the held object at least ``held_clearance`` from every scene body? Contact points stop at the

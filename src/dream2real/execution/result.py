@@ -80,6 +80,8 @@ class GraspChoice:
     q_lift: np.ndarray
     q_preplace: np.ndarray
     q_place: np.ndarray
+    # the way in grazes what the object comes to rest against, as deep as the place pose may (none reached without)
+    grazing: bool = False
 
     def record(self) -> dict[str, Any]:
         return {**self.grasp.to_dict(), "yaw_deg": round(float(np.rad2deg(self.yaw)), 1),
@@ -171,6 +173,7 @@ class ExecutionResult:
     goals_unreachable: int = 0
     grasps_considered: int = 0
     place_raise_m: float = 0.0  # how far the place pose was raised above the goal to clear the scene
+    way_in_grazes: bool = False  # no goal was reached with a way in free of what the object comes to rest against
     lowered_m: float = 0.0  # how far below the place pose it was lowered until it touched, before release
     planning: list[dict[str, Any]] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
@@ -217,6 +220,7 @@ class ExecutionResult:
             res.goal_index = choice.goal_index
             res.goals_unreachable = choice.goals_unreachable
             res.place_raise_m = choice.place_raise_m
+            res.way_in_grazes = choice.grazing
             res.goal_pose = pose_dict(choice.goal_pose)
         if plan is not None:
             res.planning = plan.record()

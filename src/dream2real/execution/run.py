@@ -356,7 +356,9 @@ def report_lines(rec: dict[str, Any]) -> list[tuple[str, str]]:
             ("goal candidates", f"{rec['goals_considered']} considered, {rec['goals_unreachable']} unreachable with "
                                 f"the chosen grasp removed; executed #{rec['goal_index']}"
                                 + (f", released {rec['place_raise_m'] * 1000:.0f} mm above it"
-                                   if rec.get("place_raise_m") else "")),
+                                   if rec.get("place_raise_m") else "")
+                                + ("; the way in grazes what it rests against (no goal was reached without)"
+                                   if rec.get("way_in_grazes") else "")),
             ("grasp", "none" if not rec["grasp"] else
              f"quality {rec['grasp']['quality']:.2f} at {rec['grasp']['position']}, "
              f"approach {rec['grasp']['approach']}"),
