@@ -112,6 +112,23 @@ def test_a_goal_against_a_wall_is_reached_down_a_way_that_grazes_it():
         assert abs(p1[0] - 0.15) < 0.01 and abs(p1[1] + 0.05) < 0.01, p1
 
 
+def test_an_object_under_a_low_board_is_picked_from_its_side_and_backed_out():
+    # a board 9 cm over a tall box: the hand and wrist do not fit under it from above, so no grasp from above is
+    # reachable; the box's face toward the robot is, and the box comes out level before it rises
+    tall = {**BOX, "shape": {"type": "box", "extents": [0.05, 0.05, 0.1]}}
+    board = {"name": "board", "description": "a board", "fixed": True, "position": [0.06, -0.2, 0.2],
+             "shape": {"type": "box", "extents": [0.3, 0.3, 0.02]}}
+    with SimWorld(small_scene(board, box=tall)) as world:
+        goal = translation([-0.05, 0.35, 0.0])
+        strict = run(world, [goal], confined_picks=False)
+        assert strict.outcome is Outcome.NO_REACHABLE_GRASP and "no grasp candidate" in strict.message
+        res = run(world, [goal])
+        assert res.confined_pick and res.outcome is Outcome.SUCCESS, res.message
+        assert abs(res.grasp["approach"][2]) < 0.3 and res.grasp["approach"][0] > 0.5  # level, away from the robot
+        p1, _ = world.object_pose("box")
+        assert np.allclose(p1[:2], [-0.05, 0.15], atol=0.02)
+
+
 def test_no_plan_within_time_limit():
     box = {**BOX, "position": [0.0, -0.2]}
     with SimWorld(small_scene(WALL, box=box)) as world:

@@ -64,3 +64,20 @@ def test_a_piece_of_furniture_stands_for_the_whole_unit():
     assert unit[2] == scene_levels(model)[2] == []  # a cup on the table is no furniture
     summary = {s["id"]: s for s in model.summaries()}
     assert len(summary[1]["furniture_levels"]) == 4 and "furniture_levels" not in summary[2]
+
+
+def test_an_object_on_a_shelf_board_is_solid_from_the_board_up_only():
+    from dream2real.perception.fusion import rest_height
+    from dream2real.perception.geometry import Support, SupportSurface
+
+    hull = np.array([[0.0, 0.0], [0.3, 0.0], [0.3, 0.2], [0.0, 0.2]])
+    support = Support(np.array([0.0, 0.0, 1.0, 0.0]), 0.002, 0.0005, np.eye(3)[:2], hull * 3 - 0.3,
+                      [SupportSurface(0.05, hull, 0.06)])
+    rng = np.random.default_rng(0)
+    tomato = rng.normal([0.15, 0.1, 0.08], 0.02, (500, 3)).astype(np.float32)
+    tomato[:, 2] = np.clip(tomato[:, 2], 0.052, None)  # seen from above: its points stop at the board
+    assert rest_height(tomato, support) == 0.05
+    # the same thing on the table beside the furniture, or on the table under the board
+    assert rest_height(tomato - np.array([0.4, 0.0, 0.0], np.float32), support) == 0.0
+    assert rest_height(tomato - np.array([0.0, 0.0, 0.05], np.float32), support) == 0.0
+    assert rest_height(tomato, Support(support.plane, 0.002, 0.0005, support.basis, support.hull)) == 0.0

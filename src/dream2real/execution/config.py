@@ -57,6 +57,14 @@ class ExecutionConfig:
     ik_tol_deg: float = 3.0
     place_margin: float = 0.006  # penetration of the held object at the place pose tolerated (resting contact)
     graze_way_in: bool = True  # no goal reachable: try again letting the way in's last stretch graze (choose_grasp)
+    # no grasp reachable (an object inside a shelf level or a cabinet): try again with grasps on its sides facing
+    # the robot (suction patches up to side_tilt_deg from straight down), IK from ik_seeds more seeds, and a lift
+    # confined_rise off the support, then lift_height out level
+    confined_picks: bool = True
+    side_tilt_deg: float = 100.0
+    ik_seeds: int = 6
+    ik_seed: int = 0
+    confined_rise: float = 0.015
     # a perceived object lacks its unseen underside, so an imagined goal can sink it into the support by about
     # that much; the place pose is raised in place_raise_step steps, up to this, until the held object is clear
     max_place_raise: float = 0.025

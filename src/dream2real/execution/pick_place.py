@@ -28,7 +28,7 @@ from scipy.spatial.transform import Rotation
 
 from dream2real.errors import UserError
 from dream2real.execution.config import ExecutionConfig
-from dream2real.execution.grasp import GRASP_PLANNERS, GraspCandidate
+from dream2real.execution.grasp import GRASP_PLANNERS, GraspCandidate, GraspPlanner, SuctionGraspPlanner
 from dream2real.execution.hands import FINGER_LINKS, HANDS, shift
 from dream2real.execution.planning import CollisionChecker, Held, PlanResult, interpolate, plan_rrt_connect
 from dream2real.execution.result import (
@@ -77,6 +77,9 @@ class _GraspPlan:
     q_grasp: np.ndarray
     q_lift: np.ndarray
     tool_to_object: np.ndarray
+    # a pick out of a confined place: first up off the support by this pose, then the lift backs out level
+    T_rise: np.ndarray | None = None
+    q_rise: np.ndarray | None = None
 
 
 @dataclass
@@ -95,6 +98,10 @@ TOOL_PATH_EVERY = 8  # simulation steps between two recorded tool positions (a f
 
 class _NoGoalReached(StepFailed):
     """A grasp is reachable, but no goal with it."""
+
+
+class _NoGraspReached(StepFailed):
+    """No grasp candidate is reachable."""
 
 
 class PickPlace:
@@ -116,6 +123,7 @@ class PickPlace:
         self._constraint: int | None = None
         self._cam = None
         self._graze = False  # the way in's last stretch may graze as deep as the place pose (choose_grasp)
+        self._confined = False  # picking out of a confined place (run): side grasps, seeded IK, a level lift
         self._pose0: dict[int, np.ndarray] = {}  # every body's pose at the start: checks move bodies, this restores
         # every body but the arm: the table, the floor and the scene's objects
         self.bodies = [b for b in range(self.p.getNumBodies(physicsClientId=self.cid))
@@ -160,10 +168,24 @@ class PickPlace:
         try:
             with _timed(timings, "grasp_candidates_s"):
                 grasps = self.grasp_candidates(points, normals)
+            self._confined = False
             while True:
                 try:
                     with _timed(timings, "reachability_s"):
-                        choice = self.choose_grasp(grasps, goals, q_home, exclude=frozenset(tried))
+                        try:
+                            choice = self.choose_grasp(grasps, goals, q_home, exclude=frozenset(tried))
+                        except _NoGraspReached:
+                            if not cfg.confined_picks or self._confined or tried:
+                                raise
+                            # no grasp is reachable from above: the object is in a confined place (a shelf
+                            # level, a cabinet); again with grasps from its sides, facing the robot
+                            self._confined = True
+                            grasps = self.confined_candidates(points, normals)
+                            try:
+                                choice = self.choose_grasp(grasps, goals, q_home)
+                            except _NoGraspReached:
+                                raise StepFailed(Outcome.NO_REACHABLE_GRASP, "no grasp candidate is reachable by "
+                                                 "the arm, from above or from the object's sides") from None
                 except StepFailed as failed:
                     if last is None:
                         raise
@@ -201,6 +223,7 @@ class PickPlace:
                 plan = failed.partial
             elif isinstance(failed.partial, ExecutionTrace):
                 trace = failed.partial
+        self._confined = False
         timings["total_s"] = time.perf_counter() - t_all
         if cfg.gif_every:
             self._record()
@@ -212,10 +235,34 @@ class PickPlace:
         return result
 
     # ------------------------------------------------------------------ step 1: grasp choice
+    def confined_candidates(self, points: np.ndarray, normals: np.ndarray) -> list[GraspCandidate]:
+        """Grasps for an object no grasp from above reaches: the planner's candidates with its sides allowed
+        (a suction cup sealing on a side face, approached level), those approached from the robot's side only,
+        ranked by quality plus how squarely they face away from the robot (a shelf opens toward the arm)."""
+        cfg = self.cfg
+        planner = self._planner()
+        if isinstance(planner, SuctionGraspPlanner):
+            planner = SuctionGraspPlanner(replace(planner.cfg, max_tilt_deg=cfg.side_tilt_deg,
+                                                  top_k=10 * cfg.max_grasps, max_samples=4 * planner.cfg.max_samples))
+        base = np.asarray(self.robot.base_position, float)
+
+        def facing(g: GraspCandidate) -> float:
+            out = g.position - base
+            out[2] = 0.0
+            return float(g.approach @ out / max(float(np.linalg.norm(out)), 1e-9))
+
+        cands = [g for g in planner.candidates(points, normals) if facing(g) > 0.0]
+        cands.sort(key=lambda g: -(g.quality + 0.5 * facing(g)))
+        return cands[: cfg.max_grasps]
+
+    def _planner(self) -> GraspPlanner:
+        name = self.cfg.grasp_planner or self.hand.planner
+        return GRASP_PLANNERS.create(name)
+
     def grasp_candidates(self, points: np.ndarray, normals: np.ndarray) -> list[GraspCandidate]:
         """The best-ranked grasps of the configured planner on the perceived surface."""
         name = self.cfg.grasp_planner or self.hand.planner
-        planner = GRASP_PLANNERS.create(name)
+        planner = self._planner()
         if getattr(planner, "hand", self.cfg.hand) != self.cfg.hand:
             raise UserError(f"grasp planner {name!r} proposes grasps for the {planner.hand} hand, not "
                             f"{self.cfg.hand}; pass --grasp-planner {self.hand.planner} (the hand's own, "
@@ -274,7 +321,7 @@ class PickPlace:
         self.robot.set_joints(q_home)
         if best is None:
             if not any_grasp:
-                raise StepFailed(Outcome.NO_REACHABLE_GRASP, "no grasp candidate is reachable by the arm")
+                raise _NoGraspReached(Outcome.NO_REACHABLE_GRASP, "no grasp candidate is reachable by the arm")
             raise _NoGoalReached(Outcome.NO_REACHABLE_GRASP,
                                  f"none of the {len(goals)} goal candidates is reachable with any reachable grasp")
         k_best, gp = best
@@ -287,11 +334,30 @@ class PickPlace:
             goal_pose=goals[k_best] @ self._pose0[gp.body], goals_unreachable=len(goals) - len(reachable),
             place_raise_m=pl.raise_m, T_pregrasp=gp.T_pregrasp, T_grasp=gp.T_grasp, T_press=gp.T_press,
             T_lift=gp.T_lift, T_preplace=pl.T_preplace, T_place=pl.T_place, q_pregrasp=gp.q_pre,
-            q_grasp=gp.q_grasp, q_lift=gp.q_lift, q_preplace=pl.q_preplace, q_place=pl.q_place)
+            q_grasp=gp.q_grasp, q_lift=gp.q_lift, q_preplace=pl.q_preplace, q_place=pl.q_place,
+            T_rise=gp.T_rise, q_rise=gp.q_rise)
 
     def _ik(self, T: np.ndarray, rest: np.ndarray) -> np.ndarray | None:
         q, dp, dr = self.robot.solve_ik(T, rest=tuple(rest))
         return q if dp <= self.cfg.ik_tol_m and dr <= self.cfg.ik_tol_deg else None
+
+    def _ik_free(self, T: np.ndarray, rest: np.ndarray, checker: CollisionChecker) -> np.ndarray | None:
+        """An IK solution of ``T`` that ``checker`` passes: from ``rest``, then (confined picks) from the arm
+        turned toward the target and from ``ik_seeds`` fixed random configurations. PyBullet's IK follows one
+        branch from its seed: reaching level into a shelf, that branch's elbow is often the one in the board."""
+        seeds = [np.asarray(rest, float)]
+        if self._confined:
+            toward = np.asarray(self.home_joints, float).copy()
+            d = T[:3, 3] - np.asarray(self.robot.base_position, float)
+            toward[0] = np.arctan2(d[1], d[0])
+            lo, hi = np.array(self.robot.lower), np.array(self.robot.upper)
+            rng = np.random.default_rng(self.cfg.ik_seed)  # the same seeds every time: deterministic plans
+            seeds += [toward, *(lo + (hi - lo) * rng.random(7) for _ in range(self.cfg.ik_seeds))]
+        for seed in seeds:
+            q = self._ik(T, seed)
+            if q is not None and checker.valid(q):
+                return q
+        return None
 
     def _body_at(self, grasp: GraspCandidate) -> tuple[int, float] | None:
         """The body the cup would touch: cast a ray along the approach through the grasp point."""
@@ -340,20 +406,34 @@ class PickPlace:
         cfg = self.cfg
         a = g.approach / np.linalg.norm(g.approach)
         T_pregrasp = shift(T_grasp, -cfg.pregrasp_dist * a)
-        T_lift = shift(T_grasp, np.array([0, 0, cfg.lift_height]))
-        q_pre = self._ik(T_pregrasp, q_home)
+        T_rise = q_rise = None
+        if self._confined:
+            # off the support, then back out level: toward where the cup came from, or toward the robot when it
+            # came from above (a shelf's next board is closer than a lift's height)
+            back = -a.copy()
+            back[2] = 0.0
+            if np.linalg.norm(back) < 0.3:
+                back = np.asarray(self.robot.base_position, float) - T_grasp[:3, 3]
+                back[2] = 0.0
+            T_rise = shift(T_grasp, np.array([0.0, 0.0, cfg.confined_rise]))
+            T_lift = shift(T_rise, cfg.lift_height * back / max(float(np.linalg.norm(back)), 1e-9))
+        else:
+            T_lift = shift(T_grasp, np.array([0, 0, cfg.lift_height]))
+        approach = CollisionChecker(self.world, fingers=self.hand.opening(g, False))
+        q_pre = self._ik_free(T_pregrasp, q_home, approach)
         if q_pre is None:
             return None
         q_grasp = self._ik(T_press, q_pre)
         if q_grasp is None:
             return None
-        q_lift = self._ik(T_lift, q_grasp)
+        if T_rise is not None:
+            q_rise = self._ik(T_rise, q_grasp)
+            if q_rise is None:
+                return None
+        q_lift = self._ik(T_lift, q_grasp if q_rise is None else q_rise)
         if q_lift is None:
             return None
         tool_to_object = np.linalg.inv(T_grasp) @ self.body_pose(body)
-        approach = CollisionChecker(self.world, fingers=self.hand.opening(g, False))
-        if not approach.valid(q_pre):
-            return None
         if not self.hand.grasp_free(self, q_grasp, g, body):
             return None
         # the way in is the straight tool line: free up to the last centimetre (the grasp's own check)
@@ -362,10 +442,16 @@ class PickPlace:
             return None
         carry = CollisionChecker(self.world, held=Held(body, tool_to_object), fingers=self.hand.opening(g, True))
         ok = carry.valid(q_lift)
+        if ok and T_rise is not None:
+            # the level way out, as a straight tool line with the object held, must be free (its first
+            # millimetres off the support may touch it)
+            out = self.straight(q_rise, T_rise, T_lift, kept=False)
+            ok = out is not None and all(carry.valid(q) for q in out[1:])
         self._reset_body(body)
         if not ok:
             return None
-        return _GraspPlan(g, yaw, body, T_pregrasp, T_grasp, T_press, T_lift, q_pre, q_grasp, q_lift, tool_to_object)
+        return _GraspPlan(g, yaw, body, T_pregrasp, T_grasp, T_press, T_lift, q_pre, q_grasp, q_lift, tool_to_object,
+                          T_rise, q_rise)
 
     def _placement(self, gp: _GraspPlan, G: np.ndarray, q_seed: np.ndarray) -> _Placement | None:
         """Pre-place and place for goal ``G`` with grasp ``gp``, the place pose raised as far as the held
@@ -434,8 +520,8 @@ class PickPlace:
             free = CollisionChecker(self.world, held=held, fingers=fingers)
             clear = CollisionChecker(self.world, held=held, held_clearance=cfg.preplace_clearance, fingers=fingers)
             T_pp = shift(T_place, cfg.preplace_height * back)
-            q_pp = self._ik(T_pp, q_seed)
-            if q_pp is None or not free.valid(q_pp):
+            q_pp = self._ik_free(T_pp, q_seed, free)
+            if q_pp is None:
                 return None
             if cfg.preplace_clearance > 0 and not clear.valid(q_pp):
                 for dist in cfg.preplace_further:
@@ -533,6 +619,8 @@ class PickPlace:
         trace.attached = True
         self.step(24)  # let the cup seal / the grip settle
         trace.q_place = q_place = self._place_as_held(choice, held)
+        if choice.T_rise is not None and choice.q_rise is not None:
+            self._track_straight(choice.q_rise, choice.T_rise)  # off the support first, then out level
         self._track_straight(choice.q_lift, choice.T_lift)
         if self._drift(held) > cfg.slip_tol:
             self._drop(held, choice, trace, q_home, "while lifting")

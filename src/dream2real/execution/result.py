@@ -82,6 +82,9 @@ class GraspChoice:
     q_place: np.ndarray
     # the way in grazes what the object comes to rest against, as deep as the place pose may (none reached without)
     grazing: bool = False
+    # a pick out of a confined place: off the support by T_rise, then out level to T_lift (None: straight up)
+    T_rise: np.ndarray | None = None
+    q_rise: np.ndarray | None = None
 
     def record(self) -> dict[str, Any]:
         return {**self.grasp.to_dict(), "yaw_deg": round(float(np.rad2deg(self.yaw)), 1),
@@ -174,6 +177,7 @@ class ExecutionResult:
     grasps_considered: int = 0
     place_raise_m: float = 0.0  # how far the place pose was raised above the goal to clear the scene
     way_in_grazes: bool = False  # no goal was reached with a way in free of what the object comes to rest against
+    confined_pick: bool = False  # no grasp from above was reachable: picked from its side and backed out level
     lowered_m: float = 0.0  # how far below the place pose it was lowered until it touched, before release
     planning: list[dict[str, Any]] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
@@ -221,6 +225,7 @@ class ExecutionResult:
             res.goals_unreachable = choice.goals_unreachable
             res.place_raise_m = choice.place_raise_m
             res.way_in_grazes = choice.grazing
+            res.confined_pick = choice.T_rise is not None
             res.goal_pose = pose_dict(choice.goal_pose)
         if plan is not None:
             res.planning = plan.record()

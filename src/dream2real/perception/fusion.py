@@ -279,6 +279,20 @@ def _near_geometry(geo: np.ndarray, lo: np.ndarray, vs: float, dims: tuple, band
     return ndimage.maximum_filter(occ, size=2 * r + 1, mode="constant").reshape(-1).astype(bool)
 
 
+def rest_height(geo: np.ndarray, support: Support, tol: float = 0.01) -> float:
+    """Height above the table of the surface the object's points ``geo`` rest on: the highest support surface
+    (a shelf's board) at most ``tol`` under their lowest part whose hull holds their footprint's centre; 0 (the
+    table) when none does."""
+    if not support.surfaces or not len(geo):
+        return 0.0
+    h = support.height(geo)
+    low = float(np.quantile(h, 0.02))
+    centre = support.to_plane2d(geo).astype(np.float64).mean(0, keepdims=True)
+    under = [s.height for s in support.surfaces
+             if s.height <= low + tol and points_in_hull(centre, s.hull, margin=0.01, many=False)[0]]
+    return float(max(under, default=0.0))
+
+
 def object_field(f: Fused, pts: np.ndarray, views: list[View], labels: list[np.ndarray], oid: int,
                  intr: Intrinsics, support: Support, cfg: PerceptionConfig,
                  lost: np.ndarray | None = None) -> VoxelField:
@@ -289,16 +303,20 @@ def object_field(f: Fused, pts: np.ndarray, views: list[View], labels: list[np.n
     if lost is not None and len(lost):
         geo = np.concatenate([geo, lost])
     n = support.plane[:3].astype(np.float32)
-    # include the object's footprint on the support so the carved volume can reach down to it
-    foot = geo - (support.height(geo)[:, None] * n[None])
+    rest = rest_height(geo, support)
+    # include the object's footprint on the surface it rests on so the carved volume can reach down to it
+    foot = geo - ((support.height(geo) - np.float32(rest))[:, None] * n[None])
     allp = np.concatenate([geo, foot])
     margin = 3 * vs + 0.01
     lo, vs, dims = _grid(allp.min(0) - margin, allp.max(0) + margin, vs, 3_000_000)
     c = _centres(lo, vs, dims)
     tol = max(1.0 * vs, 2.5 * support.sigma, 0.003)
-    above = support.height(c) > 0
+    # nothing below the surface it rests on is the object's: under a shelf's board no view sees, and carving
+    # alone would fill the board and the hidden space beneath it down to the table (a tomato on a cabinet's
+    # bottom board was 5 cm taller than seen, and every goal imagined for it floated 5 cm over its support)
+    above = support.height(c) > rest
     occ = np.zeros(len(c), bool)
-    occ[above] = carve(c[above], views, labels, oid, intr, tol)  # nothing below the support is the object's
+    occ[above] = carve(c[above], views, labels, oid, intr, tol)
     if len(views) == 1:  # one view leaves the inside of a bowl or mug behind its near wall uncarved
         occ &= ~open_interior(c, views[0], labels[0] == oid, support, vs)
     # the bounded queries only where some geometry is within the band (the rest reads "beyond" either way)
