@@ -237,8 +237,8 @@ class PickPlace:
     # ------------------------------------------------------------------ step 1: grasp choice
     def confined_candidates(self, points: np.ndarray, normals: np.ndarray) -> list[GraspCandidate]:
         """Grasps for an object no grasp from above reaches: the planner's candidates with its sides allowed
-        (a suction cup sealing on a side face, approached level), those approached from the robot's side only,
-        ranked by quality plus how squarely they face away from the robot (a shelf opens toward the arm)."""
+        (a suction cup sealing on a side face, approached level), ranked by quality plus how squarely they face
+        away from the robot (a shelf opens toward the arm)."""
         cfg = self.cfg
         planner = self._planner()
         if isinstance(planner, SuctionGraspPlanner):
@@ -251,7 +251,9 @@ class PickPlace:
             out[2] = 0.0
             return float(g.approach @ out / max(float(np.linalg.norm(out)), 1e-9))
 
-        cands = [g for g in planner.candidates(points, normals) if facing(g) > 0.0]
+        # from above (a top grasp that fits under the next board, whose lift must back out level) or from the
+        # robot's side; never from behind
+        cands = [g for g in planner.candidates(points, normals) if facing(g) > -0.2]
         cands.sort(key=lambda g: -(g.quality + 0.5 * facing(g)))
         return cands[: cfg.max_grasps]
 
