@@ -282,11 +282,10 @@ class PickPlace:
         """The grasp that reaches the best-ranked goal; the goals it cannot reach are dropped and counted.
         ``exclude``: (index in ``grasps``, yaw) of grasps already given up.
 
-        When a grasp is reachable but no goal is, the goals are tried again with a way in whose last stretch,
-        as long as the object along it, may graze what the object comes to rest against as deeply as the place
-        pose may (``place_margin``): a box turned to fit another box's diagonal overlaps the simulated rim by
-        4 mm on its way down as at the place, and slides in. Only then, so every goal reached without it is
-        reached as before."""
+        When a grasp is reachable but no goal is, the goals are tried again with a way in on which the held
+        object may touch what it touches at the place pose as deeply as the place pose may (``place_margin``):
+        a box turned to fit another box's diagonal overlaps the simulated rim by 4 mm on its way down as at the
+        place, and slides in. Only then, so every goal reached without it is reached as before."""
         try:
             return self._choose_grasp(grasps, goals, q_home, exclude)
         except _NoGoalReached as failed:
@@ -445,8 +444,7 @@ class PickPlace:
         carry = CollisionChecker(self.world, held=Held(body, tool_to_object), fingers=self.hand.opening(g, True))
         ok = carry.valid(q_lift)
         if ok and T_rise is not None:
-            # the level way out, as a straight tool line with the object held, must be free (its first
-            # millimetres off the support may touch it)
+            # the level way out, as a straight tool line with the object held, must be free
             out = self.straight(q_rise, T_rise, T_lift, kept=False)
             ok = out is not None and all(carry.valid(q) for q in out[1:])
         self._reset_body(body)
