@@ -136,9 +136,7 @@ class CollisionChecker:
             # manifold, measured along the normal they were found with, that report centimetres of penetration
             # where there is none (780 of 5,300 checks of a box placed into another box); its contacts with the
             # arm are the arm's, above
-            lo, hi = p.getAABB(held, physicsClientId=self.cid)
-            near = p.getOverlappingObjects(lo, hi, physicsClientId=self.cid) or []
-            for body in {b for b, _ in near} - {held, rb, *self.ignore_bodies}:
+            for body in self._scene_near(held):
                 limit = self.graze_margin if body in self.graze else self.margin
                 if any(c[8] < -limit for c in p.getClosestPoints(held, body, 0.0, physicsClientId=self.cid)):
                     return False
@@ -151,22 +149,23 @@ class CollisionChecker:
         assert self.held is not None
         self.set_config(q)
         p, held = self.p, self.held.body
-        lo, hi = p.getAABB(held, physicsClientId=self.cid)
-        near = {b for b, _ in p.getOverlappingObjects(lo, hi, physicsClientId=self.cid) or []}
-        return frozenset(b for b in near - {held, self.robot.body, *self.ignore_bodies}
+        return frozenset(b for b in self._scene_near(held)
                          if any(c[8] < 0 for c in p.getClosestPoints(held, b, 0.0, physicsClientId=self.cid)))
+
+    def _scene_near(self, held: int, grow: float = 0.0) -> set[int]:
+        """The scene's bodies (the arm and the ignored bodies aside) whose boxes overlap the held object's,
+        grown by ``grow``."""
+        lo, hi = self.p.getAABB(held, physicsClientId=self.cid)
+        near = self.p.getOverlappingObjects([v - grow for v in lo], [v + grow for v in hi],
+                                            physicsClientId=self.cid) or []
+        return {b for b, _ in near} - {held, self.robot.body, *self.ignore_bodies}
 
     def _held_clear(self, held: int) -> bool:
         """Is the held object at least ``held_clearance`` from every scene body? Contact points stop at the
         touching distance, so the bodies near its box are asked for their closest points within it."""
-        p, d = self.p, self.held_clearance
-        lo, hi = p.getAABB(held, physicsClientId=self.cid)
-        near = p.getOverlappingObjects([v - d for v in lo], [v + d for v in hi], physicsClientId=self.cid) or []
-        skip = {held, self.robot.body, *self.ignore_bodies}
-        for body in {b for b, _ in near} - skip:
-            if p.getClosestPoints(held, body, d, physicsClientId=self.cid):
-                return False
-        return True
+        d = self.held_clearance
+        return not any(self.p.getClosestPoints(held, body, d, physicsClientId=self.cid)
+                       for body in self._scene_near(held, d))
 
 
 def plan_rrt_connect(checker: CollisionChecker, q_start: np.ndarray, q_goal: np.ndarray, time_limit: float = 2.0,
