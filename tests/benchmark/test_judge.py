@@ -23,3 +23,12 @@ def test_other_wordings_are_read_into_the_same_region_types():
     assert success_for("dance", gt) is None
     assert success_for("put it inside the piano", gt) is None  # names nothing in the scene
     assert success_for(None, gt) is None
+
+
+def test_relations_that_start_with_in_are_not_read_as_inside():
+    gt = {"scene": "my-scene", "objects": [*OBJECTS, {"name": "book", "description": "a green book"}]}
+    # "in between the bowl and the book" is not "inside the bowl" (a glass beside a metal box was judged
+    # outside "the metal box" after being placed between it and a book): no region, rather than a wrong one
+    assert success_for("place the apple in between the bowl and the book", gt) is None
+    assert success_for("put the apple in front of the bowl", gt) is None
+    assert success_for("put the apple in the bowl", gt) == (None, {"type": "inside", "container": "bowl"})

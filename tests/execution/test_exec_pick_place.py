@@ -129,6 +129,24 @@ def test_an_object_under_a_low_board_is_picked_from_its_side_and_backed_out():
         assert np.allclose(p1[:2], [-0.05, 0.15], atol=0.02)
 
 
+def test_confined_picks_weigh_more_side_grasps_than_grasps_from_above():
+    # an object's sides are more surface than its top: the confined search looks at more of its grasps, none from
+    # behind (away from the robot)
+    tall = {**BOX, "shape": {"type": "box", "extents": [0.06, 0.06, 0.12]}}
+    with SimWorld(small_scene(box=tall)) as world:
+        pts, nrm = observed_surface(world, "box", n=6000)
+        cfg = ExecutionConfig(max_grasps=20, confined_grasps=45)
+        pick = PickPlace(world, cfg)
+        cands = pick.confined_candidates(pts, nrm)
+        assert cfg.max_grasps < len(cands) <= cfg.confined_grasps
+        base = np.asarray(pick.robot.base_position)
+        for g in cands:
+            out = g.position - base
+            out[2] = 0.0
+            assert g.approach @ out / np.linalg.norm(out) > -0.2
+        assert any(abs(g.approach[2]) < 0.3 for g in cands)  # level grasps on its sides among them
+
+
 def test_no_plan_within_time_limit():
     box = {**BOX, "position": [0.0, -0.2]}
     with SimWorld(small_scene(WALL, box=box)) as world:

@@ -20,6 +20,8 @@ from dream2real.benchmark.success import evaluate
 _WORDING = {"inside": "inside", "into": "inside", "in": "inside", "beside": "beside", "next to": "beside",
             "near": "beside"}
 _REF_KEY = {"inside": "container", "beside": "reference"}
+# "in between", "in front of", "near the middle of": other relations, which this reading does not judge
+_NOT_AFTER = r"(?!\s+(?:between|front|the\s+middle|middle|the\s+centre|centre|line|a\s+row|a\s+circle))"
 _FILLER = {"the", "a", "an", "and", "of", "that", "this"}
 
 
@@ -51,7 +53,7 @@ def success_for(instruction: str | None, gt: dict[str, Any]) -> tuple[str | None
             return t.movable, t.success
     text = instruction.lower()
     for phrase in sorted(_WORDING, key=len, reverse=True):
-        m = re.search(rf"\b{phrase}\b(.*)$", text)
+        m = re.search(rf"\b{phrase}\b{_NOT_AFTER}(.*)$", text)
         if m:
             ref = match_object(m.group(1), gt)
             kind = _WORDING[phrase]

@@ -57,10 +57,14 @@ class ExecutionConfig:
     ik_tol_deg: float = 3.0
     place_margin: float = 0.006  # penetration of the held object at the place pose tolerated (resting contact)
     graze_way_in: bool = True  # no goal reachable: try again letting the way in's last stretch graze (choose_grasp)
-    # no grasp reachable (an object inside a shelf level or a cabinet): try again with grasps on its sides facing
-    # the robot (suction patches up to side_tilt_deg from straight down), IK from ik_seeds more seeds, and a lift
-    # confined_rise off the support, then lift_height out level
+    # no grasp reachable (an object inside a shelf level or a cabinet): try again with the confined_grasps best
+    # grasps on its sides facing the robot (suction patches up to side_tilt_deg from straight down), IK from
+    # ik_seeds more seeds, and a lift confined_rise off the support, then lift_height out level. More grasps than
+    # from above: an object's sides are more surface than its top, and most of it is where the arm cannot come
+    # in (a glass standing behind a box is reached only over the box, near its rim: no such grasp was among the 20
+    # best, which sit lower on its side)
     confined_picks: bool = True
+    confined_grasps: int = 60
     side_tilt_deg: float = 100.0
     ik_seeds: int = 6
     ik_seed: int = 0

@@ -255,7 +255,7 @@ class PickPlace:
         # robot's side; never from behind
         cands = [g for g in planner.candidates(points, normals) if facing(g) > -0.2]
         cands.sort(key=lambda g: -(g.quality + 0.5 * facing(g)))
-        return cands[: cfg.max_grasps]
+        return cands[: cfg.confined_grasps]
 
     def _planner(self) -> GraspPlanner:
         name = self.cfg.grasp_planner or self.hand.planner
