@@ -6,7 +6,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from dream2real.execution.run import RunInput, goals_worth_executing
-from dream2real.execution.symmetry import revolution_axis, turned_goals
+from dream2real.execution.symmetry import Symmetry, ball_like, revolution_axis, turned_goals, way_up_error
 from dream2real.perception.model import ObjectModel
 from tests.execution._exec_helpers import translation
 
@@ -73,3 +73,44 @@ def test_turned_goals_put_the_axis_where_the_goal_does():
     # and the turns differ: a point off the axis goes around it
     off = np.append(point + [0.03, 0, 0], 1.0)
     assert len({tuple(np.round(T @ off, 6)) for T in out[:4]}) == 4
+
+
+def _sphere_cap(radius, below, n=3000, seed=0):
+    """Points on a sphere down to ``below`` radii under its centre (a ball seen from above with its solid's
+    underside; a bowl's outside is such a cap)."""
+    rng = np.random.default_rng(seed)
+    v = rng.normal(size=(n, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    return radius * v[v[:, 2] >= -below]
+
+
+def test_balls_are_told_from_bowls_cans_and_boxes():
+    from tests.execution.test_exec_grasp import box_surface
+
+    assert ball_like(_sphere_cap(0.03, 1.0))  # a whole ball
+    assert ball_like(_sphere_cap(0.03, 0.7))  # its solid cut flat where it rests
+    assert not ball_like(_sphere_cap(0.08, 0.0) * [1, 1, -1])  # a bowl: half a sphere, flat
+    assert not ball_like(np.asarray(lying_cylinder().points))  # a can lying down
+    assert not ball_like(box_surface()[0])
+    rng = np.random.default_rng(0)
+    cube = rng.uniform(-0.03, 0.03, (6000, 3))
+    face = rng.integers(0, 3, 6000)
+    cube[np.arange(6000), face] = 0.03 * np.sign(cube[np.arange(6000), face])
+    assert not ball_like(cube)
+
+
+def test_which_way_up_is_measured_up_to_the_objects_symmetry():
+    def pose(rotvec):
+        T = np.eye(4)
+        T[:3, :3] = Rotation.from_rotvec(rotvec).as_matrix()
+        return T
+
+    start = np.eye(4)
+    axis = (np.zeros(3), np.array([1.0, 0.0, 0.0]))  # a can lying along x
+    rolled = pose([np.pi / 2, 0, 0])  # rolled a quarter turn about its own axis
+    assert way_up_error(rolled, start, start, Symmetry(axis)) < 1e-6  # it lies as it did
+    assert abs(way_up_error(rolled, start, start, Symmetry()) - 90.0) < 1e-6  # a box so turned is on its side
+    assert way_up_error(rolled, start, start, Symmetry(ball=True)) == 0.0
+    leaning = pose([0, np.deg2rad(33), 0])
+    assert abs(way_up_error(leaning, start, start, Symmetry()) - 33.0) < 1e-6
+    assert abs(way_up_error(leaning, start, start, Symmetry(axis)) - 33.0) < 1e-6  # its axis tipped

@@ -110,4 +110,17 @@ def test_a_goal_that_turns_the_object_over_is_met_only_the_right_way_up():
 
     assert verdict(180.0, 180.0) is Outcome.MISSED_GOAL  # to be upside down, left upright
     assert verdict(5.0, 180.0) is Outcome.SUCCESS
-    assert verdict(90.0, 0.0) is Outcome.SUCCESS  # a ball that rolled on its spot: its tilt is never asked about
+    assert verdict(90.0, 0.0) is Outcome.SUCCESS  # unknown symmetry (a ball may roll): only turned goals asked
+
+
+def test_a_goal_that_only_moves_the_object_is_not_met_by_one_left_leaning():
+    from dream2real.execution.result import Measurement
+
+    def verdict(rest_tilt):
+        m = Measurement(np.eye(4), np.eye(4), 0.005, 0.0, 0.0, False, rest_tilt_deg=rest_tilt)
+        return m.verdict(0.015, 25.0)
+
+    outcome, message = verdict(33.0)  # a box caught on a rim, leaning where it was to lie flat
+    assert outcome is Outcome.MISSED_GOAL and "tilted 33 deg" in message
+    assert verdict(10.0)[0] is Outcome.SUCCESS
+    assert verdict(None)[0] is Outcome.SUCCESS  # its symmetry unknown: not asked

@@ -43,6 +43,7 @@ from dream2real.execution.result import (
     pose_error,
     up_angle,
 )
+from dream2real.execution.symmetry import Symmetry, way_up_error
 from dream2real.execution.views import overview_camera, render_rgb
 
 if TYPE_CHECKING:
@@ -136,6 +137,9 @@ class PickPlace:
         self.cup_offset = self._measure_cup_offset()
         # where every body was when the executor started (the scan's poses): goals are motions from there
         self.scan_poses = {b: self.body_pose(b) for b in self.bodies}
+        # the held object's perceived symmetry (run.py sets it): the verdict then asks every goal which way up the
+        # object rests, up to it; unknown (None), only goals that turn the object are asked
+        self.symmetry: Symmetry | None = None
 
     def _measure_cup_offset(self) -> float:
         """How far the closed fingertips reach beyond the tool point, along the tool's z (m)."""
@@ -917,8 +921,15 @@ class PickPlace:
         """The pose of the body the cup held, at rest, against the goal pose."""
         assert trace.body is not None
         T_ach = self.body_pose(trace.body)
-        return _measurement(T_ach, choice.goal_pose, self._pose0[trace.body], choice.place_raise_m,
-                            other_body=trace.body != choice.body)
+        m = _measurement(T_ach, choice.goal_pose, self._pose0[trace.body], choice.place_raise_m,
+                         other_body=trace.body != choice.body)
+        return self._with_rest_tilt(m, trace.body)
+
+    def _with_rest_tilt(self, m: Measurement, body: int) -> Measurement:
+        # the body the cup held is the perceived object unless it attached to another (then nothing is known)
+        if self.symmetry is not None and not m.other_body and body in self.scan_poses:
+            m.rest_tilt_deg = way_up_error(m.achieved_pose, m.goal_pose, self.scan_poses[body], self.symmetry)
+        return m
 
     def measure_from_scan(self, result: ExecutionResult, G: np.ndarray) -> None:
         """Measure an executed run that started elsewhere (after a first attempt or an intermediate pose) against
@@ -929,7 +940,8 @@ class PickPlace:
         if body is None or body not in self.scan_poses or result.outcome not in (Outcome.SUCCESS, Outcome.MISSED_GOAL):
             return
         T_goal, T_ach = G @ self.scan_poses[body], self.body_pose(body)
-        m = _measurement(T_ach, T_goal, self.scan_poses[body], result.place_raise_m, other_body=False)
+        m = self._with_rest_tilt(_measurement(T_ach, T_goal, self.scan_poses[body], result.place_raise_m,
+                                              other_body=False), body)
         result.outcome, result.message = m.verdict(self.cfg.success_tol_m, self.cfg.success_tilt_deg)
         result.goal_pose, result.achieved_pose = pose_dict(T_goal), pose_dict(T_ach)
         result.position_error_m, result.orientation_error_deg = m.position_error_m, m.orientation_error_deg

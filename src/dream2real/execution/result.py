@@ -142,6 +142,9 @@ class Measurement:
     # the goal tilts the object from how it stood at the start (0 for a goal that only moves or turns it)
     tilt_error_deg: float = 0.0
     goal_tilt_deg: float = 0.0
+    # the same angle up to the object's perceived symmetry (none for a ball, the axis's for a can rolled about
+    # it), for every goal; None where the symmetry is not known (the hand used without a perceived model)
+    rest_tilt_deg: float | None = None
 
     def verdict(self, success_tol_m: float, tilt_tol_deg: float = 25.0) -> tuple[Outcome, str]:
         if self.position_error_m > success_tol_m:
@@ -152,6 +155,10 @@ class Measurement:
         if self.goal_tilt_deg > 30.0 and self.tilt_error_deg > tilt_tol_deg:
             return Outcome.MISSED_GOAL, (f"placed at the goal but resting {self.tilt_error_deg:.0f} deg from the "
                                          f"goal's way up (tolerance {tilt_tol_deg:.0f} deg)")
+        # a goal that only moves the object is not met either by one that ends leaning (a box on a rim it caught)
+        if self.rest_tilt_deg is not None and self.rest_tilt_deg > tilt_tol_deg:
+            return Outcome.MISSED_GOAL, (f"placed at the goal's position but resting tilted {self.rest_tilt_deg:.0f} "
+                                         f"deg from the goal's way up (tolerance {tilt_tol_deg:.0f} deg)")
         note = "note: the cup attached to a different body than the planned one" if self.other_body else ""
         return Outcome.SUCCESS, note or "placed at the goal"
 

@@ -15,7 +15,7 @@ from dream2real.errors import UserError
 from dream2real.execution.config import ExecutionConfig
 from dream2real.execution.pick_place import PickPlace
 from dream2real.execution.result import ExecutionResult, Outcome
-from dream2real.execution.symmetry import turned_goals
+from dream2real.execution.symmetry import Symmetry, turned_goals
 from dream2real.execution.views import overview_camera
 from dream2real.utils.io import read_json, replace_file, require_dir
 
@@ -128,20 +128,17 @@ def goals_worth_executing(inp: RunInput, min_ratio: float) -> list[np.ndarray]:
     return [G for G, s in zip(inp.goals, inp.scores, strict=True) if s is None or s >= min_ratio * best]
 
 
-Axis = tuple[np.ndarray, np.ndarray]  # a point on an axis of revolution and its direction
-
-
 def load_movable_surface(scan_root: Path, movable_id: int,
-                         movable_name: str) -> tuple[np.ndarray, np.ndarray, Axis | None]:
-    """The perceived object's fused surface points and normals (the robot's view, not ground truth), and the axis
-    it is round about (None: none)."""
-    from dream2real.execution.symmetry import revolution_axis
+                         movable_name: str) -> tuple[np.ndarray, np.ndarray, Symmetry]:
+    """The perceived object's fused surface points and normals (the robot's view, not ground truth), and its
+    symmetry (the axis it is round about, or a ball)."""
+    from dream2real.execution.symmetry import object_symmetry
 
     obj = movable_of(load_scene_model(scan_root), scan_root, movable_id, movable_name)
     if len(obj.points) == 0:
         raise UserError(f"object {obj.id} ({obj.name}) has no fused surface points; rebuild the scene model")
     points, normals = with_underside(obj)
-    return points, normals, revolution_axis(obj)
+    return points, normals, object_symmetry(obj)
 
 
 def with_underside(obj) -> tuple[np.ndarray, np.ndarray]:
@@ -242,10 +239,10 @@ def execute_run(scan_root: Path, run_dir: Path, cfg: ExecutionConfig | None = No
         raise UserError(f"{scan_root} has no scene.json: execution runs in the simulator, so it needs a "
                         "simulated scan (`dream2real scan`)")
     inp = read_result(run_dir)
-    points, normals, axis = load_movable_surface(scan_root, inp.movable_id, inp.movable_name)
+    points, normals, sym = load_movable_surface(scan_root, inp.movable_id, inp.movable_name)
     goals = goals_worth_executing(inp, cfg.min_goal_score_ratio)
-    if axis is not None and cfg.axis_turns > 1:
-        goals = turned_goals(goals, *axis, steps=cfg.axis_turns)
+    if sym is not None and sym.axis is not None and cfg.axis_turns > 1:
+        goals = turned_goals(goals, *sym.axis, steps=cfg.axis_turns)
     gt = scan.ground_truth()
     if gif and not cfg.gif_every:
         from dataclasses import replace
@@ -255,6 +252,7 @@ def execute_run(scan_root: Path, run_dir: Path, cfg: ExecutionConfig | None = No
         intr, cam = overview_camera(scan=world.scene.scan)
         before = world.render(intr, cam)[0]
         pick = PickPlace(world, cfg)
+        pick.symmetry = sym
         result = pick.run(points, normals, goals)
         if cfg.regrasp and result.outcome == Outcome.NO_REACHABLE_GRASP:
             result = _regrasp(pick, result, scan_root, inp, points, normals, goals)
