@@ -4,6 +4,9 @@ A bottle or a can stood upright by imagination at one yaw is as well placed at a
 holds it turns with it: a grasp from above on the lying bottle arrives from the side at one yaw and from
 behind the shelf at another. Turning each goal about the object's perceived axis of revolution gives the
 executor those equivalent goals to reach (nothing changes for an object that is not round about an axis).
+
+The same symmetry says which way up an object rests that the executor may call the goal's: a ball any way, a
+can rolled about its axis as it lay (``way_up_error``, asked of every goal by the verdict).
 """
 
 from __future__ import annotations
