@@ -147,6 +147,30 @@ def test_confined_picks_weigh_more_side_grasps_than_grasps_from_above():
         assert any(abs(g.approach[2]) < 0.3 for g in cands)  # level grasps on its sides among them
 
 
+def test_a_goal_no_grasp_from_above_reaches_is_reached_from_the_objects_side():
+    # turning a tall box over: held from above, the hand would end pointing up; held by its face away from the
+    # robot, it is turned about the hand's own axis and stays level
+    from scipy.spatial.transform import Rotation
+
+    tall = {**BOX, "shape": {"type": "box", "extents": [0.05, 0.05, 0.1]}}
+    with SimWorld(small_scene(box=tall)) as world:
+        p0, _ = world.object_pose("box")
+        c = np.array([p0[0], p0[1], 0.05])
+        G = np.eye(4)
+        G[:3, :3] = Rotation.from_euler("x", 180, degrees=True).as_matrix()
+        G[:3, 3] = c - G[:3, :3] @ c + [0.0, 0.12, 0.0]
+        pts, nrm = observed_surface(world, "box")
+        pick = PickPlace(world, ExecutionConfig())
+        direct = pick.run(pts, nrm, [G])
+        assert direct.outcome is Outcome.NO_REACHABLE_GRASP and direct.no_goal_reached and not direct.executed
+        res = pick.run(pts, nrm, [G], side=True)  # what execute_run tries next (after an intermediate pose)
+        assert res.outcome is Outcome.SUCCESS, res.message
+        assert abs(res.grasp["approach"][2]) < 0.3  # from its side
+        p1, q1 = world.object_pose("box")
+        assert np.allclose(p1[:2], p0[:2] + [0.0, 0.12], atol=0.02)
+        assert abs(Rotation.from_quat(q1).apply([0, 0, 1.0])[2] + 1.0) < 0.05  # upside down
+
+
 def test_no_plan_within_time_limit():
     box = {**BOX, "position": [0.0, -0.2]}
     with SimWorld(small_scene(WALL, box=box)) as world:

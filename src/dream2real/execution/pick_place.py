@@ -125,6 +125,7 @@ class PickPlace:
         self._cam = None
         self._graze = False  # the way in's last stretch may graze as deep as the place pose (choose_grasp)
         self._confined = False  # picking out of a confined place (run): side grasps, seeded IK, a level lift
+        self._side = False  # side grasps for goals no grasp from above reaches (run): seeded IK
         self._pose0: dict[int, np.ndarray] = {}  # every body's pose at the start: checks move bodies, this restores
         # every body but the arm: the table, the floor and the scene's objects
         self.bodies = [b for b in range(self.p.getNumBodies(physicsClientId=self.cid))
@@ -151,8 +152,10 @@ class PickPlace:
         return float(np.dot(np.array(hit[3]) - o, z))
 
     # ------------------------------------------------------------------ the whole task
-    def run(self, points: np.ndarray, normals: np.ndarray, goals: list[np.ndarray]) -> ExecutionResult:
-        """Pick the object seen as ``points``/``normals`` and place it by the best reachable goal motion."""
+    def run(self, points: np.ndarray, normals: np.ndarray, goals: list[np.ndarray],
+            side: bool = False) -> ExecutionResult:
+        """Pick the object seen as ``points``/``normals`` and place it by the best reachable goal motion.
+        ``side``: with its side grasps only (:meth:`side_candidates`), for goals no grasp from above reaches."""
         cfg = self.cfg
         t_all = time.perf_counter()
         q_home = self.robot.joints()
@@ -166,20 +169,24 @@ class PickPlace:
         plan: MotionPlan | None = None
         trace: ExecutionTrace | None = None
         measurement: Measurement | None = None
+        no_goal = False
         tried: set[tuple[int, float]] = set()  # (grasp index, yaw) of the choices given up
         retries: list[str] = []  # why each was given up
         last: StepFailed | None = None  # how the last grasp given up ended
         try:
             with _timed(timings, "grasp_candidates_s"):
-                grasps = self.grasp_candidates(points, normals)
+                grasps = self.side_candidates(points, normals) if side else self.grasp_candidates(points, normals)
+            if not grasps:
+                raise StepFailed(Outcome.NO_GRASP_CANDIDATES, "no grasp candidate on the object's sides")
             self._confined = False
+            self._side = side
             while True:
                 try:
                     with _timed(timings, "reachability_s"):
                         try:
                             choice = self.choose_grasp(grasps, goals, q_home, exclude=frozenset(tried))
                         except _NoGraspReached:
-                            if not cfg.confined_picks or self._confined or tried:
+                            if not cfg.confined_picks or self._confined or self._side or tried:
                                 raise
                             # no grasp is reachable from above: the object is in a confined place (a shelf
                             # level, a cabinet); again with grasps from its sides, facing the robot
@@ -223,11 +230,12 @@ class PickPlace:
                 message = f"{message} (grasp {len(tried) + 1}, after {'; '.join(retries)})"
         except StepFailed as failed:
             outcome, message = failed.outcome, failed.message
+            no_goal = isinstance(failed, _NoGoalReached)
             if isinstance(failed.partial, MotionPlan):
                 plan = failed.partial
             elif isinstance(failed.partial, ExecutionTrace):
                 trace = failed.partial
-        self._confined = False
+        self._confined = self._side = False
         timings["total_s"] = time.perf_counter() - t_all
         if cfg.gif_every:
             self._record()
@@ -236,6 +244,7 @@ class PickPlace:
             trace=trace, measurement=measurement, timings={k: round(v, 4) for k, v in timings.items()},
             frames=self.frames, tool_path=self.tool_path)
         result.grasps_given_up = retries
+        result.no_goal_reached = no_goal
         return result
 
     # ------------------------------------------------------------------ step 1: grasp choice
@@ -260,6 +269,16 @@ class PickPlace:
         cands = [g for g in planner.candidates(points, normals) if facing(g) > -0.2]
         cands.sort(key=lambda g: -(g.quality + 0.5 * facing(g)))
         return cands[: cfg.confined_grasps]
+
+    def side_candidates(self, points: np.ndarray, normals: np.ndarray) -> list[GraspCandidate]:
+        """The confined picks' candidates that are not from above (steeper than the planner's own): the
+        ``max_grasps`` best of them (none for a planner without a tilt limit: its grasps were all tried)."""
+        planner = self._planner()
+        if not isinstance(planner, SuctionGraspPlanner):
+            return []
+        steep = np.cos(np.deg2rad(planner.cfg.max_tilt_deg))
+        return [g for g in self.confined_candidates(points, normals)
+                if -g.approach[2] / np.linalg.norm(g.approach) < steep][: self.cfg.max_grasps]
 
     def _planner(self) -> GraspPlanner:
         name = self.cfg.grasp_planner or self.hand.planner
@@ -351,7 +370,7 @@ class PickPlace:
         turned toward the target and from ``ik_seeds`` fixed random configurations. PyBullet's IK follows one
         branch from its seed: reaching level into a shelf, that branch's elbow is often the one in the board."""
         seeds = [np.asarray(rest, float)]
-        if self._confined:
+        if self._confined or self._side:
             toward = np.asarray(self.home_joints, float).copy()
             d = T[:3, 3] - np.asarray(self.robot.base_position, float)
             toward[0] = np.arctan2(d[1], d[0])

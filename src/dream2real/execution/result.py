@@ -201,6 +201,7 @@ class ExecutionResult:
     attempts: list[dict[str, Any]] = field(default_factory=list)
     regrasp: dict[str, Any] | None = None  # the intermediate pose and its step, when the goal needed a regrasp
     grasps_given_up: list[str] = field(default_factory=list)  # each grasp tried before the last, and why it failed
+    no_goal_reached: bool = False  # a grasp was reachable, but no goal with it (run.py then tries side grasps)
 
     @property
     def executed(self) -> bool:

@@ -256,6 +256,8 @@ def execute_run(scan_root: Path, run_dir: Path, cfg: ExecutionConfig | None = No
         result = pick.run(points, normals, goals)
         if cfg.regrasp and result.outcome == Outcome.NO_REACHABLE_GRASP:
             result = _regrasp(pick, result, scan_root, inp, points, normals, goals)
+        if cfg.side_grasps_for_goals and result.no_goal_reached and not result.executed:
+            result = _from_the_side(pick, result, points, normals, goals)
         if cfg.closed_loop and result.executed and result.goal_index is not None:
             result = _closed_loop(pick, result, scan_root, inp, points, normals, goals)
         after = world.render(intr, cam)[0]
@@ -291,6 +293,18 @@ def _regrasp(pick: PickPlace, direct: ExecutionResult, scan_root: Path, inp: Run
         direct.message += "; no intermediate resting pose makes it reachable either"
         return direct
     return res
+
+
+def _from_the_side(pick: PickPlace, direct: ExecutionResult, points: np.ndarray, normals: np.ndarray,
+                   goals: list[np.ndarray]) -> ExecutionResult:
+    """A grasp from above is reachable but no goal is with it, nor through an intermediate pose: one on the
+    object's side may be (a can stood on a far shelf level, reached level; a cup held by its side and turned over
+    about the hand's own axis). The first result stands if none is."""
+    side = pick.run(points, normals, goals, side=True)
+    if side.outcome in (Outcome.NO_REACHABLE_GRASP, Outcome.NO_GRASP_CANDIDATES):
+        return direct
+    side.message = f"{direct.message}; from the object's side: {side.message}"
+    return side
 
 
 def _closed_loop(pick: PickPlace, first: ExecutionResult, scan_root: Path, inp: RunInput, points: np.ndarray,
