@@ -64,14 +64,14 @@ class ExecutionConfig:
     # in (a glass standing behind a box is reached only over the box, near its rim: no such grasp was among the 20
     # best, which sit lower on its side)
     confined_picks: bool = True
-    # a grasp from above is reachable but no goal is with any, nor through an intermediate pose: try again with the
-    # max_grasps best side grasps (seeded IK, the usual lift; run.py)
-    side_grasps_for_goals: bool = True
     confined_grasps: int = 60
     side_tilt_deg: float = 100.0
     ik_seeds: int = 6
     ik_seed: int = 0
     confined_rise: float = 0.015
+    # a grasp from above is reachable but no goal is with any, nor through an intermediate pose: try again with the
+    # max_grasps best side grasps (seeded IK, the usual lift; run.py)
+    side_grasps_for_goals: bool = True
     # a perceived object lacks its unseen underside, so an imagined goal can sink it into the support by about
     # that much; the place pose is raised in place_raise_step steps, up to this, until the held object is clear
     max_place_raise: float = 0.025

@@ -17,6 +17,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from dream2real.execution.result import up_angle
+
 if TYPE_CHECKING:
     from dream2real.perception.model import ObjectModel
 
@@ -97,11 +99,9 @@ def way_up_error(T_ach: np.ndarray, T_goal: np.ndarray, T_start: np.ndarray, sym
     given there)."""
     if sym.ball:
         return 0.0
-    if sym.axis is not None:
-        a = T_start[:3, :3].T @ np.asarray(sym.axis[1], float)  # in the object's own frame
-        u, v = T_ach[:3, :3] @ a, T_goal[:3, :3] @ a
-    else:
-        up = np.array([0.0, 0.0, 1.0])
-        u, v = T_ach[:3, :3].T @ up, T_goal[:3, :3].T @ up
+    if sym.axis is None:
+        return up_angle(T_ach, T_goal)
+    a = T_start[:3, :3].T @ np.asarray(sym.axis[1], float)  # in the object's own frame
+    u, v = T_ach[:3, :3] @ a, T_goal[:3, :3] @ a
     cos = float(u @ v / max(float(np.linalg.norm(u) * np.linalg.norm(v)), 1e-12))
     return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
