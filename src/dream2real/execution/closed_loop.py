@@ -59,11 +59,11 @@ def look(pp: PickPlace, obj_points: np.ndarray, background: VoxelField | None, g
          tol_m: float) -> Sighting:
     """Move the wrist camera over where ``goal`` (a motion of the object from its scan pose) puts the object,
     find the object in its depth image and register its perceived ``obj_points`` (scan pose) to it."""
-    import open3d as o3d
-
     from dream2real.scan.camera import Intrinsics, backproject
     from dream2real.sim.robot import CAMERA_IN_TOOL
+    from dream2real.utils.o3d import import_open3d
 
+    o3d = import_open3d()
     c_scan = obj_points.mean(0)
     c_goal = goal[:3, :3] @ c_scan + goal[:3, 3]
     intr = Intrinsics.from_fov(*VIEW_SIZE, VIEW_FOV_DEG)

@@ -35,7 +35,9 @@ def _surface_samples(obj: ObjectModel, n: int, seed: int = 0) -> np.ndarray:
 
 def _inside(scenes: list, pts: np.ndarray) -> np.ndarray:
     """(N,) whether each (N, 3) point lies inside some closed background part (each part's own parity test)."""
-    import open3d as o3d
+    from dream2real.utils.o3d import import_open3d
+
+    o3d = import_open3d()
 
     out = np.zeros(len(pts), bool)
     for sc, (blo, bhi) in scenes:
@@ -49,8 +51,11 @@ def exact_check(model: SceneModel, movable: ObjectModel, rotations: np.ndarray, 
                 cfg: ImagineConfig, workspace: tuple[np.ndarray, np.ndarray] | None = None,
                 samples: int = 3000, effective: dict | None = None) -> dict[str, np.ndarray]:
     """``effective``: a ValidityResult's quantised stability shift / support gap, to compare like with like."""
-    import open3d as o3d
     import trimesh
+
+    from dream2real.utils.o3d import import_open3d
+
+    o3d = import_open3d()
 
     scenes, all_scene = [], o3d.t.geometry.RaycastingScene()
     for o in _background_objects(model, movable.id):

@@ -37,10 +37,10 @@ class Fused:
 
 
 def _o3d():
-    import open3d as o3d
-    import open3d.core as o3c
+    from dream2real.utils.o3d import import_open3d
 
-    return o3d, o3c
+    o3d = import_open3d()
+    return o3d, o3d.core
 
 
 def erode(mask: np.ndarray, px: int) -> np.ndarray:

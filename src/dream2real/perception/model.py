@@ -108,7 +108,9 @@ class VoxelField:
         TSDF meshes of tabletop objects are closed except where the object touches
         its support, which only affects voxels below the support.
         """
-        import open3d as o3d
+        from dream2real.utils.o3d import import_open3d
+
+        o3d = import_open3d()
 
         lo = vertices.min(0) - margin
         hi = vertices.max(0) + margin
@@ -238,7 +240,9 @@ class ObjectModel:
 
 def _write_ply(path: Path, v: np.ndarray, t: np.ndarray, c: np.ndarray) -> None:
     """A coloured mesh viewers can open (MeshLab, Open3D, Blender)."""
-    import open3d as o3d
+    from dream2real.utils.o3d import import_open3d
+
+    o3d = import_open3d()
 
     m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v.astype(np.float64)),
                                   o3d.utility.Vector3iVector(t.astype(np.int32)))

@@ -78,9 +78,10 @@ class Settler:
         PyBullet's contact query against a static triangle mesh sees only crossing triangles, so an object
         sunk wholly inside a shelf board reports no contact; Open3D's signed distance to the true mesh does.
         """
-        import open3d as o3d
-
         from dream2real.benchmark.success import local_vertices, obj_vertices
+        from dream2real.utils.o3d import import_open3d
+
+        o3d = import_open3d()
 
         if self._scenes is None:
             self._scenes = []
