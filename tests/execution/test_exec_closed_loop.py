@@ -80,3 +80,34 @@ def test_a_second_attempt_starts_from_where_the_object_is_seen(tmp_path, monkeyp
         assert res.sighting["error_m"] < 0.015
         p1, _ = world.object_pose("box")
         assert np.linalg.norm(p1[:2] - (np.asarray(BOX["position"]) + [-0.05, 0.25])) < 0.015
+
+
+def test_seen_through_counts_only_points_the_camera_sees_past():
+    from dream2real.execution.closed_loop import seen_through
+    from dream2real.scan.camera import Intrinsics
+
+    intr = Intrinsics.from_fov(64, 48, 60.0)
+    cam = np.eye(4)  # at the origin, looking along +z (OpenCV axes)
+    depth = np.full((48, 64), 1.0)  # a wall 1 m away
+    depth[:, :8] = 0.0  # no reading at the left edge
+    front = np.array([[0.0, 0.0, 0.5], [0.05, 0.02, 0.9]])  # in front of the wall: seen past
+    behind = np.array([[0.0, 0.0, 1.2], [0.01, 0.0, 0.995]])  # behind it, or within the margin
+    unknown = np.array([[-0.336, 0.0, 0.5]])  # in front, but at the left edge, where nothing was read
+    outside = np.array([[5.0, 0.0, 1.0], [0.0, 0.0, -1.0]])  # out of the view, behind the camera
+    assert seen_through(front, depth, intr, cam) == 1.0
+    assert seen_through(behind, depth, intr, cam) == 0.0
+    assert seen_through(np.concatenate([front, behind]), depth, intr, cam) == 0.5
+    assert seen_through(np.concatenate([unknown, outside]), depth, intr, cam) == 0.0
+
+
+def test_a_sighting_reports_how_much_of_the_object_is_seen_through():
+    with SimWorld(small_scene()) as world:
+        pts, _ = observed_surface(world, "box")
+        bg = background_field(world, "box")
+        pick = PickPlace(world, ExecutionConfig())
+        goal = translation([-0.05, 0.25, 0.0])
+        p0, q0 = world.object_pose("box")
+        world.set_object_pose("box", p0 + [-0.05, 0.25 + 0.035, 0.0], q0)  # 3.5 cm past the goal
+        seen = look(pick, pts, bg, goal, 0.015)
+        assert seen.error_m == pytest.approx(0.035, abs=0.008), seen.message
+        assert seen.seen_through < 0.05 and seen.to_dict()["seen_through"] == round(seen.seen_through, 3)

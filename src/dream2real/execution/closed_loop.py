@@ -12,9 +12,11 @@ motion from there.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import product
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from scipy import ndimage
 from scipy.spatial.transform import Rotation
 
 from dream2real.execution.planning import CollisionChecker
@@ -25,6 +27,11 @@ if TYPE_CHECKING:
 
 VIEW_SIZE = (320, 240)
 VIEW_FOV_DEG = 60.0
+# the registration's correspondence distances from each guess: fine only (a guess near the pose: a coarse step
+# could pull it onto a neighbour the cluster took in), and coarse to fine (a guess placed by a partial view's
+# centre is centimetres off)
+ICP_SCHEDULES_M = ((0.008,), (0.03, 0.015, 0.008))
+SEEN_THROUGH_WINDOW_PX = 5  # about 4 mm at the view's 0.3-0.45 m
 
 
 @dataclass
@@ -36,10 +43,12 @@ class Sighting:
     points: int  # depth points taken for the object
     fitness: float  # the fraction of them the registered object explains (within 8 mm)
     message: str
+    seen_through: float = 0.0  # the share of the registered object in view that the camera sees past
 
     def to_dict(self) -> dict[str, Any]:
         return {"found": self.motion is not None, "error_m": None if self.error_m is None else round(self.error_m, 4),
-                "points": self.points, "fitness": round(self.fitness, 3), "message": self.message}
+                "points": self.points, "fitness": round(self.fitness, 3),
+                "seen_through": round(self.seen_through, 3), "message": self.message}
 
 
 def _view_pose(centre: np.ndarray, base: np.ndarray) -> list[np.ndarray]:
@@ -80,8 +89,9 @@ def look(pp: PickPlace, obj_points: np.ndarray, background: VoxelField | None, g
         pp.p.removeState(state, physicsClientId=pp.cid)
     if q_view is None or not pp.move_to(q_view):
         return Sighting(None, None, 0, 0.0, "the wrist camera could not be brought over the goal")
-    _, depth, _ = pp.world.render(intr, pp.robot.camera_pose())  # the depth image only: no simulator labels
-    pts, _ = backproject(depth, intr, pp.robot.camera_pose(), stride=2)
+    cam_pose = pp.robot.camera_pose()
+    _, depth, _ = pp.world.render(intr, cam_pose)  # the depth image only: no simulator labels
+    pts, _ = backproject(depth, intr, cam_pose, stride=2)
     # what the scene model explains is not the object: the support and the other objects as scanned
     if background is not None and len(pts):
         pts = pts[background.query(pts.astype(np.float32)) > 0.006]
@@ -103,22 +113,49 @@ def look(pp: PickPlace, obj_points: np.ndarray, background: VoxelField | None, g
         return Sighting(None, None, 0, 0.0, "no cluster of depth points large enough for the object near the goal")
     seen = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(best.astype(np.float64)))
     model = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(obj_points, np.float64)))
-    fit, motion = 0.0, None
-    for guess in _guesses(goal, c_scan, best.mean(0)):
-        # observed -> scan pose: every observed point must be explained by the model (a scan sees all of it)
-        reg = o3d.pipelines.registration.registration_icp(
-            seen, model, 0.008, np.linalg.inv(guess),
-            o3d.pipelines.registration.TransformationEstimationPointToPoint(),
-            o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=40))
-        if reg.fitness > fit + 1e-6:
-            fit, motion = float(reg.fitness), np.linalg.inv(np.asarray(reg.transformation))
+    # what the camera sees past: its depth image, each pixel the nearest reading about it (a model a few
+    # millimetres larger than the object, or a registration a pixel off, is not seen through at its outline)
+    nearest = ndimage.minimum_filter(depth, size=SEEN_THROUGH_WINDOW_PX)
+    fit, through, score, motion = 0.0, 0.0, -np.inf, None
+    for guess, schedule in product(_guesses(goal, c_scan, best.mean(0)), ICP_SCHEDULES_M):
+        T = np.linalg.inv(guess)
+        for dist in schedule:
+            # observed -> scan pose: every observed point must be explained by the model (a scan sees all of it)
+            reg = o3d.pipelines.registration.registration_icp(
+                seen, model, dist, T, o3d.pipelines.registration.TransformationEstimationPointToPoint(),
+                o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=40))
+            T = np.asarray(reg.transformation)
+        M = np.linalg.inv(T)
+        # the one-sided fitness cannot tell a pose whose unseen part hangs where the camera sees the table:
+        # the share of the model it sees past counts against it
+        s_through = seen_through(np.asarray(obj_points) @ M[:3, :3].T + M[:3, 3], nearest, intr, cam_pose)
+        if reg.fitness - s_through > score + 1e-6:
+            fit, through, score, motion = float(reg.fitness), s_through, float(reg.fitness) - s_through, M
     if motion is None or fit < 0.6:
         return Sighting(None, None, int(len(best)), fit, f"the object model does not fit what the wrist camera saw "
                                                           f"(fitness {fit:.2f})")
     c_now = motion[:3, :3] @ c_scan + motion[:3, 3]
     err = float(np.linalg.norm(c_now - c_goal))
     where = "at the goal" if err <= tol_m else f"{err * 100:.1f} cm from the goal"
-    return Sighting(motion, err, int(len(best)), fit, f"the wrist camera sees it {where}")
+    return Sighting(motion, err, int(len(best)), fit, f"the wrist camera sees it {where}", through)
+
+
+def seen_through(points: np.ndarray, nearest_depth: np.ndarray, intr, cam_to_world: np.ndarray,
+                 margin: float = 0.01) -> float:
+    """The share of ``points`` (world frame) in the camera's view that it sees past: each is more than
+    ``margin`` in front of the nearest depth reading about its pixel, where the object would have hidden what
+    the camera saw. 0 where none is in view; pixels without a reading (0) never count."""
+    from dream2real.scan.camera import project
+
+    uv, z = project(points, intr, cam_to_world)
+    h, w = nearest_depth.shape
+    with np.errstate(invalid="ignore"):
+        u, v = np.floor(uv[:, 0]), np.floor(uv[:, 1])
+        inside = (z > 0) & (u >= 0) & (v >= 0) & (u < w) & (v < h)
+    if not inside.any():
+        return 0.0
+    d = nearest_depth[v[inside].astype(np.int64), u[inside].astype(np.int64)]
+    return float(np.mean(z[inside] < d - margin))
 
 
 def _guesses(goal: np.ndarray, c_scan: np.ndarray, c_seen: np.ndarray) -> list[np.ndarray]:
