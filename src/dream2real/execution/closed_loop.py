@@ -32,6 +32,8 @@ VIEW_FOV_DEG = 60.0
 # centre is centimetres off)
 ICP_SCHEDULES_M = ((0.008,), (0.03, 0.015, 0.008))
 SEEN_THROUGH_WINDOW_PX = 5  # about 4 mm at the view's 0.3-0.45 m
+# a registration the camera sees through more than this is not the object (right ones on the dev split: at most 0.29)
+MAX_SEEN_THROUGH = 0.4
 
 
 @dataclass
@@ -131,9 +133,11 @@ def look(pp: PickPlace, obj_points: np.ndarray, background: VoxelField | None, g
         s_through = seen_through(np.asarray(obj_points) @ M[:3, :3].T + M[:3, 3], nearest, intr, cam_pose)
         if reg.fitness - s_through > score + 1e-6:
             fit, through, score, motion = float(reg.fitness), s_through, float(reg.fitness) - s_through, M
-    if motion is None or fit < 0.6:
+    if motion is None or fit < 0.6 or through > MAX_SEEN_THROUGH:
+        # the camera sees past most of where the best registration puts the object: what it took for the object
+        # is something else (an object placed under a shelf's board is hidden; the nearest cluster is a neighbour)
         return Sighting(None, None, int(len(best)), fit, f"the object model does not fit what the wrist camera saw "
-                                                          f"(fitness {fit:.2f})")
+                                                          f"(fitness {fit:.2f}, seen through {through:.2f})", through)
     c_now = motion[:3, :3] @ c_scan + motion[:3, 3]
     err = float(np.linalg.norm(c_now - c_goal))
     where = "at the goal" if err <= tol_m else f"{err * 100:.1f} cm from the goal"
