@@ -4,7 +4,8 @@ once more from where it is.
 The robot's own view decides, not the simulator: the wrist camera's depth image is back-projected, what the scene
 model already explains (the support and the other objects, as scanned) is removed, the cluster nearest the goal is
 taken for the object, and the object's perceived points are registered to it (ICP from the goal pose and from
-tipped and turned poses at the cluster, since a dropped object may lie on its side). The object is then where
+tipped and turned poses at the cluster, since a dropped object may lie on its side; chosen by the share of the
+seen points it explains less the share of it the camera sees through). The object is then where
 that registration puts it: its points moved there are what the second attempt grasps, and each goal becomes the
 motion from there.
 """
@@ -24,6 +25,7 @@ from dream2real.execution.planning import CollisionChecker
 if TYPE_CHECKING:
     from dream2real.execution.pick_place import PickPlace
     from dream2real.perception.model import VoxelField
+    from dream2real.scan.camera import Intrinsics
 
 VIEW_SIZE = (320, 240)
 VIEW_FOV_DEG = 60.0
@@ -134,8 +136,8 @@ def look(pp: PickPlace, obj_points: np.ndarray, background: VoxelField | None, g
         if reg.fitness - s_through > score + 1e-6:
             fit, through, score, motion = float(reg.fitness), s_through, float(reg.fitness) - s_through, M
     if motion is None or fit < 0.6 or through > MAX_SEEN_THROUGH:
-        # the camera sees past most of where the best registration puts the object: what it took for the object
-        # is something else (an object placed under a shelf's board is hidden; the nearest cluster is a neighbour)
+        # the camera sees past much of where the best registration puts the object: what it took for the object
+        # is something else (a neighbour nearest the goal, while the object itself is hidden)
         return Sighting(None, None, int(len(best)), fit, f"the object model does not fit what the wrist camera saw "
                                                           f"(fitness {fit:.2f}, seen through {through:.2f})", through)
     c_now = motion[:3, :3] @ c_scan + motion[:3, 3]
@@ -144,7 +146,7 @@ def look(pp: PickPlace, obj_points: np.ndarray, background: VoxelField | None, g
     return Sighting(motion, err, int(len(best)), fit, f"the wrist camera sees it {where}", through)
 
 
-def seen_through(points: np.ndarray, nearest_depth: np.ndarray, intr, cam_to_world: np.ndarray,
+def seen_through(points: np.ndarray, nearest_depth: np.ndarray, intr: Intrinsics, cam_to_world: np.ndarray,
                  margin: float = 0.01) -> float:
     """The share of ``points`` (world frame) in the camera's view that it sees past: each is more than
     ``margin`` in front of the nearest depth reading about its pixel, where the object would have hidden what
