@@ -130,6 +130,9 @@ def main() -> None:
     for bench in args.bench:
         tasks = {t.name: t for y in bench.glob("suite/*/episodes.yaml") for t in load_task_file(y, check=False)}
         todo = [(e, r, rec) for e, r, rec in runs(bench, args.only) if e in tasks]
+        if not todo:
+            sys.exit(f"error: {bench} has no executed open-suite runs (runs/*/*/r00-seed0/execution.json with "
+                     "suite/*/episodes.yaml beside them); run `dream2real bench --split dev --execute --out DIR` first")
         for shift in args.shift:
             for i, (episode, run, rec) in enumerate(todo):
                 row = sighting(bench, episode, run, rec, tasks[episode].movable, shift)
