@@ -48,13 +48,12 @@ def sighting(bench: Path, episode: str, run: Path, rec: dict, movable: str, shif
     from dream2real.execution.config import ExecutionConfig
     from dream2real.execution.pick_place import PickPlace
     from dream2real.execution.run import (
-        goals_worth_executing,
+        goals_to_execute,
         load_movable_surface,
         load_scene_model,
         movable_of,
         read_result,
     )
-    from dream2real.execution.symmetry import turned_goals
     from dream2real.imagination.validity import background_union
     from dream2real.scan.format import load_scan
     from dream2real.sim.scene import scene_from_ground_truth
@@ -64,10 +63,7 @@ def sighting(bench: Path, episode: str, run: Path, rec: dict, movable: str, shif
     scan = next(p for p in (bench / "scans").iterdir() if p.name.startswith(episode.rsplit("-e", 1)[0] + "-"))
     inp = read_result(run)
     points, _, sym = load_movable_surface(scan, inp.movable_id, inp.movable_name)
-    goals = goals_worth_executing(inp, cfg.min_goal_score_ratio)
-    if sym is not None and sym.axis is not None and cfg.axis_turns > 1:
-        goals = turned_goals(goals, *sym.axis, steps=cfg.axis_turns)
-    G = goals[rec["goal_index"]]
+    G = goals_to_execute(inp, sym, cfg)[rec["goal_index"]]
     model = load_scene_model(scan)
     bg = background_union(model, movable_of(model, scan, inp.movable_id, inp.movable_name).id)
     gt = load_scan(scan, check_images=False).ground_truth()

@@ -32,14 +32,21 @@ def background_field(world: SimWorld, but: str):
     return mesh_parts_field(trimesh.util.concatenate(parts), 0.006)
 
 
+def _slid_past_goal(world: SimWorld, past: float):
+    """The box's goal 5 cm left and 25 cm on; the box left ``past`` metres beyond it. Returns the box's observed
+    points, the background field, the executor, the goal and the box's scan pose."""
+    pts, _ = observed_surface(world, "box")
+    bg = background_field(world, "box")
+    pick = PickPlace(world, ExecutionConfig())
+    goal = translation([-0.05, 0.25, 0.0])
+    p0, q0 = world.object_pose("box")
+    world.set_object_pose("box", p0 + [-0.05, 0.25 + past, 0.0], q0)
+    return pts, bg, pick, goal, (p0, q0)
+
+
 def test_the_wrist_camera_finds_an_object_that_moved_off_its_goal():
     with SimWorld(small_scene()) as world:
-        pts, _ = observed_surface(world, "box")
-        bg = background_field(world, "box")
-        pick = PickPlace(world, ExecutionConfig())
-        goal = translation([-0.05, 0.25, 0.0])
-        p0, q0 = world.object_pose("box")
-        world.set_object_pose("box", p0 + [-0.05, 0.25 + 0.06, 0.0], q0)  # it slid 6 cm past the goal
+        pts, bg, pick, goal, (p0, q0) = _slid_past_goal(world, 0.06)  # it slid 6 cm past the goal
         seen = look(pick, pts, bg, goal, 0.015)
         assert seen.motion is not None, seen.message
         assert seen.error_m == pytest.approx(0.06, abs=0.01) and "cm from the goal" in seen.message
@@ -102,12 +109,7 @@ def test_seen_through_counts_only_points_the_camera_sees_past():
 
 def test_a_sighting_reports_how_much_of_the_object_is_seen_through():
     with SimWorld(small_scene()) as world:
-        pts, _ = observed_surface(world, "box")
-        bg = background_field(world, "box")
-        pick = PickPlace(world, ExecutionConfig())
-        goal = translation([-0.05, 0.25, 0.0])
-        p0, q0 = world.object_pose("box")
-        world.set_object_pose("box", p0 + [-0.05, 0.25 + 0.035, 0.0], q0)  # 3.5 cm past the goal
+        pts, bg, pick, goal, _ = _slid_past_goal(world, 0.035)
         seen = look(pick, pts, bg, goal, 0.015)
         assert seen.error_m == pytest.approx(0.035, abs=0.008), seen.message
         assert seen.seen_through < 0.05 and seen.to_dict()["seen_through"] == round(seen.seen_through, 3)

@@ -21,6 +21,7 @@ from scipy import ndimage
 from scipy.spatial.transform import Rotation
 
 from dream2real.execution.planning import CollisionChecker
+from dream2real.scan.camera import project
 
 if TYPE_CHECKING:
     from dream2real.execution.pick_place import PickPlace
@@ -116,7 +117,8 @@ def look(pp: PickPlace, obj_points: np.ndarray, background: VoxelField | None, g
     if best is None:
         return Sighting(None, None, 0, 0.0, "no cluster of depth points large enough for the object near the goal")
     seen = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(best.astype(np.float64)))
-    model = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(obj_points, np.float64)))
+    P = np.asarray(obj_points, np.float64)
+    model = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(P))
     # what the camera sees past: its depth image, each pixel the nearest reading about it (a model a few
     # millimetres larger than the object, or a registration a pixel off, is not seen through at its outline)
     nearest = ndimage.minimum_filter(depth, size=SEEN_THROUGH_WINDOW_PX)
@@ -132,7 +134,7 @@ def look(pp: PickPlace, obj_points: np.ndarray, background: VoxelField | None, g
         M = np.linalg.inv(T)
         # the one-sided fitness cannot tell a pose whose unseen part hangs where the camera sees the table:
         # the share of the model it sees past counts against it
-        s_through = seen_through(np.asarray(obj_points) @ M[:3, :3].T + M[:3, 3], nearest, intr, cam_pose)
+        s_through = seen_through(P @ M[:3, :3].T + M[:3, 3], nearest, intr, cam_pose)
         if reg.fitness - s_through > score + 1e-6:
             fit, through, score, motion = float(reg.fitness), s_through, float(reg.fitness) - s_through, M
     if motion is None or fit < 0.6 or through > MAX_SEEN_THROUGH:
@@ -151,8 +153,6 @@ def seen_through(points: np.ndarray, nearest_depth: np.ndarray, intr: Intrinsics
     """The share of ``points`` (world frame) in the camera's view that it sees past: each is more than
     ``margin`` in front of the nearest depth reading about its pixel, where the object would have hidden what
     the camera saw. 0 where none is in view; pixels without a reading (0) never count."""
-    from dream2real.scan.camera import project
-
     uv, z = project(points, intr, cam_to_world)
     h, w = nearest_depth.shape
     with np.errstate(invalid="ignore"):

@@ -128,6 +128,15 @@ def goals_worth_executing(inp: RunInput, min_ratio: float) -> list[np.ndarray]:
     return [G for G, s in zip(inp.goals, inp.scores, strict=True) if s is None or s >= min_ratio * best]
 
 
+def goals_to_execute(inp: RunInput, sym: Symmetry | None, cfg: ExecutionConfig) -> list[np.ndarray]:
+    """The goal motions an execution tries, in order: those worth executing, each also turned about the
+    object's axis of revolution when it has one."""
+    goals = goals_worth_executing(inp, cfg.min_goal_score_ratio)
+    if sym is not None and sym.axis is not None and cfg.axis_turns > 1:
+        goals = turned_goals(goals, *sym.axis, steps=cfg.axis_turns)
+    return goals
+
+
 def load_movable_surface(scan_root: Path, movable_id: int,
                          movable_name: str) -> tuple[np.ndarray, np.ndarray, Symmetry]:
     """The perceived object's fused surface points and normals (the robot's view, not ground truth), and its
@@ -240,9 +249,7 @@ def execute_run(scan_root: Path, run_dir: Path, cfg: ExecutionConfig | None = No
                         "simulated scan (`dream2real scan`)")
     inp = read_result(run_dir)
     points, normals, sym = load_movable_surface(scan_root, inp.movable_id, inp.movable_name)
-    goals = goals_worth_executing(inp, cfg.min_goal_score_ratio)
-    if sym is not None and sym.axis is not None and cfg.axis_turns > 1:
-        goals = turned_goals(goals, *sym.axis, steps=cfg.axis_turns)
+    goals = goals_to_execute(inp, sym, cfg)
     gt = scan.ground_truth()
     if gif and not cfg.gif_every:
         from dataclasses import replace
