@@ -57,6 +57,8 @@ ALLOWED_SPLITS: dict[int, set[str]] = {2: {"drill"}, 3: {"drill", "water bottle"
 # Objects found, per frame: the named ones, less the allowed merges, plus the allowed splits and at most one
 # more (frame 3: a piece of the cart beyond the table's far edge, seen just above it).
 COUNTS = {0: (10, 10), 1: (10, 10), 2: (9, 11), 3: (10, 13)}
+# (upper, lower): an object standing on another (a tomato can is about 10 cm tall)
+STACKED = {2: [("tomato can", "meat tin")], 3: [("tomato can", "meat tin")]}
 
 
 def _overview_dir(tmp_path: Path) -> Path:
@@ -104,6 +106,13 @@ def test_real_frame_separates_the_objects_on_the_table(real_tabletop_dir, tmp_pa
     for o in model.objects:
         assert o.sdf is not None and len(o.points) > 0
         assert float(np.max(o.size)) < 0.5
+    # an object standing on another is described there, and as tall as it is (its solid, carved down past the
+    # lid it hides, does not reach the table)
+    by_id = {o.id: o for o in model.objects}
+    for upper, lower in STACKED.get(index, ()):
+        d = by_id[_label_at(lab, *OBJECTS[index][upper][0])].extra["describe"]
+        below = by_id[_label_at(lab, *OBJECTS[index][lower][0])].name
+        assert d["place"] == f"on the {below}" and 0.08 < d["height"] < 0.13, (upper, d["place"], d["height"])
     # one view of the teal bowl: a stretch of its rim is hidden or seen edge-on, its inside still enclosed
     teal = next(o for o in model.objects if o.id == _label_at(lab, *OBJECTS[index]["teal bowl"][0]))
     assert teal.extra["describe"]["shape"] == "bowl", teal.extra["describe"]

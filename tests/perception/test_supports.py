@@ -81,3 +81,30 @@ def test_an_object_on_a_shelf_board_is_solid_from_the_board_up_only():
     assert rest_height(tomato - np.array([0.4, 0.0, 0.0], np.float32), support) == 0.0
     assert rest_height(tomato - np.array([0.0, 0.0, 0.05], np.float32), support) == 0.0
     assert rest_height(tomato, Support(support.plane, 0.002, 0.0005, support.basis, support.hull)) == 0.0
+
+
+def test_an_object_standing_on_another_rests_on_its_top_not_where_one_view_carved_its_solid_to():
+    """A can on a tin, seen from one view: the can's solid is carved down past the tin's lid, which the can
+    hides; its base is the lid's height. A can on the table beside the tin, and the tin, keep their own."""
+    from pathlib import Path
+
+    from dream2real.perception.model import SceneModel
+    from dream2real.perception.supports import object_base
+    from dream2real.scan.camera import Intrinsics
+
+    table = trimesh.creation.box([0.8, 0.8, 0.02]).apply_translation([0, 0, -0.01])
+    support = make_object(0, "support", table, [0.6, 0.6, 0.6], n=20000, voxel=0.006)
+    tin = make_object(1, "tin", trimesh.creation.box([0.1, 0.07, 0.085]).apply_translation([0, 0, 0.0425]),
+                      [0.2, 0.2, 0.6], n=6000)
+    # the can's solid reaches down to 3 cm, inside the tin; what is seen of it starts above the lid
+    on = make_object(2, "can", trimesh.creation.cylinder(0.033, 0.16).apply_translation([0, 0, 0.11]),
+                     [0.9, 0.9, 0.9], n=6000)
+    seen = on.points[:, 2] >= 0.095
+    on.points, on.colors, on.normals = on.points[seen], on.colors[seen], on.normals[seen]
+    beside = make_object(3, "can", trimesh.creation.cylinder(0.033, 0.1).apply_translation([0.2, 0, 0.05]),
+                         [0.9, 0.1, 0.1], n=6000)
+    model = SceneModel(Path("."), Intrinsics.from_fov(320, 240, 60.0), np.eye(4)[None], [tin, on, beside],
+                       support, np.zeros((1, 240, 320), np.uint8), np.array([0.0, 0.0, 1.0, 0.0]))
+    assert abs(object_base(model, on) - 0.085) < 0.003
+    assert abs(object_base(model, beside)) < 0.003
+    assert abs(object_base(model, tin)) < 0.003
