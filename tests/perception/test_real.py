@@ -50,13 +50,14 @@ OBJECTS: dict[int, dict[str, list[tuple[int, int]]]] = {
 # lid is a flat ledge at its foot), see fragments.py.
 # Known limitations, not asserted:
 # - the drill lying down (frames 2 and 3): its battery pack meets the black handle at a concave crease with a
-#   colour change, what two touching objects show, and is a second object;
-# - the translucent water bottle (frame 3): the sensor reads through its middle, and its base is a second object.
+#   colour change, what two touching objects show, and is a second object.
+# The translucent water bottle (frame 3): the sensor reads through it above its foot, which is seen apart and
+# folded into it as the piece right under it (associate.py, join_feet).
 ALLOWED_MERGES: dict[int, set[frozenset[str]]] = {}
-ALLOWED_SPLITS: dict[int, set[str]] = {2: {"drill"}, 3: {"drill", "water bottle"}}
+ALLOWED_SPLITS: dict[int, set[str]] = {2: {"drill"}, 3: {"drill"}}
 # Objects found, per frame: the named ones, less the allowed merges, plus the allowed splits and at most one
 # more (frame 3: a piece of the cart beyond the table's far edge, seen just above it).
-COUNTS = {0: (10, 10), 1: (10, 10), 2: (9, 11), 3: (10, 13)}
+COUNTS = {0: (10, 10), 1: (10, 10), 2: (9, 11), 3: (10, 12)}
 # (upper, lower): an object standing on another (a tomato can is about 10 cm tall)
 STACKED = {2: [("tomato can", "meat tin")], 3: [("tomato can", "meat tin")]}
 

@@ -78,3 +78,39 @@ def test_a_lining_that_absorbed_a_piece_still_joins_its_container():
     first, border = {1: 0, 2: 0, 3: 0}, {1: False, 2: False, 3: False}
     merge_contained(points, sup, first, border)
     assert list(points) == [1] and len(points[1]) == 3000 + 860 + 20
+
+
+def test_a_foot_seen_apart_under_its_object_joins_it_and_things_beside_or_in_it_do_not():
+    """join_feet: a translucent bottle read through above its foot: the foot, a small piece on the table under
+    the bottle's surface, joins the bottle; a sweet beside the bottle, a sweet in a bowl against its wall (the
+    bowl's floor under it) and a tin under a can (as large as the can) stay objects."""
+    from dream2real.perception.associate import join_feet
+    from dream2real.perception.geometry import Support
+
+    rng = np.random.default_rng(0)
+    sup = Support(np.array([0.0, 0.0, 1.0, 0.0]), 0.002, 0.0005, np.array([[1.0, 0, 0], [0, 1.0, 0]]),
+                  np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]))
+
+    def front(cx, r, z0, z1, n):  # the camera-facing half of a standing cylinder
+        a, z = rng.uniform(np.pi, 2 * np.pi, n), rng.uniform(z0, z1, n)
+        return np.c_[cx + r * np.cos(a), r * np.sin(a), z].astype(np.float32)
+
+    def blob(c, r, n):
+        return (np.asarray(c) + rng.uniform(-r, r, (n, 3))).astype(np.float32)
+
+    bottle = front(0.0, 0.04, 0.055, 0.26, 2000)
+    foot = front(0.0, 0.04, 0.005, 0.022, 1000)
+    foot = foot[(foot[:, 0] > -0.01) & (foot[:, 0] < 0.02)][:80]  # a patch of it, right under the bottle
+    beside = blob([0.09, -0.02, 0.012], 0.008, 80)
+    bowl = np.concatenate([front(0.3, 0.07, 0.0, 0.06, 1500),
+                           np.c_[rng.uniform(0.24, 0.36, 800), rng.uniform(-0.06, 0.06, 800),
+                                 np.full(800, 0.008)].astype(np.float32)])
+    sweet = blob([0.3, -0.058, 0.018], 0.008, 80)  # against the bowl's wall, which rises over it
+    can = front(0.6, 0.033, 0.095, 0.19, 700)
+    tin = np.concatenate([front(0.6, 0.05, 0.0, 0.085, 600),
+                          np.c_[rng.uniform(0.56, 0.64, 200), rng.uniform(-0.05, -0.035, 200),
+                                np.full(200, 0.085)].astype(np.float32)])
+    points = {1: bottle, 2: foot, 3: beside, 4: bowl, 5: sweet, 6: can, 7: tin}
+    first, border = dict.fromkeys(points, 0), dict.fromkeys(points, False)
+    join_feet(points, sup, first, border)
+    assert sorted(points) == [1, 3, 4, 5, 6, 7] and len(points[1]) == len(bottle) + len(foot)

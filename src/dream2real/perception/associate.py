@@ -233,6 +233,7 @@ def associate(views: list[View], support: Support, seg0: Segmentation, intr: Int
     merge_contained(points, support, first_seen, border)
     join_lying_pieces(points, support, first_seen, border)
     attach_side_parts(points, structure, support, first_seen, border)
+    join_feet(points, support, first_seen, border)
     structure = absorb_structure(points, structure)
     labels = label_views(views, support, points, structure, tau)
     # objects never labelled anywhere (swallowed by a neighbour) disappear; renumber 1..K in first-seen order
@@ -545,6 +546,49 @@ def attach_side_parts(points: dict[int, np.ndarray], structure: np.ndarray, supp
             _fold(points, first_seen, border, best, b)
             bodies.pop(best, None)
             bodies.pop(b, None)
+
+
+def join_feet(points: dict[int, np.ndarray], support: Support, first_seen: dict[int, int],
+              border: dict[int, bool], max_gap: float = 0.05, cell: float = 0.01) -> None:
+    """Fold a small piece on the support into the object right above it (a translucent bottle, read through
+    above its foot, whose foot is seen apart; a dark object with a hole in its depth).
+
+    Two things cannot stand in one place: a piece much smaller than an object (at most ``SMALL_SHARE`` of its
+    points), resting on the support where the object's surface rises right above it (in most of the piece's
+    ``cell`` x ``cell`` columns, or the columns beside them, the object has points from the piece's top to
+    ``max_gap`` over it) and where the object has nothing below the piece's top (a bowl's floor under a sweet
+    in it), is the object's foot. An object standing on another (a can on a tin) stands on something as large
+    as itself, which stays an object; a small thing beside an object is not under it."""
+    order = sorted(points, key=lambda o: -len(points[o]))
+    for b in reversed(order):  # smallest first
+        pb = points.get(b)
+        if pb is None or not _rests(pb, support, tol=0.015):
+            continue
+        hb = support.height(pb)
+        top = float(hb.max())
+        kb = np.unique(np.floor(support.to_plane2d(pb) / cell).astype(np.int64), axis=0)
+        for a in order:
+            pa = points.get(a)
+            if a == b or pa is None or len(pb) > SMALL_SHARE * len(pa):
+                continue
+            ha = support.height(pa)
+            ka = np.floor(support.to_plane2d(pa) / cell).astype(np.int64)
+            lo_b, hi_b = kb.min(0) - 1, kb.max(0) + 1
+            near = np.all((ka >= lo_b) & (ka <= hi_b), axis=1)
+            if not near.any():
+                continue
+            above = near & (ha > top) & (ha <= top + max_gap)
+            below = near & (ha < top - 0.005)
+            cover = {tuple(c + d) for c in ka[above] for d in _NEIGHBOURS}
+            floor = {tuple(c) for c in ka[below]}
+            cells = [tuple(c) for c in kb]
+            if np.mean([c in cover for c in cells]) >= 0.6 and np.mean([c in floor for c in cells]) < 0.2:
+                _fold(points, first_seen, border, a, b)
+                break
+
+
+SMALL_SHARE = 0.15  # a foot seen apart is a small share of its object's points
+_NEIGHBOURS = np.array([(i, j) for i in (-1, 0, 1) for j in (-1, 0, 1)], np.int64)
 
 
 def _fold(points: dict[int, np.ndarray], first_seen: dict[int, int], border: dict[int, bool], into: int,
