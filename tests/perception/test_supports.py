@@ -83,17 +83,16 @@ def test_an_object_on_a_shelf_board_is_solid_from_the_board_up_only():
     assert rest_height(tomato, Support(support.plane, 0.002, 0.0005, support.basis, support.hull)) == 0.0
 
 
-def test_an_object_standing_on_another_rests_on_its_top_not_where_one_view_carved_its_solid_to():
-    """A can on a tin, seen from one view: the can's solid is carved down past the tin's lid, which the can
-    hides; its base is the lid's height. A can on the table beside the tin, and the tin, keep their own."""
-    from pathlib import Path
 
-    from dream2real.perception.model import SceneModel
-    from dream2real.perception.supports import object_base
-    from dream2real.scan.camera import Intrinsics
+def test_an_object_standing_on_another_is_solid_down_to_its_top_only():
+    """A can on a tin, seen from one view: carving fills the can's solid down past the tin's lid, which the can
+    hides; its solid is cut at the lid. A can on the table beside the tin, and the tin, keep their solids."""
+    from dream2real.perception.fusion import stand_on_objects
+    from dream2real.perception.geometry import Support
+    from dream2real.perception.model import solid_points
 
-    table = trimesh.creation.box([0.8, 0.8, 0.02]).apply_translation([0, 0, -0.01])
-    support = make_object(0, "support", table, [0.6, 0.6, 0.6], n=20000, voxel=0.006)
+    support = Support(np.array([0.0, 0.0, 1.0, 0.0]), 0.002, 0.0005, np.eye(3)[:2],
+                      np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]))
     tin = make_object(1, "tin", trimesh.creation.box([0.1, 0.07, 0.085]).apply_translation([0, 0, 0.0425]),
                       [0.2, 0.2, 0.6], n=6000)
     # the can's solid reaches down to 3 cm, inside the tin; what is seen of it starts above the lid
@@ -103,8 +102,10 @@ def test_an_object_standing_on_another_rests_on_its_top_not_where_one_view_carve
     on.points, on.colors, on.normals = on.points[seen], on.colors[seen], on.normals[seen]
     beside = make_object(3, "can", trimesh.creation.cylinder(0.033, 0.1).apply_translation([0.2, 0, 0.05]),
                          [0.9, 0.1, 0.1], n=6000)
-    model = SceneModel(Path("."), Intrinsics.from_fov(320, 240, 60.0), np.eye(4)[None], [tin, on, beside],
-                       support, np.zeros((1, 240, 320), np.uint8), np.array([0.0, 0.0, 1.0, 0.0]))
-    assert abs(object_base(model, on) - 0.085) < 0.003
-    assert abs(object_base(model, beside)) < 0.003
-    assert abs(object_base(model, tin)) < 0.003
+    before = {o.id: o.sdf.values.copy() for o in (tin, beside)}
+    stand_on_objects([tin, on, beside], support)
+    assert abs(float(solid_points(on)[:, 2].min()) - 0.085) < 0.004
+    assert float(on.sdf.query(np.array([[0.0, 0.0, 0.05]]))[0]) > 0.02  # inside the tin: not the can's
+    assert float(on.sdf.query(np.array([[0.0, 0.0, 0.14]]))[0]) < 0  # the can itself still solid
+    for o in (tin, beside):
+        assert np.array_equal(o.sdf.values, before[o.id])

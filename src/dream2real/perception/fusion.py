@@ -336,6 +336,61 @@ def object_field(f: Fused, pts: np.ndarray, views: list[View], labels: list[np.n
     return VoxelField(lo.astype(np.float64), float(vs), sd.reshape(dims))
 
 
+def resting_on(obj: ObjectModel, other: ObjectModel, support: Support, margin: float = 0.01,
+               min_points: int = 10) -> float | None:
+    """Height above the table of the surface of ``other`` that ``obj`` stands on, or None (a can on a tin).
+
+    ``obj`` stands on ``other`` when what is seen of ``obj`` lies within the footprint of what is seen of
+    ``other`` below it, and ``other`` shows upward-facing points under ``obj``'s footprint, below what is seen
+    of ``obj``: their median height (a lid, a bowl's floor, a plate's face). Furniture is the support's
+    (:func:`rest_height`); an object beside another is not within its footprint."""
+    from dream2real.perception.geometry import convex_hull_2d
+    from dream2real.perception.supports import UP_NORMAL
+
+    if not len(obj.points) or not len(other.points) or len(other.normals) != len(other.points):
+        return None
+    ha, hb = support.height(obj.points), support.height(other.points)
+    seen = float(ha.min())
+    pa, pb = support.to_plane2d(obj.points).astype(np.float64), support.to_plane2d(other.points).astype(np.float64)
+    below = hb <= seen + 0.005
+    if below.sum() < min_points or np.any(pb[below].min(0) > pa.max(0) + margin) or \
+            np.any(pb[below].max(0) < pa.min(0) - margin):
+        return None
+    hull, _ = convex_hull_2d(pa)
+    up = below & (np.asarray(other.normals, np.float32) @ support.plane[:3].astype(np.float32) > UP_NORMAL)
+    up[up] = points_in_hull(pb[up], hull, margin=margin)
+    if up.sum() < min_points:
+        return None
+    around, _ = convex_hull_2d(pb[below])
+    if np.mean(points_in_hull(pa, around, margin=margin)) < 0.9:
+        return None
+    return float(np.median(hb[up]))
+
+
+def stand_on_objects(objects: list[ObjectModel], support: Support, carved_through: float = 0.01) -> None:
+    """Cut each object's solid at the top of another object it stands on.
+
+    Carving fills an object down to the surface it rests on (:func:`rest_height`: the table or a shelf's
+    board); standing on another object (a can on a tin), one view carves it down past the tin's lid, which
+    the can hides, into the tin: the can came out 15 cm tall where it is 10, and "on the table". Where the
+    solid reaches more than ``carved_through`` below that top, the field is intersected with the space above
+    it (the maximum of the two signed distances)."""
+    for o in objects:
+        if o.sdf is None:
+            continue
+        tops = [z for other in objects if other.id != o.id
+                for z in [resting_on(o, other, support)] if z is not None]
+        if not tops:
+            continue
+        top = max(tops)
+        f = o.sdf
+        c = _centres(f.origin, f.voxel_size, f.values.shape)
+        cut = (np.float32(top) - support.height(c)).reshape(f.values.shape)
+        if not np.any((f.values < 0) & (cut > carved_through)):
+            continue
+        o.sdf = VoxelField(f.origin, f.voxel_size, np.maximum(f.values, cut).astype(np.float32))
+
+
 def open_interior(centres: np.ndarray, view: View, mask: np.ndarray, support: Support, vs: float) -> np.ndarray:
     """Voxels inside a round container's rim that one view could not see (behind its near wall), as free.
 

@@ -49,7 +49,7 @@ def build_scene_model(scan: Scan, cfg: PerceptionConfig | None = None) -> SceneM
     """Build the instruction-independent SceneModel of ``scan`` (see docs/PERCEPTION.md)."""
     from dream2real.perception.associate import associate, pose_consistent
     from dream2real.perception.describe import describe_objects
-    from dream2real.perception.fusion import build_object, build_support
+    from dream2real.perception.fusion import build_object, build_support, stand_on_objects
     from dream2real.perception.geometry import (
         View,
         extend_table_hull,
@@ -135,6 +135,7 @@ def build_scene_model(scan: Scan, cfg: PerceptionConfig | None = None) -> SceneM
             warn(f"object {oid} is cut by the image border; its shape is incomplete", notes)
         elif assoc.border.get(oid):
             objects[-1].extra["cut_in_first_view"] = True
+    stand_on_objects(objects, support)
     sup_model = build_support(views, labels, intr, support, objects, assoc.structure, cfg)
     timings["fuse"] = time.perf_counter() - t
 

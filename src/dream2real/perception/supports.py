@@ -225,33 +225,4 @@ def object_base(model, obj) -> float | None:
         return None
     seen = float(obj.points[:, 2].min())
     under = [v.z for v in scene_levels(model).get(obj.id, []) if v.z <= seen + 0.005]
-    under += [z for z in [_resting_on(obj, o, seen) for o in model.objects if o.id != obj.id] if z is not None]
     return max(float(solid_points(obj)[:, 2].min()), max(under, default=-np.inf))
-
-
-def _resting_on(obj, other, seen: float, margin: float = 0.01, min_points: int = 10) -> float | None:
-    """Height of the surface of ``other`` that ``obj`` stands on, or None: a can on a tin, an apple in a bowl.
-
-    One view carves an object's solid down past what hides its foot (the tin's lid, under the can), so its
-    solid's bottom is no base there. ``obj`` stands on ``other`` when what is seen of ``obj`` lies within the
-    footprint of what is seen of ``other`` below it, and ``other`` shows upward-facing points under ``obj``'s
-    footprint, below what is seen of ``obj``: their median height (a lid, a bowl's floor, a plate's face).
-    Furniture of the background is handled by :func:`scene_levels`; an object beside another is not within it."""
-    from dream2real.perception.geometry import convex_hull_2d, points_in_hull
-
-    if not len(other.points) or other.normals is None or len(other.normals) != len(other.points):
-        return None
-    P, Q = obj.points.astype(np.float64), other.points.astype(np.float64)
-    lo, hi = P[:, :2].min(0) - margin, P[:, :2].max(0) + margin
-    below = Q[:, 2] <= seen + 0.005
-    if below.sum() < min_points or np.any(Q[below, :2].min(0) > hi) or np.any(Q[below, :2].max(0) < lo):
-        return None
-    hull, _ = convex_hull_2d(P[:, :2])
-    up = below & (np.asarray(other.normals)[:, 2] > UP_NORMAL)
-    up[up] = points_in_hull(Q[up, :2], hull, margin=margin)
-    if up.sum() < min_points:
-        return None
-    around, _ = convex_hull_2d(Q[below, :2])
-    if np.mean(points_in_hull(P[:, :2], around, margin=margin)) < 0.9:
-        return None
-    return float(np.median(Q[up, 2]))
