@@ -559,31 +559,34 @@ def join_feet(points: dict[int, np.ndarray], support: Support, first_seen: dict[
     ``max_gap`` over it) and where the object has nothing below the piece's top (a bowl's floor under a sweet
     in it), is the object's foot. An object standing on another (a can on a tin) stands on something as large
     as itself, which stays an object; a small thing beside an object is not under it."""
+    cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # per object: heights, columns (until it grows)
+
+    def columns(o: int) -> tuple[np.ndarray, np.ndarray]:
+        if o not in cache:
+            cache[o] = (support.height(points[o]), np.floor(support.to_plane2d(points[o]) / cell).astype(np.int64))
+        return cache[o]
+
     order = sorted(points, key=lambda o: -len(points[o]))
     for b in reversed(order):  # smallest first
-        pb = points.get(b)
-        if pb is None or not _rests(pb, support, tol=0.015):
+        if b not in points or not _rests(points[b], support, tol=0.015):
             continue
-        hb = support.height(pb)
+        hb, kb = columns(b)
         top = float(hb.max())
-        kb = np.unique(np.floor(support.to_plane2d(pb) / cell).astype(np.int64), axis=0)
+        kb = np.unique(kb, axis=0)
         for a in order:
-            pa = points.get(a)
-            if a == b or pa is None or len(pb) > SMALL_SHARE * len(pa):
+            if a == b or a not in points or len(points[b]) > SMALL_SHARE * len(points[a]):
                 continue
-            ha = support.height(pa)
-            ka = np.floor(support.to_plane2d(pa) / cell).astype(np.int64)
-            lo_b, hi_b = kb.min(0) - 1, kb.max(0) + 1
-            near = np.all((ka >= lo_b) & (ka <= hi_b), axis=1)
+            ha, ka = columns(a)
+            near = np.all((ka >= kb.min(0) - 1) & (ka <= kb.max(0) + 1), axis=1)
             if not near.any():
                 continue
-            above = near & (ha > top) & (ha <= top + max_gap)
-            below = near & (ha < top - 0.005)
-            cover = {tuple(c + d) for c in ka[above] for d in _NEIGHBOURS}
-            floor = {tuple(c) for c in ka[below]}
-            cells = [tuple(c) for c in kb]
+            above = np.unique(ka[near & (ha > top) & (ha <= top + max_gap)], axis=0)
+            cover = {(int(i), int(j)) for c in above for i, j in (c + _NEIGHBOURS)}
+            floor = {(int(i), int(j)) for i, j in np.unique(ka[near & (ha < top - 0.005)], axis=0)}
+            cells = [(int(i), int(j)) for i, j in kb]
             if np.mean([c in cover for c in cells]) >= 0.6 and np.mean([c in floor for c in cells]) < 0.2:
                 _fold(points, first_seen, border, a, b)
+                cache.pop(a, None)
                 break
 
 
