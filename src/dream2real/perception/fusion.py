@@ -342,7 +342,7 @@ def resting_on(obj: ObjectModel, other: ObjectModel, support: Support, margin: f
 
     ``obj`` stands on ``other`` when what is seen of ``obj`` lies within the footprint of what is seen of
     ``other`` below it, and ``other`` shows upward-facing points under ``obj``'s footprint, below what is seen
-    of ``obj``: their median height (a lid, a bowl's floor, a plate's face). Furniture is the support's
+    of ``obj``: the height of the highest of them (a lid, a bowl's floor, a plate's face). Furniture is the support's
     (:func:`rest_height`); an object beside another is not within its footprint."""
     from dream2real.perception.geometry import convex_hull_2d
     from dream2real.perception.supports import UP_NORMAL
@@ -364,7 +364,7 @@ def resting_on(obj: ObjectModel, other: ObjectModel, support: Support, margin: f
     around, _ = convex_hull_2d(pb[below])
     if np.mean(points_in_hull(pa, around, margin=margin)) < 0.9:
         return None
-    return float(np.median(hb[up]))
+    return float(np.percentile(hb[up], 90))  # the highest surface under it (a lower board's points too)
 
 
 def stand_on_objects(objects: list[ObjectModel], support: Support, carved_through: float = 0.01) -> None:
