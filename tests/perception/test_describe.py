@@ -151,10 +151,35 @@ def _f(**kw) -> dict[str, float]:
         footprint_fill=0.78, prism_fill=0.95), "cylinder"),
     # a near-square box whose outline's circle fit is loose: it fills its prism and shows no round axis
     (_f(e1=0.19, e2=0.17, e3=0.09, height=0.084, outline=0.047, footprint_fill=0.84, prism_fill=1.0), "box"),
+    # one view of a box's two sides, cut by the image border: a loose footprint, its normals smoothed over the
+    # edge into a round axis, but its sides are planes at right angles
+    (_f(round_axis=1.0, e1=0.24, e2=0.19, e3=0.09, height=0.22, axis_length=0.22, neck=0.78, outline=0.23,
+        footprint_fill=0.76, prism_fill=0.83, facets=0.73), "box"),
+    (_f(round_axis=1.0, e1=0.24, e2=0.19, e3=0.09, height=0.22, axis_length=0.22, neck=0.78, outline=0.23,
+        footprint_fill=0.76, prism_fill=0.83, facets=0.3), "cylinder"),
     ({}, "object"),
 ])
 def test_shape_classes_from_measurements(features, shape):
     assert classify(features) == shape
+
+
+def test_facets_tell_a_box_s_sides_from_a_cylinder_s():
+    from dream2real.perception.describe import _facets
+
+    rng = np.random.default_rng(0)
+    # one view (from -x) of a box turned 30 degrees: two sides, the one facing the camera more densely seen
+    t = np.deg2rad(30)
+    sides = np.array([[-np.cos(t), -np.sin(t), 0.0], [np.sin(t), -np.cos(t), 0.0]])
+    box = np.repeat(sides, [300, 150], axis=0) + rng.normal(0, 0.08, (450, 3))
+    top = np.tile([0.0, 0.0, 1.0], (200, 1))
+    assert _facets(np.concatenate([box, top])) > 0.8
+    # one view of a cylinder: azimuths over the half facing the camera, as many as its pixels (cosine weight)
+    a = rng.uniform(-np.pi / 2, np.pi / 2, 4000)
+    a = np.pi + a[rng.uniform(0, 1, 4000) < np.cos(a)]
+    cyl = np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], 1) + rng.normal(0, 0.08, (len(a), 3))
+    assert _facets(cyl) < 0.2
+    # too few sideways normals tell nothing
+    assert _facets(top) == 0.0 and _facets(box[:50]) == 0.0
 
 
 def test_a_rim_encloses_its_inside_with_a_stretch_of_it_missing():

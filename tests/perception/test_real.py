@@ -117,6 +117,10 @@ def test_real_frame_separates_the_objects_on_the_table(real_tabletop_dir, tmp_pa
     # one view of the teal bowl: a stretch of its rim is hidden or seen edge-on, its inside still enclosed
     teal = next(o for o in model.objects if o.id == _label_at(lab, *OBJECTS[index]["teal bowl"][0]))
     assert teal.extra["describe"]["shape"] == "bowl", teal.extra["describe"]
+    # the cracker box, seen on two of its sides (and cut by the border in one frame), is a box: its sides are
+    # planes at right angles, whatever one view's carving made of its footprint
+    box = by_id[_label_at(lab, *OBJECTS[index]["cracker box"][0])]
+    assert box.extra["describe"]["shape"] == "box", box.extra["describe"]
 
 
 # what a person calls the colour of objects in frame 0 whose colour the camera shows plainly (the mustard

@@ -45,6 +45,8 @@ ROUND_SECTION_MIN = 0.4  # least ratio of a cylinder's two diameters as measured
 OVOID_MAX = 1.6  # most elongation of an egg-shaped solid (a lemon's is about 1.3-1.5)
 RIM_ENCLOSES = 0.8  # share of directions from a cell in which an open container's rim must rise around it
 ROUND_FILL_MAX = 0.88  # a footprint filling more of its smallest rectangle than this is no disc (pi/4 ~ 0.79)
+FACETED_MIN = 0.65  # side faces this much at right angles are a box's, not a cylinder's (see _facets)
+FACET_MIN_POINTS = 100  # fewer sideways normals than this tell nothing of the sides
 
 
 def size_word(extent: float) -> str:
@@ -182,6 +184,21 @@ def _sloped(normals: np.ndarray) -> float:
     return float(np.mean((nz > 0.35) & (nz < 0.9)))
 
 
+def _facets(normals: np.ndarray) -> float:
+    """How much the side faces are two upright planes at right angles: the length of the mean of exp(4i theta)
+    over the azimuths theta of the near-horizontal normals (period 90 degrees, so a box's four sides fall on one
+    point). A box's sides give ~1; a cylinder's, all round or half seen from one view (weighted by the cosine
+    its pixels fall off with), ~0.1. 0 when fewer than ``FACET_MIN_POINTS`` normals face sideways."""
+    n = np.asarray(normals, np.float64)
+    n = n[np.linalg.norm(n, axis=1) > 0.5]
+    n = n / np.linalg.norm(n, axis=1, keepdims=True)
+    side = n[np.abs(n[:, 2]) < 0.35]
+    if len(side) < FACET_MIN_POINTS:
+        return 0.0
+    theta = np.arctan2(side[:, 1], side[:, 0])
+    return float(np.hypot(np.cos(4 * theta).mean(), np.sin(4 * theta).mean()))
+
+
 def _outline_roundness(xy: np.ndarray) -> float:
     """Relative rms residual of a circle fitted to the x-y outline (its convex hull, sampled evenly along the
     perimeter; the fifth furthest off the first fit, a handle, left out): a disc's outline ~0, a square's ~0.06."""
@@ -296,7 +313,7 @@ def shape_features(obj: ObjectModel, base: float, one_view: bool = False) -> dic
     f = {"e1": ext[0], "e2": ext[1], "e3": ext[2], "height": height, "hollow": hollow, "hollow_depth": depth,
          "round_axis": float(ax.round), "standing": float(ax.standing), "handle": float(ax.handle is not None),
          "lying": float(ax.round and not ax.standing),
-         "sloped": _sloped(obj.normals), "outline": _outline_roundness(P[:, :2]),
+         "sloped": _sloped(obj.normals), "facets": _facets(obj.normals), "outline": _outline_roundness(P[:, :2]),
          # one view carves the solid's foot by what it hid (a bowl's far side, the table behind it): its rim's
          # outline is the one a round container shows; seen from all round, the whole outline is
          "rim_outline": _outline_roundness(P[P[:, 2] >= base + 0.7 * height, :2]) if one_view else 1.0,
@@ -353,7 +370,10 @@ def classify(f: dict[str, float]) -> str:
     ovoid = (bulging and f["footprint_fill"] < 0.8 and e1 <= OVOID_MAX * e2 and f["height"] > 0.6 * e2
              and e3 > 0.85 * e2)
     ball = ball or ovoid
-    if f["round_axis"] > 0.5 and not ball and f["prism_fill"] >= 0.75 and _round_section(f):
+    # flat sides at right angles are no cylinder's, whatever the axis analysis found (one view of a box's two
+    # sides, its normals smoothed over the edge between them, reads as a round axis)
+    faceted = f.get("facets", 0.0) >= FACETED_MIN
+    if f["round_axis"] > 0.5 and not ball and not faceted and f["prism_fill"] >= 0.75 and _round_section(f):
         return "cylinder"
     if ball:
         return "round"
@@ -363,6 +383,10 @@ def classify(f: dict[str, float]) -> str:
     # a solid filling the prism over its footprint whose sides show no round axis is a box whose outline's
     # circle fit came out loose (a near-square one's corners are close to a circle)
     if f["round_axis"] < 0.5 and f["footprint_fill"] >= 0.78 and f["prism_fill"] >= 0.9:
+        return "box"
+    # sides at right angles and a solid filling most of its prism: a box that one view's carving left a loose
+    # footprint (the shadow behind it is carved by no view)
+    if faceted and not round_outline and f["footprint_fill"] >= 0.7 and f["prism_fill"] >= 0.75:
         return "box"
     return "object"
 
