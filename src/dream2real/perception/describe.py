@@ -45,6 +45,8 @@ ROUND_SECTION_MIN = 0.4  # least ratio of a cylinder's two diameters as measured
 OVOID_MAX = 1.6  # most elongation of an egg-shaped solid (a lemon's is about 1.3-1.5)
 RIM_ENCLOSES = 0.8  # share of directions from a cell in which an open container's rim must rise around it
 ROUND_FILL_MAX = 0.88  # a footprint filling more of its smallest rectangle than this is no disc (pi/4 ~ 0.79)
+SLOPED_BALL = 0.4  # a surface this much sloped is a ball's (about half of a sphere's is; a can's is under 0.3)
+BALL_HEIGHT_MIN = 0.55  # least height over width of a ball, as measured (below half, a sphere's cap is a dome)
 FACETED_MIN = 0.65  # side faces this much at right angles are a box's, not a cylinder's (see _facets)
 FACET_MIN_POINTS = 100  # fewer sideways normals than this tell nothing of the sides
 
@@ -363,8 +365,12 @@ def classify(f: dict[str, float]) -> str:
         return "curved" if f["curvature"] > 0.08 else "long"
     # a ball: round seen from above, as tall as wide, its solid bulging (it fills 2/3 of its prism, not all) and
     # its surface facing every way (a can's faces up or sideways)
-    bulging = f["prism_fill"] < 0.8 and f["sloped"] > 0.3
-    ball = round_outline and bulging and f["height"] > 0.6 * e1
+    # (or its surface facing every way on its own: a ball sunk into a cloth or cut by its base is a spherical
+    # cap filling more of its prism, but no can's surface is this sloped)
+    bulging = (f["prism_fill"] < 0.8 and f["sloped"] > 0.3) or f["sloped"] > SLOPED_BALL
+    # as tall as wide, or a sphere cut at most at its middle (sunk into a cloth, cut by its base): taller than
+    # 0.55 of its second extent (the first takes in the solid left where it touches a neighbour, hidden from view)
+    ball = round_outline and bulging and f["height"] > BALL_HEIGHT_MIN * e2
     # lying on its long side, an egg-shaped solid (a lemon, an egg, a potato) has an elliptic outline, filling
     # its rectangle as a disc does, and a round cross-section: as tall and as thick as it is wide
     ovoid = (bulging and f["footprint_fill"] < 0.8 and e1 <= OVOID_MAX * e2 and f["height"] > 0.6 * e2
