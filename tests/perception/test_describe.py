@@ -157,6 +157,13 @@ def _f(**kw) -> dict[str, float]:
         footprint_fill=0.76, prism_fill=0.83, facets=0.73), "box"),
     (_f(round_axis=1.0, e1=0.24, e2=0.19, e3=0.09, height=0.22, axis_length=0.22, neck=0.78, outline=0.23,
         footprint_fill=0.76, prism_fill=0.83, facets=0.3), "cylinder"),
+    # a pool ball sunk into the cloth (a spherical cap 0.7 of it tall, filling more of its prism than a ball),
+    # the solid hidden where it touches a neighbour lengthening its first extent: its surface faces every way
+    (_f(round_axis=1.0, e1=0.049, e2=0.041, e3=0.028, height=0.028, axis_length=0.028, outline=0.05,
+        footprint_fill=0.78, prism_fill=0.82, sloped=0.55), "round"),
+    # ... but a squat can's surface faces up or sideways
+    (_f(round_axis=1.0, e1=0.049, e2=0.041, e3=0.028, height=0.028, axis_length=0.028, outline=0.05,
+        footprint_fill=0.78, prism_fill=0.82, sloped=0.15), "cylinder"),
     ({}, "object"),
 ])
 def test_shape_classes_from_measurements(features, shape):

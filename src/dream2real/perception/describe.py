@@ -189,8 +189,9 @@ def _sloped(normals: np.ndarray) -> float:
 def _facets(normals: np.ndarray) -> float:
     """How much the side faces are two upright planes at right angles: the length of the mean of exp(4i theta)
     over the azimuths theta of the near-horizontal normals (period 90 degrees, so a box's four sides fall on one
-    point). A box's sides give ~1; a cylinder's, all round or half seen from one view (weighted by the cosine
-    its pixels fall off with), ~0.1. 0 when fewer than ``FACET_MIN_POINTS`` normals face sideways."""
+    point). A box's sides give ~1; a standing cylinder's, all round or half seen from one view (weighted by the
+    cosine its pixels fall off with), ~0.1; a lying one's ~1 too (they face the two ways across its axis).
+    0 when fewer than ``FACET_MIN_POINTS`` normals face sideways."""
     n = np.asarray(normals, np.float64)
     n = n[np.linalg.norm(n, axis=1) > 0.5]
     n = n / np.linalg.norm(n, axis=1, keepdims=True)
@@ -315,7 +316,8 @@ def shape_features(obj: ObjectModel, base: float, one_view: bool = False) -> dic
     f = {"e1": ext[0], "e2": ext[1], "e3": ext[2], "height": height, "hollow": hollow, "hollow_depth": depth,
          "round_axis": float(ax.round), "standing": float(ax.standing), "handle": float(ax.handle is not None),
          "lying": float(ax.round and not ax.standing),
-         "sloped": _sloped(obj.normals), "facets": _facets(obj.normals), "outline": _outline_roundness(P[:, :2]),
+         "sloped": _sloped(obj.normals), "facets": _facets(obj.normals) if one_view else 0.0,
+         "outline": _outline_roundness(P[:, :2]),
          # one view carves the solid's foot by what it hid (a bowl's far side, the table behind it): its rim's
          # outline is the one a round container shows; seen from all round, the whole outline is
          "rim_outline": _outline_roundness(P[P[:, 2] >= base + 0.7 * height, :2]) if one_view else 1.0,
@@ -377,8 +379,10 @@ def classify(f: dict[str, float]) -> str:
              and e3 > 0.85 * e2)
     ball = ball or ovoid
     # flat sides at right angles are no cylinder's, whatever the axis analysis found (one view of a box's two
-    # sides, its normals smoothed over the edge between them, reads as a round axis)
-    faceted = f.get("facets", 0.0) >= FACETED_MIN
+    # sides, its normals smoothed over the edge between them, reads as a round axis). Measured with one view
+    # only (with views all round the fills decide), and not for a lying round body, whose sideways normals
+    # face the two ways across its axis as a box's sides do
+    faceted = f.get("facets", 0.0) >= FACETED_MIN and not f.get("lying", 0.0)
     if f["round_axis"] > 0.5 and not ball and not faceted and f["prism_fill"] >= 0.75 and _round_section(f):
         return "cylinder"
     if ball:
