@@ -157,6 +157,9 @@ def _f(**kw) -> dict[str, float]:
         footprint_fill=0.76, prism_fill=0.83, facets=0.73), "box"),
     (_f(round_axis=1.0, e1=0.24, e2=0.19, e3=0.09, height=0.22, axis_length=0.22, neck=0.78, outline=0.23,
         footprint_fill=0.76, prism_fill=0.83, facets=0.3), "cylinder"),
+    # a lying jar: its sideways normals face the two ways across its axis, as a box's sides do; still a cylinder
+    (_f(round_axis=1.0, lying=1.0, standing=0.0, e1=0.111, e2=0.082, e3=0.073, height=0.071, axis_length=0.111,
+        neck=1.08, outline=0.11, footprint_fill=0.87, prism_fill=0.81, sloped=0.39, facets=0.8), "cylinder"),
     # a pool ball sunk into the cloth (a spherical cap 0.7 of it tall, filling more of its prism than a ball),
     # the solid hidden where it touches a neighbour lengthening its first extent: its surface faces every way
     (_f(round_axis=1.0, e1=0.049, e2=0.041, e3=0.028, height=0.028, axis_length=0.028, outline=0.05,
