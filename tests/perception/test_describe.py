@@ -164,6 +164,10 @@ def _f(**kw) -> dict[str, float]:
     # the solid hidden where it touches a neighbour lengthening its first extent: its surface faces every way
     (_f(round_axis=1.0, e1=0.049, e2=0.041, e3=0.028, height=0.028, axis_length=0.028, outline=0.05,
         footprint_fill=0.78, prism_fill=0.82, sloped=0.55), "round"),
+    # ... and one whose solid's outline the unseen solid where it touches a neighbour made unround: the seen
+    # surface's outline is a circle
+    (_f(round_axis=1.0, e1=0.051, e2=0.041, e3=0.030, height=0.027, axis_length=0.027, outline=0.096,
+        seen_outline=0.03, footprint_fill=0.77, prism_fill=0.82, sloped=0.57), "round"),
     # ... but a squat can's surface faces up or sideways
     (_f(round_axis=1.0, e1=0.049, e2=0.041, e3=0.028, height=0.028, axis_length=0.028, outline=0.05,
         footprint_fill=0.78, prism_fill=0.82, sloped=0.15), "cylinder"),

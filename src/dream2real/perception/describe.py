@@ -321,6 +321,9 @@ def shape_features(obj: ObjectModel, base: float, one_view: bool = False) -> dic
          # one view carves the solid's foot by what it hid (a bowl's far side, the table behind it): its rim's
          # outline is the one a round container shows; seen from all round, the whole outline is
          "rim_outline": _outline_roundness(P[P[:, 2] >= base + 0.7 * height, :2]) if one_view else 1.0,
+         # seen from all round, the seen surface's outline leaves out the solid no view saw (where two balls
+         # touch); one view's seen surface is only its front
+         "seen_outline": 1.0 if one_view else _outline_roundness(np.asarray(obj.points, np.float64)[:, :2]),
          "curvature": _curvature(q, ax.long, A[:, 1]) if ext[0] > 2 * ext[1] else 0.0}
     f["footprint_fill"], f["prism_fill"] = _solid_fills(obj, base)
     if ax.round:
@@ -370,9 +373,11 @@ def classify(f: dict[str, float]) -> str:
     # (or its surface facing every way on its own: a ball sunk into a cloth or cut by its base is a spherical
     # cap filling more of its prism, but no can's surface is this sloped)
     bulging = (f["prism_fill"] < 0.8 and f["sloped"] > 0.3) or f["sloped"] > SLOPED_BALL
-    # as tall as wide, or a sphere cut at most at its middle (sunk into a cloth, cut by its base): taller than
-    # 0.55 of its second extent (the first takes in the solid left where it touches a neighbour, hidden from view)
-    ball = round_outline and bulging and f["height"] > BALL_HEIGHT_MIN * e2
+    # its outline from above round: the solid's, or the seen surface's (without the solid no view saw where it
+    # touches a neighbour); as tall as wide, or a sphere cut at most at its middle (sunk into a cloth, cut by
+    # its base): taller than 0.55 of its second extent (the first takes in that unseen solid too)
+    ball_outline = round_outline or (f.get("seen_outline", 1.0) < 0.08 and f["footprint_fill"] < ROUND_FILL_MAX)
+    ball = ball_outline and bulging and f["height"] > BALL_HEIGHT_MIN * e2
     # lying on its long side, an egg-shaped solid (a lemon, an egg, a potato) has an elliptic outline, filling
     # its rectangle as a disc does, and a round cross-section: as tall and as thick as it is wide
     ovoid = (bulging and f["footprint_fill"] < 0.8 and e1 <= OVOID_MAX * e2 and f["height"] > 0.6 * e2
