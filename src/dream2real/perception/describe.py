@@ -6,9 +6,11 @@ What the fused geometry and colours show, without any learned model:
   signed-distance field: an enclosed cavity below the rim makes it an open container (a bowl when wider than
   tall, a cup, a cup with a handle when something sticks out of its round body, an open box when its
   cross-section is not round); otherwise it is flat, long (curved or straight), a cylinder (one with a neck
-  when its top end is clearly narrower; its cross-section must be able to be a circle), a box (its solid fills
-  the prism over its rectangular footprint), a round object (as tall as wide, bulging, its surface facing
-  every way, or egg-shaped and lying on its long side) or just an object;
+  when its top end is clearly narrower; its cross-section must be able to be a circle, and from one view its
+  sides must not be two planes at right angles), a box (its solid fills the prism over its rectangular
+  footprint, or from one view, which leaves the footprint loose, its sides are planes at right angles), a
+  round object (as tall as wide, bulging, its surface facing every way, or egg-shaped and lying on its long
+  side) or just an object;
 - *colour words* (perception/colour.py): the named colours covering a fair share of its points, after a
   white balance estimated from the scene's brightest neutral surfaces (so a scene lit warm does not turn a
   white mug orange);
@@ -368,10 +370,9 @@ def classify(f: dict[str, float]) -> str:
         return "open box"
     if e1 > 2.5 * e2:
         return "curved" if f["curvature"] > 0.08 else "long"
-    # a ball: round seen from above, as tall as wide, its solid bulging (it fills 2/3 of its prism, not all) and
-    # its surface facing every way (a can's faces up or sideways)
-    # (or its surface facing every way on its own: a ball sunk into a cloth or cut by its base is a spherical
-    # cap filling more of its prism, but no can's surface is this sloped)
+    # a ball: round seen from above, as tall as wide, bulging: its solid fills 2/3 of its prism, not all, and its
+    # surface faces every way (a can's faces up or sideways), or its surface is so sloped that it bulges whatever
+    # its fill (a ball sunk into a cloth or cut by its base is a cap filling more of its prism; no can is)
     bulging = (f["prism_fill"] < 0.8 and f["sloped"] > 0.3) or f["sloped"] > SLOPED_BALL
     # its outline from above round: the solid's, or the seen surface's (without the solid no view saw where it
     # touches a neighbour); as tall as wide, or a sphere cut at most at its middle (sunk into a cloth, cut by
