@@ -548,6 +548,10 @@ def attach_side_parts(points: dict[int, np.ndarray], structure: np.ndarray, supp
             bodies.pop(b, None)
 
 
+SMALL_SHARE = 0.15  # a foot seen apart is a small share of its object's points
+_NEIGHBOURS = np.array([(i, j) for i in (-1, 0, 1) for j in (-1, 0, 1)], np.int64)
+
+
 def join_feet(points: dict[int, np.ndarray], support: Support, first_seen: dict[int, int],
               border: dict[int, bool], max_gap: float = 0.05, cell: float = 0.01) -> None:
     """Fold a small piece on the support into the object right above it (a translucent bottle, read through
@@ -588,10 +592,6 @@ def join_feet(points: dict[int, np.ndarray], support: Support, first_seen: dict[
                 _fold(points, first_seen, border, a, b)
                 cache.pop(a, None)
                 break
-
-
-SMALL_SHARE = 0.15  # a foot seen apart is a small share of its object's points
-_NEIGHBOURS = np.array([(i, j) for i in (-1, 0, 1) for j in (-1, 0, 1)], np.int64)
 
 
 def _fold(points: dict[int, np.ndarray], first_seen: dict[int, int], border: dict[int, bool], into: int,

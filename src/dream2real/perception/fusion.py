@@ -337,21 +337,26 @@ def object_field(f: Fused, pts: np.ndarray, views: list[View], labels: list[np.n
 
 
 def resting_on(obj: ObjectModel, other: ObjectModel, support: Support, margin: float = 0.01,
-               min_points: int = 10) -> float | None:
+               min_points: int = 10, placed: dict[int, tuple[np.ndarray, np.ndarray]] | None = None) -> float | None:
     """Height above the table of the surface of ``other`` that ``obj`` stands on, or None (a can on a tin).
 
     ``obj`` stands on ``other`` when what is seen of ``obj`` lies within the footprint of what is seen of
     ``other`` below it, and ``other`` shows upward-facing points under ``obj``'s footprint, below what is seen
-    of ``obj``: the height of the highest of them (a lid, a bowl's floor, a plate's face). Furniture is the support's
-    (:func:`rest_height`); an object beside another is not within its footprint."""
+    of ``obj``: the height of the highest of them (a lid, a bowl's floor, a plate's face). Furniture is the
+    support's (:func:`rest_height`); an object beside another is not within its footprint. ``placed``: each
+    object's points' heights and in-plane coordinates by id, filled as they are first needed (a caller asking
+    about every pair measures each object once)."""
     from dream2real.perception.geometry import convex_hull_2d
     from dream2real.perception.supports import UP_NORMAL
 
     if not len(obj.points) or not len(other.points) or len(other.normals) != len(other.points):
         return None
-    ha, hb = support.height(obj.points), support.height(other.points)
+    placed = {} if placed is None else placed
+    for o in (obj, other):
+        if o.id not in placed:
+            placed[o.id] = support.height(o.points), support.to_plane2d(o.points).astype(np.float64)
+    (ha, pa), (hb, pb) = placed[obj.id], placed[other.id]
     seen = float(ha.min())
-    pa, pb = support.to_plane2d(obj.points).astype(np.float64), support.to_plane2d(other.points).astype(np.float64)
     below = hb <= seen + 0.005
     if below.sum() < min_points or np.any(pb[below].min(0) > pa.max(0) + margin) or \
             np.any(pb[below].max(0) < pa.min(0) - margin):
@@ -375,11 +380,12 @@ def stand_on_objects(objects: list[ObjectModel], support: Support, carved_throug
     the can hides, into the tin: the can came out 15 cm tall where it is 10, and "on the table". Where the
     solid reaches more than ``carved_through`` below that top, the field is intersected with the space above
     it (the maximum of the two signed distances)."""
+    placed: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # each object measured once for all its pairs
     for o in objects:
         if o.sdf is None:
             continue
         tops = [z for other in objects if other.id != o.id
-                for z in [resting_on(o, other, support)] if z is not None]
+                for z in [resting_on(o, other, support, placed=placed)] if z is not None]
         if not tops:
             continue
         top = max(tops)
