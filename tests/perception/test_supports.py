@@ -83,7 +83,6 @@ def test_an_object_on_a_shelf_board_is_solid_from_the_board_up_only():
     assert rest_height(tomato, Support(support.plane, 0.002, 0.0005, support.basis, support.hull)) == 0.0
 
 
-
 def test_an_object_standing_on_another_is_solid_down_to_its_top_only():
     """A can on a tin, seen from one view: carving fills the can's solid down past the tin's lid, which the can
     hides; its solid is cut at the lid. A can on the table beside the tin, and the tin, keep their solids."""
